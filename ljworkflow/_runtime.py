@@ -1,0 +1,83 @@
+"""Make the PyPI ``lammps`` wheel loadable without any user set-up.
+
+The wheel's ``liblammps.so`` links ``libmpi.so.12`` from the ``mpich`` wheel, which lives
+in ``<prefix>/lib`` -- not on the loader path.  Loading it once with ``RTLD_GLOBAL``
+before ``import lammps`` satisfies the dependency in a plain shell, under pytest, in
+subprocesses and under ``mpirun -np N python ...`` alike.  Executables (``lmp``,
+``mpirun``) are taken from the same environment as the running interpreter.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import sys
+from functools import lru_cache
+from pathlib import Path
+
+from .errors import ExecutableMissing
+
+_LIBMPI = "libmpi.so.12"
+
+
+def _candidate_lib_dirs() -> list[Path]:
+    dirs = [Path(sys.prefix) / "lib", Path(sys.base_prefix) / "lib"]
+    try:  # the mpich wheel knows where it put its files
+        from importlib.metadata import files
+
+        for f in files("mpich") or []:
+            if f.name == _LIBMPI:
+                dirs.insert(0, Path(f.locate()).resolve().parent)
+    except Exception:  # noqa: BLE001 - metadata missing is not an error here
+        pass
+    return dirs
+
+
+@lru_cache(maxsize=1)
+def preload_mpi() -> Path | None:
+    """Load ``libmpi.so.12`` globally; return its path (None if the system already has it)."""
+    for d in _candidate_lib_dirs():
+        lib = d / _LIBMPI
+        if lib.exists():
+            ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
+            return lib
+    try:
+        ctypes.CDLL(_LIBMPI, mode=ctypes.RTLD_GLOBAL)
+    except OSError as exc:
+        raise ExecutableMissing(
+            f"{_LIBMPI} not found: the LAMMPS wheel needs the MPICH wheel. "
+            'Fix: pip install "lammps[mpi]" mpi4py mpich'
+        ) from exc
+    return None
+
+
+def _env_bin() -> Path:
+    return Path(sys.executable).parent
+
+
+@lru_cache(maxsize=None)
+def executable(name: str) -> Path:
+    """Path of ``lmp`` or ``mpirun`` from this interpreter's environment (then PATH)."""
+    p = _env_bin() / name
+    if p.exists() and os.access(p, os.X_OK):
+        return p
+    found = shutil.which(name)
+    if found:
+        return Path(found)
+    fix = {
+        "lmp": 'pip install "lammps[mpi]" (it provides bin/lmp)',
+        "mpirun": "pip install mpich (it provides bin/mpirun)",
+        "sbatch": "install a SLURM client (Debian: apt-get install slurm-client) or run the deck with mpirun",
+    }.get(name, f"install {name}")
+    raise ExecutableMissing(f"executable {name!r} not found beside {sys.executable} nor on PATH. Fix: {fix}")
+
+
+def subprocess_env() -> dict[str, str]:
+    """Environment for child processes (``lmp``, ``mpirun``): the venv's lib on the loader path."""
+    env = dict(os.environ)
+    libdirs = [str(d) for d in _candidate_lib_dirs() if (d / _LIBMPI).exists()]
+    if libdirs:
+        env["LD_LIBRARY_PATH"] = os.pathsep.join(libdirs + [env.get("LD_LIBRARY_PATH", "")]).rstrip(os.pathsep)
+    env["PATH"] = os.pathsep.join([str(_env_bin()), env.get("PATH", "")])
+    return env

@@ -1,0 +1,362 @@
+"""LAMMPS behind one interface: deck rendering, in-process runs, ``mpirun lmp`` runs.
+
+Decks
+    Every deck is rendered from a template in ``templates/``.  The renderer refuses any
+    raw string: values reach a deck only through the filters ``num`` (round-trip float),
+    ``int``, ``ident`` (validated LAMMPS identifier), ``word`` (validated keyword) and
+    ``path`` (a plain file name beside the deck, quoted), so no input can add a command
+    (LAMMPS has ``shell``).
+
+Two ways to run the same deck
+    :class:`Simulation` drives the ``lammps`` Python module in this process (numpy access
+    to ids, types, positions, velocities between run segments); :func:`run_mpirun` runs
+    ``mpirun -np N lmp -in in.lmp`` in the run directory.  Both turn LAMMPS errors into
+    :mod:`ljworkflow.errors` exceptions carrying the message and the log path.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import os
+import re
+import signal
+import subprocess
+import time
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+from markupsafe import Markup
+
+from . import _runtime
+from .errors import (InvalidInput, LammpsError, LammpsMissingFile, LammpsSyntaxError, LostAtoms,
+                     NonFiniteEnergy, RunInterrupted, UnknownStyle, UnstableSimulation)
+from .rundir import log_error, log_warnings
+from .units import fmt
+
+# --------------------------------------------------------------------------------------
+# deck rendering
+
+_IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
+_WORD = re.compile(r"^[A-Za-z0-9_/.+-]{1,64}$")
+
+
+class DeckText(Markup):
+    """Text that a filter has validated; the only strings allowed into a deck.
+
+    A ``Markup`` subclass so Jinja passes it (and macro output, also ``Markup`` with
+    autoescape on) through untouched, while :func:`_finalize` refuses any raw ``str``.
+    """
+
+
+def ident(value) -> DeckText:
+    """A LAMMPS identifier (group, fix, region, variable ID): letters, digits, underscore."""
+    s = str(value)
+    if not _IDENT.match(s):
+        raise InvalidInput("identifier", s, "use letters, digits and '_' only, starting with a letter "
+                           "(at most 64 characters); nothing else can enter a LAMMPS deck")
+    return DeckText(s)
+
+
+def word(value) -> DeckText:
+    """A style or keyword (``table``, ``lj/cut``, ``linear``): letters, digits and ``_/.+-``."""
+    s = str(value)
+    if not _WORD.match(s):
+        raise InvalidInput("keyword", s, "a LAMMPS style or keyword of letters, digits and _/.+-")
+    return DeckText(s)
+
+
+def path(value) -> DeckText:
+    """A file beside the deck, quoted so spaces, quotes, ``$`` and ``#`` are literal."""
+    s = os.fspath(value)
+    if "/" in s or s in ("", ".", "..") or any(c in s for c in "\n\r\0"):
+        raise InvalidInput("file name", s, "decks read only files beside them: give a plain file name "
+                           "without '/' or line breaks")
+    for q in ('"', "'", '"""'):
+        if q not in s:
+            return DeckText(f"{q}{s}{q}")
+    raise InvalidInput("file name", s, "contains every LAMMPS quote form; rename the file")
+
+
+def comment(value) -> DeckText:
+    """Text for a ``#`` comment: one line, not ending in LAMMPS's continuation ``&``."""
+    s = str(value)
+    if any(c in s for c in "\n\r\0") or s.rstrip().endswith("&"):
+        raise InvalidInput("comment", s, "one line of text, not ending in '&'")
+    return DeckText(s if s.startswith("#") else f"# {s}")
+
+
+def num(value) -> DeckText:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InvalidInput("deck number", value, "must be a real number")
+    return DeckText(fmt(float(value)))
+
+
+def integer(value) -> DeckText:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+        if isinstance(value, numbers.Real) and float(value).is_integer():
+            value = int(value)
+        else:
+            raise InvalidInput("deck integer", value, "must be an integer")
+    return DeckText(str(int(value)))
+
+
+def _finalize(value):
+    if isinstance(value, Markup):
+        return value
+    if isinstance(value, bool) or value is None:
+        raise InvalidInput("deck value", value, "booleans and None must be handled in the template")
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        return fmt(float(value))
+    raise InvalidInput("deck value", value, "strings reach a deck only through |ident, |word or |path")
+
+
+def templates_dir() -> Path:
+    """``templates/``: shipped inside the wheel as ``ljworkflow/templates``, or the source tree's."""
+    here = Path(__file__).resolve().parent
+    for cand in (here / "templates", here.parent / "templates"):
+        if cand.is_dir():
+            return cand
+    raise FileNotFoundError("ljworkflow templates not found; reinstall the package")
+
+
+@lru_cache(maxsize=1)
+def _jinja():
+    import jinja2
+
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(templates_dir())), undefined=jinja2.StrictUndefined,
+                             finalize=_finalize, keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True,
+                             autoescape=True)
+    env.filters.update(num=num, int=integer, ident=ident, word=word, path=path, comment=comment)
+    return env
+
+
+def render(template: str, **context) -> str:
+    """Render ``templates/<template>`` with ``context``; every value is formatted by code."""
+    text = _jinja().get_template(template).render(**context)
+    for line in text.splitlines():
+        if line.strip().split(" ", 1)[0] == "shell":
+            raise InvalidInput("deck", template, "a rendered deck may not contain the shell command")
+    return text
+
+
+# --------------------------------------------------------------------------------------
+# errors
+
+_PATTERNS: list[tuple[type[LammpsError], re.Pattern, str | None]] = [
+    (UnknownStyle, re.compile(r"Unrecognized (pair|fix|compute|atom|bond|region|dump|min|integrate) style", re.I),
+     "check `ljw info` for the styles this LAMMPS build has"),
+    (LammpsMissingFile, re.compile(r"Cannot open|No such file|could not open|cannot be opened", re.I),
+     "decks read files beside them: check the run directory holds every file the deck names"),
+    (LostAtoms, re.compile(r"Lost atoms|Out of range atoms|Too many atoms", re.I),
+     "atoms flew out: reduce the time step or check the initial overlaps and the box"),
+    (UnstableSimulation, re.compile(r"Non-numeric|nan|inf\b|unstable", re.I), "reduce the time step"),
+    (LammpsSyntaxError, re.compile(r"Unknown command|Illegal|Unrecognized|Expected|Invalid|Incorrect", re.I),
+     "the deck has a command LAMMPS does not accept; see the log line above the error"),
+]
+
+
+def lammps_error(message: str, log_path: str | os.PathLike | None = None) -> LammpsError:
+    """The :mod:`ljworkflow.errors` exception for a LAMMPS error message."""
+    msg = message.strip().removeprefix("ERROR:").strip()
+    for cls, pat, fix in _PATTERNS:
+        if pat.search(msg):
+            return cls(msg, str(log_path) if log_path else None, fix)
+    return LammpsError(msg, str(log_path) if log_path else None)
+
+
+# --------------------------------------------------------------------------------------
+# in-process
+
+
+def new_lammps(log: str | os.PathLike | None = None, screen: bool = False, comm=None):
+    """A ``lammps.lammps`` instance, libmpi preloaded; logs to ``log`` (None: no log)."""
+    _runtime.preload_mpi()
+    import lammps
+
+    args = ["-nocite", "-log", str(log) if log else "none"]
+    if not screen:
+        args += ["-screen", "none"]
+    return lammps.lammps(cmdargs=args, comm=comm)
+
+
+class Simulation:
+    """One LAMMPS instance in this process, run in a directory.
+
+    The working directory is switched to ``directory`` while commands run, so decks name
+    their files plainly, exactly as under ``mpirun lmp -in in.lmp``.
+
+        sim = Simulation(rundir)            # log.lammps in rundir
+        sim.file("in.lmp")                  # or sim.commands(text)
+        x = sim.gather("x")                 # (n, 3) by atom id, every rank
+        sim.run(1000)                       # checks energy is finite afterwards
+        sim.close()
+    """
+
+    def __init__(self, directory: str | os.PathLike, log: str = "log.lammps", screen: bool = False, comm=None):
+        self.directory = Path(directory).absolute()
+        self.log_path = self.directory / log if log else None
+        self._cwd = os.getcwd()
+        os.chdir(self.directory)
+        try:
+            self.lmp = new_lammps(self.log_path, screen=screen, comm=comm)
+        finally:
+            os.chdir(self._cwd)
+
+    # context manager
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        if getattr(self, "lmp", None) is not None:
+            self.lmp.close()
+            self.lmp = None
+
+    def _call(self, fn, *args):
+        os.chdir(self.directory)
+        try:
+            return fn(*args)
+        except Exception as exc:  # the lammps module raises plain Exception with the message
+            if isinstance(exc, (KeyboardInterrupt, LammpsError)):
+                raise
+            raise lammps_error(str(exc), self.log_path) from None
+        finally:
+            os.chdir(self._cwd)
+
+    def command(self, line: str):
+        self._call(self.lmp.command, line)
+
+    def commands(self, text: str):
+        self._call(self.lmp.commands_string, text)
+
+    def file(self, name: str | os.PathLike):
+        if not (self.directory / name).exists():
+            raise LammpsMissingFile(f"deck {name} not found in {self.directory}", str(self.log_path))
+        self._call(self.lmp.file, str(name))
+        self.check_finite()
+
+    def run(self, steps: int, pre: bool = True):
+        self.command(f"run {int(steps)}" + ("" if pre else " pre no post no"))
+        self.check_finite()
+
+    # state ------------------------------------------------------------------------------
+    @property
+    def natoms(self) -> int:
+        return int(self.lmp.get_natoms())
+
+    @property
+    def step(self) -> int:
+        return int(self.lmp.get_thermo("step"))
+
+    def thermo(self, keyword: str) -> float:
+        """Current value of a thermo keyword (``pe``, ``ke``, ``press``, ...), reduced units."""
+        return float(self._call(self.lmp.get_thermo, keyword))
+
+    def check_finite(self):
+        if self.natoms == 0:
+            return
+        pe, ke = self.thermo("pe"), self.thermo("ke")
+        if not (math.isfinite(pe) and math.isfinite(ke)):
+            raise NonFiniteEnergy(f"non-finite energy at step {self.step} (pe={pe}, ke={ke})",
+                                  str(self.log_path), "reduce the time step", step=self.step)
+
+    def gather(self, name: str) -> np.ndarray:
+        """Per-atom property for all atoms on every rank, sorted by atom id.
+
+        ``x``, ``v``, ``f`` -> (n, 3) float; ``type``, ``id`` -> (n,) int; ``radius``,
+        ``mass`` (per-atom, atom_style sphere) -> (n,) float.
+        """
+        shapes = {"x": (1, 3), "v": (1, 3), "f": (1, 3), "type": (0, 1), "id": (0, 1), "radius": (1, 1),
+                  "rmass": (1, 1), "image": (0, 1)}
+        if name == "mass":
+            name = "rmass"
+        if name not in shapes:
+            raise InvalidInput("per-atom property", name, f"one of {sorted(shapes)}")
+        kind, count = shapes[name]
+        n = self.natoms
+        data = self._call(self.lmp.gather_atoms, name, kind, count)
+        arr = np.ctypeslib.as_array(data) if n else np.zeros(0)
+        arr = np.array(arr[: n * count], dtype=float if kind else np.int64)
+        return arr.reshape(n, 3) if count == 3 else arr
+
+    def scatter(self, name: str, values: np.ndarray):
+        """Set a per-atom property of all atoms (ordered by id, as :meth:`gather` returns)."""
+        import ctypes
+
+        values = np.ascontiguousarray(values, dtype=float if name in ("x", "v", "radius", "rmass") else np.int32)
+        kind = 1 if values.dtype == float else 0
+        count = 3 if values.ndim == 2 else 1
+        ctype = ctypes.c_double if kind else ctypes.c_int
+        buf = (ctype * values.size)(*values.ravel())
+        self._call(self.lmp.scatter_atoms, name, kind, count, buf)
+
+    def create_atoms(self, types: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None) -> int:
+        """Add atoms in one batch through the library API; returns how many LAMMPS kept."""
+        n = len(types)
+        if n == 0:
+            return 0
+        before = self.natoms
+        x = np.ascontiguousarray(positions, dtype=float).ravel().tolist()
+        v = None if velocities is None else np.ascontiguousarray(velocities, dtype=float).ravel().tolist()
+        self._call(self.lmp.create_atoms, n, None, [int(t) for t in types], x, v, None, True)
+        return self.natoms - before
+
+    def warnings(self) -> list[str]:
+        if self.log_path and self.log_path.exists():
+            self.lmp.flush_buffers()
+            return log_warnings(self.log_path.read_text(errors="replace"))
+        return []
+
+
+# --------------------------------------------------------------------------------------
+# out of process
+
+
+def mpirun_command(np_: int, deck: str = "in.lmp", log: str = "log.lammps") -> list[str]:
+    """``mpirun -np N lmp -in in.lmp -log log.lammps`` with this environment's executables."""
+    if int(np_) < 1:
+        raise InvalidInput("np", np_, "number of MPI ranks must be >= 1")
+    return [str(_runtime.executable("mpirun")), "-np", str(int(np_)), str(_runtime.executable("lmp")),
+            "-nocite", "-in", deck, "-log", log]
+
+
+def run_mpirun(directory: str | os.PathLike, np: int = 1, deck: str = "in.lmp", log: str = "log.lammps",
+               timeout: float | None = None) -> dict:
+    """Run a deck with ``mpirun`` in its directory; return ``{wall_time, warnings, returncode}``.
+
+    More ranks than cores works (MPICH's hydra oversubscribes), only slower.  SIGINT or
+    SIGTERM to this process stops the ranks and raises :class:`RunInterrupted`; a LAMMPS
+    error raises the matching :mod:`ljworkflow.errors` exception.
+    """
+    directory = Path(directory).absolute()
+    if not (directory / deck).exists():
+        raise LammpsMissingFile(f"deck {deck} not found in {directory}", None, "prepare the run directory first")
+    cmd = mpirun_command(np, deck, log)
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=directory, env=_runtime.subprocess_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except BaseException as exc:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+        if isinstance(exc, (KeyboardInterrupt, subprocess.TimeoutExpired)):
+            raise RunInterrupted(f"mpirun in {directory} stopped ({type(exc).__name__}); "
+                                 "resume from its restart files") from None
+        raise
+    wall = time.perf_counter() - t0
+    log_path = directory / log
+    text = log_path.read_text(errors="replace") if log_path.exists() else ""
+    err = log_error(text) or log_error(out or "")
+    if err or proc.returncode != 0:
+        raise lammps_error(err or f"mpirun exited with code {proc.returncode}: {(out or '')[-2000:]}", log_path)
+    return {"wall_time": wall, "warnings": log_warnings(text), "returncode": proc.returncode, "command": cmd}

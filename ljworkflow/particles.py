@@ -1,0 +1,166 @@
+"""The particle model: positions, radii, types and masses of an object, and its LAMMPS data file.
+
+Data files use ``atom_style sphere`` (``id type diameter density x y z``), so the per-atom
+radius travels with the file and OVITO / MDAnalysis read it; values are in LAMMPS reduced
+units, converted with the :class:`~ljworkflow.units.Scales` recorded beside the file.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InvalidInput
+from .units import Scales, fmt
+
+
+def _sphere_volume(r: np.ndarray, dimension: int) -> np.ndarray:
+    # LAMMPS atom_style sphere always converts density to mass with the 3D ball volume
+    # in 3D; in 2D it uses the disc area (see the read_data doc, "density" column).
+    return (4.0 / 3.0) * math.pi * r**3 if dimension == 3 else math.pi * r**2
+
+
+@dataclass(frozen=True, eq=False)
+class ParticleModel:
+    """Particles of one object, SI units.
+
+    positions : (n, 3) float, m (z = 0 in 2D)
+    radii : (n,) float, m
+    types : (n,) int, LAMMPS types from 1, one per radius (layer)
+    masses : (n,) float, kg
+    ids : (n,) int, LAMMPS atom ids
+    velocities : (n, 3) float, m/s
+    box : (2, 3) float, m, lower and upper corner of the simulation box
+    dimension : 2 or 3
+    """
+
+    positions: np.ndarray
+    radii: np.ndarray
+    types: np.ndarray
+    masses: np.ndarray
+    ids: np.ndarray = field(default=None)
+    velocities: np.ndarray = field(default=None)
+    box: np.ndarray = field(default=None)
+    dimension: int = 3
+
+    def __post_init__(self):
+        pos = np.ascontiguousarray(self.positions, dtype=float).reshape(-1, 3)
+        n = len(pos)
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen init
+        set_("positions", pos)
+        for name, dtype in (("radii", float), ("masses", float), ("types", np.int64)):
+            arr = np.ascontiguousarray(np.broadcast_to(getattr(self, name), (n,)), dtype=dtype)
+            set_(name, arr)
+        set_("ids", np.arange(1, n + 1) if self.ids is None else np.asarray(self.ids, dtype=np.int64))
+        set_("velocities", np.zeros((n, 3)) if self.velocities is None else np.asarray(self.velocities, float).reshape(n, 3))
+        if not np.all(np.isfinite(pos)):
+            bad = int(np.flatnonzero(~np.isfinite(pos).all(axis=1))[0])
+            raise InvalidInput("positions", f"row {bad}", "coordinates must be finite")
+        if n and (np.any(self.radii <= 0) or np.any(self.masses <= 0)):
+            raise InvalidInput("radii/masses", "<= 0", "every particle needs a positive radius and mass")
+        if n and self.types.min() < 1:
+            raise InvalidInput("types", int(self.types.min()), "LAMMPS types start at 1")
+        if self.box is None:
+            if n:
+                pad = 2.0 * float(self.radii.max())
+                lo, hi = pos.min(axis=0) - pad, pos.max(axis=0) + pad
+            else:
+                lo, hi = -np.ones(3), np.ones(3)
+            if self.dimension == 2:
+                lo[2], hi[2] = -0.5 * (hi[0] - lo[0]), 0.5 * (hi[0] - lo[0])
+            set_("box", np.array([lo, hi]))
+        else:
+            set_("box", np.asarray(self.box, float).reshape(2, 3))
+
+    def __len__(self) -> int:
+        return len(self.positions)
+
+    @property
+    def ntypes(self) -> int:
+        return int(self.types.max()) if len(self) else 0
+
+    def select(self, mask: np.ndarray) -> "ParticleModel":
+        """Subset of particles (boolean mask or index array), same box."""
+        return replace(self, positions=self.positions[mask], radii=self.radii[mask], types=self.types[mask],
+                       masses=self.masses[mask], ids=self.ids[mask], velocities=self.velocities[mask])
+
+
+def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, ntypes: int | None = None,
+               title: str = "ljworkflow particle model") -> Path:
+    """Write ``model`` as a LAMMPS ``atom_style sphere`` data file in reduced units, atomically."""
+    path = Path(path)
+    L, M = scales.length, scales.mass
+    ntypes = max(ntypes or 0, model.ntypes, 1)
+    r = model.radii / L
+    dens = (model.masses / M) / _sphere_volume(r, model.dimension)
+    box = model.box / L
+    lines = [f"# {title} (units lj; SI scales in manifest.json)", "",
+             f"{len(model)} atoms", f"{ntypes} atom types", ""]
+    for k, ax in enumerate("xyz"):
+        lines.append(f"{fmt(box[0, k])} {fmt(box[1, k])} {ax}lo {ax}hi")
+    lines += ["", "Atoms # sphere", ""]
+    p = model.positions / L
+    lines += [f"{i} {t} {fmt(2 * ri)} {fmt(di)} {fmt(x)} {fmt(y)} {fmt(z)}"
+              for i, t, ri, di, (x, y, z) in zip(model.ids, model.types, r, dens, p)]
+    if np.any(model.velocities):
+        v = model.velocities / scales.velocity
+        lines += ["", "Velocities", ""]
+        lines += [f"{i} {fmt(a)} {fmt(b)} {fmt(c)} 0 0 0" for i, (a, b, c) in zip(model.ids, v)]
+    from .rundir import atomic_write_text
+
+    atomic_write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
+def read_data(path: str | os.PathLike, scales: Scales | None = None) -> ParticleModel:
+    """Read an ``atom_style sphere`` data file (ours or LAMMPS ``write_data``) into SI units."""
+    path = Path(path)
+    scales = scales or Scales()
+    try:
+        text = path.read_text().splitlines()
+    except OSError as exc:
+        raise InvalidInput("data file", str(path), f"cannot be read ({exc.strerror})") from exc
+    box = np.zeros((2, 3))
+    natoms, section, atoms, vels = None, None, [], []
+    for raw in text[1:]:
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            head = raw.strip()
+            if head.startswith("Atoms") and "sphere" not in head and "#" in head:
+                raise InvalidInput("data file", str(path), f"atom style must be sphere, got {head!r}")
+            continue
+        words = line.split()
+        if words[0] in ("Atoms", "Velocities", "Masses", "Bonds", "PairIJ", "Pair"):
+            section = words[0]
+            continue
+        if section is None:
+            if line.endswith("atoms"):
+                natoms = int(words[0])
+            for k, ax in enumerate("xyz"):
+                if line.endswith(f"{ax}lo {ax}hi"):
+                    box[:, k] = float(words[0]), float(words[1])
+        elif section == "Atoms":
+            atoms.append(words[:7])
+        elif section == "Velocities":
+            vels.append(words[:4])
+    if natoms is None or len(atoms) != natoms:
+        raise InvalidInput("data file", str(path), f"declares {natoms} atoms but lists {len(atoms)}")
+    a = np.array(atoms, dtype=float).reshape(-1, 7)
+    order = np.argsort(a[:, 0], kind="stable")
+    a = a[order]
+    ids, types, r, dens = a[:, 0].astype(np.int64), a[:, 1].astype(np.int64), a[:, 2] / 2, a[:, 3]
+    dim = scales.dimension
+    masses = dens * _sphere_volume(r, dim) * scales.mass
+    v = np.zeros((len(a), 3))
+    if vels:
+        vv = np.array(vels, dtype=float)
+        index = {int(i): k for k, i in enumerate(ids)}
+        for row in vv:
+            v[index[int(row[0])]] = row[1:4]
+    L = scales.length
+    return ParticleModel(positions=a[:, 4:7] * L, radii=r * L, types=types, masses=masses, ids=ids,
+                         velocities=v * scales.velocity, box=box * L, dimension=dim)

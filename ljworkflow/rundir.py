@@ -1,0 +1,208 @@
+"""Run directories: the single source of truth of a job.
+
+``runs/<name>/`` holds the standalone ``in.lmp``, every file it reads, ``log.lammps``,
+dumps, restarts and ``manifest.json``.  The manifest is written atomically (temporary file
+in the same folder, fsync, rename); only a finished job says ``complete``.  A job run
+outside Python leaves its log and restarts; :func:`read_status` reads the status back from
+them, so post-processing never depends on how the deck was run.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import re
+import socket
+import sys
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import RunDirectoryError
+
+MANIFEST = "manifest.json"
+STATUSES = ("prepared", "running", "complete", "failed", "interrupted")
+_ERROR_LINE = re.compile(r"^ERROR(?: on proc \d+)?: (.*)$", re.M)
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` to ``path`` so a reader sees the old file or the new one, never half."""
+    path = Path(path)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise RunDirectoryError(f"cannot write in {path.parent}: {exc.strerror}. "
+                                "Fix: choose a writable output directory (--out)") from exc
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_write_json(path: str | os.PathLike, obj) -> Path:
+    return atomic_write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n")
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    if hasattr(o, "to_dict"):
+        return o.to_dict()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def software_versions() -> dict:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"python": platform.python_version()}
+    for dist in ("ljworkflow", "lammps", "mpich", "mpi4py", "numpy", "scipy", "trimesh", "MDAnalysis",
+                 "scikit-image", "matplotlib"):
+        try:
+            out[dist] = version(dist)
+        except PackageNotFoundError:
+            pass
+    return out
+
+
+@dataclass(frozen=True)
+class RunDirectory:
+    """A job's folder.  Create with :meth:`create`; every write goes through it."""
+
+    path: Path
+
+    @classmethod
+    def create(cls, path: str | os.PathLike, overwrite: bool = False) -> "RunDirectory":
+        """Make (or reuse) ``path``; refuse a ``complete`` one unless ``overwrite``."""
+        path = Path(path).absolute()
+        existing = read_manifest(path) if (path / MANIFEST).exists() else None
+        if existing and existing.get("status") == "complete" and not overwrite:
+            raise RunDirectoryError(f"{path} already holds a complete job ({existing.get('kind')}). "
+                                    "Fix: choose another --out or pass --overwrite")
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RunDirectoryError(f"cannot create run directory {path}: {exc.strerror}. "
+                                    "Fix: choose a writable location for --out") from exc
+        if not os.access(path, os.W_OK):
+            raise RunDirectoryError(f"run directory {path} is read-only. Fix: choose a writable location for --out")
+        if overwrite and existing:
+            for p in path.iterdir():
+                if p.is_file() and not p.name.startswith("."):
+                    p.unlink()
+        return cls(path)
+
+    def file(self, name: str) -> Path:
+        """Path of a file beside the deck (plain names only: decks read only their own folder)."""
+        if "/" in name or name in ("", ".", "..") or "\n" in name:
+            raise RunDirectoryError(f"{name!r} is not a plain file name inside the run directory")
+        return self.path / name
+
+    # -- manifest -------------------------------------------------------------------------
+    @property
+    def manifest(self) -> dict:
+        return read_manifest(self.path) if (self.path / MANIFEST).exists() else {}
+
+    def update(self, **fields) -> dict:
+        """Merge ``fields`` into the manifest (nested dicts merged one level) and write it atomically."""
+        m = self.manifest
+        for k, v in fields.items():
+            if isinstance(v, dict) and isinstance(m.get(k), dict):
+                m[k] = {**m[k], **v}
+            else:
+                m[k] = v
+        m["updated"] = now()
+        atomic_write_json(self.path / MANIFEST, m)
+        return m
+
+    def set_status(self, status: str, **fields) -> dict:
+        if status not in STATUSES:
+            raise ValueError(f"status must be one of {STATUSES}")
+        extra = {"pid": os.getpid(), "host": socket.gethostname()} if status == "running" else {}
+        return self.update(status=status, **extra, **fields)
+
+    def begin(self, kind: str, inputs: dict, **fields) -> dict:
+        """Start a job: record what it is and mark it ``running``."""
+        return self.set_status("running", kind=kind, inputs=inputs, versions=software_versions(),
+                               command_line=sys.argv, started=now(), **fields)
+
+
+def read_manifest(path: str | os.PathLike) -> dict:
+    p = Path(path)
+    p = p / MANIFEST if p.is_dir() else p
+    try:
+        return json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise RunDirectoryError(f"cannot read {p}: {exc}") from exc
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def log_error(log_text: str) -> str | None:
+    """The first LAMMPS ``ERROR`` message in a log, if any."""
+    m = _ERROR_LINE.search(log_text)
+    return m.group(1).strip() if m else None
+
+
+def log_warnings(log_text: str) -> list[str]:
+    return sorted({ln[len("WARNING: "):].strip() for ln in log_text.splitlines() if ln.startswith("WARNING: ")})
+
+
+def read_status(path: str | os.PathLike) -> dict:
+    """Status of a run directory from what its job left, whoever ran it.
+
+    Order: a manifest that says ``complete``/``failed`` is final; a ``running`` job whose
+    process (on this host) is gone is ``interrupted``; a deck run outside Python is judged
+    by its log: an ``ERROR`` line -> failed, LAMMPS's closing ``Total wall time`` with the
+    deck's own end marker -> complete, otherwise running if the log still grows or
+    interrupted.
+    """
+    path = Path(path)
+    m = read_manifest(path) if (path / MANIFEST).exists() else {}
+    status = m.get("status", "prepared" if (path / "in.lmp").exists() else None)
+    if status is None:
+        raise RunDirectoryError(f"{path} is not a run directory (no manifest.json, no in.lmp)")
+    out = {"status": status, "path": str(path)}
+    if status in ("complete", "failed"):
+        out.update({k: m[k] for k in ("error", "kind") if k in m})
+        return out
+    if status == "running" and m.get("host") == socket.gethostname() and m.get("pid") and not _pid_alive(m["pid"]):
+        if not m.get("external"):
+            return {**out, "status": "interrupted", "reason": f"process {m['pid']} is gone"}
+    log = path / "log.lammps"
+    if log.exists() and (status in ("prepared", "running", "interrupted")):
+        text = log.read_text(errors="replace")
+        err = log_error(text)
+        if err:
+            return {**out, "status": "failed", "error": err}
+        if "LJW-END" in text and "Total wall time" in text:
+            return {**out, "status": "complete"}
+        if status == "prepared":
+            out["status"] = "running"
+    return out
+
