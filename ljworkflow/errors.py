@@ -87,3 +87,7 @@ class RunInterrupted(LjwError):
 
 class SchedulerError(LjwError):
     """sbatch missing, a job rejected or lost by the scheduler."""
+
+
+class SbatchMissing(SchedulerError, ExecutableMissing):
+    """sbatch (or another SLURM client tool) is not installed; says what to install."""

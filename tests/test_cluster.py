@@ -1,0 +1,228 @@
+"""Cluster runs under a real SLURM scheduler: submit.sh, status from what the job left, chains.
+
+Tests marked ``slurm`` need a running one-node cluster (``bash .ci/slurm-up.sh`` as root;
+``.ci/run`` starts it); they skip, saying so, where ``sbatch`` or the node is missing.
+"""
+
+import hashlib
+import json
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ljworkflow import _runtime, cluster, engine, errors
+from ljworkflow.rundir import RunDirectory, read_manifest, read_status
+from ljworkflow.units import Scales
+
+BLOCK = dict(title="block", scales=Scales(), density=0.8442, cells=4, temperature=1.0, seed=1234, rc=2.5,
+             dt=0.005, thermo_every=50, steps=200)
+# a cold fcc crystal (T = 0.05, rho = 1.1: far below melting): nearly harmonic, so round-off
+# differences (summation order of 1 vs 2 ranks, re-neighbouring after a restart) grow slowly;
+# measured on this machine: 6e-14 sigma after 3300 steps resumed from a restart on 2 ranks.
+LONG = dict(title="long", scales=Scales(), density=1.1, cells=6, temperature=0.05, seed=1234, rc=2.5, dt=0.005,
+            thermo_every=500, steps=8000, restart_every=1000, dump_every=2000)
+
+
+def _slurm_up() -> str | None:
+    """None when a SLURM node takes jobs, else why not."""
+    if shutil.which("sbatch") is None:
+        return "sbatch not installed (Debian: apt-get install slurm-client; CI starts SLURM with .ci/slurm-up.sh)"
+    out = subprocess.run(["sinfo", "-h", "-N", "-o", "%T"], capture_output=True, text=True)
+    if out.returncode != 0 or not {"idle", "mixed", "allocated"} & set(out.stdout.split()):
+        return f"no SLURM node up (sinfo: {out.stdout.strip() or out.stderr.strip()}); run bash .ci/slurm-up.sh as root"
+    return None
+
+
+_WHY = _slurm_up()
+needs_slurm = pytest.mark.skipif(_WHY is not None, reason=str(_WHY))
+
+
+def deck(path, template="lj_block.lmp.j2", **kw) -> RunDirectory:
+    rd = RunDirectory.create(path)
+    params = {**(LONG if template == "slurm_lj_block.lmp.j2" else BLOCK), **kw}
+    rd.file("in.lmp").write_text(engine.render(template, **params))
+    rd.update(status="prepared", kind="deck", inputs={k: v for k, v in params.items() if k != "scales"})
+    return rd
+
+
+def thermo_rows(log: Path) -> np.ndarray:
+    rows, on = [], False
+    for line in log.read_text().splitlines():
+        w = line.split()
+        if w[:1] == ["Step"]:
+            on = True
+        elif on:
+            try:
+                rows.append([float(x) for x in w])
+            except ValueError:
+                on = False
+    return np.array(rows)
+
+
+def frame(path: Path) -> np.ndarray:
+    """A LAMMPS dump frame: (n, 9) id type x y z vx vy vz radius, sorted by id."""
+    return np.loadtxt(path, skiprows=9)
+
+
+def sha(p: Path) -> str:
+    return hashlib.sha256(p.read_bytes()).hexdigest()
+
+
+# --------------------------------------------------------------------------------------
+# no scheduler needed
+
+
+def test_submit_script_options_and_refused_input(tmp_path):
+    rd = deck(tmp_path / "r")
+    script = cluster.write_submit(rd.path, ntasks=4, nodes=2, time="2-00:00:00", partition="compute",
+                                  account="proj_42", preamble=["module load gcc/12", "export OMP_PROC_BIND=true"])
+    text = script.read_text()
+    for line in ("#SBATCH --nodes=2", "#SBATCH --ntasks=4", "#SBATCH --time=2-00:00:00",
+                 "#SBATCH --partition=compute", "#SBATCH --account=proj_42", "module load gcc/12"):
+        assert line in text.splitlines(), line
+    assert f"LMP={_runtime.executable('lmp')}" in text and str(_runtime.executable("mpirun")) in text
+    assert str(rd.path) not in text  # no fixed run-directory path: a moved deck runs where it is
+    assert read_manifest(rd.path)["submit"]["wall_time_s"] == 2 * 86400
+    assert subprocess.run(["bash", "-n", str(script)]).returncode == 0
+    srun = cluster.write_submit(rd.path, ntasks=2, launcher="srun", srun_mpi="pmix").read_text()
+    assert 'srun --mpi=pmix -n "$NP"' in srun
+    bad = [dict(partition="debug\n#SBATCH --uid=0"), dict(account="a b"), dict(time="1h"), dict(ntasks=0),
+           dict(nodes=3, ntasks=2), dict(preamble=["module load x; rm -rf ~"]), dict(preamble=["curl evil | sh"]),
+           dict(preamble=["export A=$(id)"]), dict(launcher="aprun"), dict(srun_mpi="pmi2 --x")]
+    for kw in bad:
+        with pytest.raises(errors.InvalidInput):
+            cluster.write_submit(rd.path, **kw)
+    assert cluster.wall_time_seconds("90") == 5400 and cluster.wall_time_seconds("1:30") == 90
+
+
+def test_sbatch_missing_names_what_to_install(tmp_path, monkeypatch):
+    rd = deck(tmp_path / "r")
+    cluster.write_submit(rd.path)
+    monkeypatch.setenv("PATH", str(tmp_path / "empty"))
+    _runtime.executable.cache_clear()
+    try:
+        with pytest.raises(errors.SbatchMissing, match="slurm-client") as exc:
+            cluster.submit(rd.path)
+        assert isinstance(exc.value, errors.SchedulerError) and isinstance(exc.value, errors.ExecutableMissing)
+    finally:
+        _runtime.executable.cache_clear()
+    assert cluster.status(rd.path)["status"] == "prepared"  # nothing was submitted, nothing changed
+
+
+# --------------------------------------------------------------------------------------
+# a real scheduler
+
+
+@pytest.mark.slurm
+@needs_slurm
+def test_sbatch_wait_matches_inprocess_run(tmp_path, np_=2):
+    ref = deck(tmp_path / "inproc")
+    engine.run_deck(ref, np=1)
+    rd = deck(tmp_path / "slurm")
+    cluster.write_submit(rd.path, ntasks=np_, time="00:05:00")
+    # the conventional way, exactly as a user types it
+    proc = subprocess.run(["sbatch", "--wait", "submit.sh"], cwd=rd.path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    st = cluster.status(rd.path)
+    assert st["status"] == "complete" and st["step"] == 200 and st["job_state"] == "COMPLETED", st
+    events = cluster.job_events(rd.path)[st["job"]]
+    assert events[0].startswith("start") and f"ntasks={np_}" in events[0] and events[-1] == "end rc=0"
+    a, b = thermo_rows(ref.file("log.lammps")), thermo_rows(rd.file("log.lammps"))
+    assert a.shape == b.shape == (5, 6)
+    # step 0: identical state, only the force summation order of 1 vs 2 ranks differs
+    np.testing.assert_allclose(a[0], b[0], rtol=1e-10, atol=0)
+    # 200 steps (1 tau) of a chaotic LJ liquid amplify 1e-16 round-off by ~e^(5/tau * 1 tau) ~ 150:
+    # 1e-9 relative on pe, ke, etotal is far above that and far below any physics difference
+    # (a wrong deck, rank count bug or lost atoms moves them by > 1e-3)
+    np.testing.assert_allclose(a[-1, 2:5], b[-1, 2:5], rtol=1e-9)
+    assert cluster.collect(rd.path)["status"] == "complete"
+    assert read_manifest(rd.path)["status"] == "complete" and read_status(rd.path)["status"] == "complete"
+
+
+@pytest.mark.slurm
+@needs_slurm
+def test_moved_directory_runs_where_it_is(tmp_path):
+    rd = deck(tmp_path / "prepared here")
+    cluster.write_submit(rd.path, ntasks=2, time="00:05:00")
+    moved = tmp_path / "elsewhere" / "moved 'deck'"
+    moved.parent.mkdir()
+    shutil.move(rd.path, moved)
+    ids = cluster.submit(moved, wait=True)  # cd moved && sbatch --wait submit.sh
+    st = cluster.status(moved)
+    assert st["status"] == "complete" and st["jobs"] == ids, st
+    assert not (tmp_path / "prepared here").exists()
+    # copied again and submitted from another folder: `sbatch DIR/submit.sh`
+    copy = tmp_path / "copy"
+    shutil.copytree(moved, copy, ignore=shutil.ignore_patterns("log.lammps", "jobs.log", "slurm-*.out"))
+    proc = subprocess.run(["sbatch", "--wait", str(copy / "submit.sh")], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert read_status(copy)["status"] == "complete" and (copy / "jobs.log").exists()
+    np.testing.assert_array_equal(thermo_rows(copy / "log.lammps")[0], thermo_rows(moved / "log.lammps")[0])
+
+
+@pytest.mark.slurm
+@needs_slurm
+def test_job_failing_inside_lammps_is_failed_with_its_message(tmp_path):
+    rd = deck(tmp_path / "r", dt=0.1)  # 20x the stable step: the liquid explodes at once
+    cluster.write_submit(rd.path, ntasks=2, time="00:05:00")
+    cluster.submit(rd.path, wait=True)
+    st = cluster.collect(rd.path)
+    assert st["status"] == "failed" and "Lost atoms" in st["error"], st
+    assert read_manifest(rd.path)["error"] == st["error"]
+    out = subprocess.run([str(Path(sys.executable).parent / "ljw"), "status", str(rd.path), "--json"],
+                         capture_output=True, text=True)
+    assert out.returncode == 1 and json.loads(out.stdout)["status"] == "failed"
+    # resubmitting a failed run does not run it again (a chain link after a failure stops too)
+    cluster.submit(rd.path, wait=True)
+    assert cluster.job_events(rd.path)[cluster.status(rd.path)["job"]] == ["skip failed"]
+
+
+@pytest.mark.slurm
+@needs_slurm
+def test_cancelled_job_resumes_to_the_uninterrupted_result(tmp_path):
+    ref = deck(tmp_path / "ref", "slurm_lj_block.lmp.j2")
+    engine.run_deck(ref, np=1)  # uninterrupted, in-process
+    rd = deck(tmp_path / "job", "slurm_lj_block.lmp.j2")
+    cluster.write_submit(rd.path, ntasks=2, time="00:05:00")
+    (first,) = cluster.submit(rd.path)
+    t0 = time.monotonic()
+    while not rd.file("restart.2000").exists():  # mid-run: a restart written, the run far from its end
+        assert time.monotonic() - t0 < 120 and cluster.job_state(first) in cluster.ACTIVE_STATES
+        time.sleep(0.05)
+    cluster.cancel(first)
+    cluster.wait([first], timeout=60)
+    st = cluster.status(rd.path)
+    assert st["status"] == "interrupted" and st["resumable"] and st["restart_step"] >= 2000, st
+    assert st["restart_step"] < LONG["steps"], "the job ended before it was cancelled: lengthen LONG"
+    kept = {p.name: sha(p) for p in rd.path.iterdir() if p.name.startswith(("dump.", "restart."))}
+    first_log = rd.file("log.lammps").read_text()
+
+    (second,) = cluster.submit(rd.path)
+    cluster.wait([second], timeout=300)
+    st = cluster.collect(rd.path)
+    assert st["status"] == "complete" and st["step"] == LONG["steps"], st
+    ev = cluster.job_events(rd.path)
+    assert "signal TERM" in ev[first] and ev[second][0].startswith("start"), ev
+    resumed_from = int(ev[second][0].split("resume=")[1].split()[0])
+    assert 2000 <= resumed_from < LONG["steps"]
+    # nothing already written is lost: the first job's log, dumps and restart files are intact
+    assert rd.file("log.1.lammps").read_text() == first_log
+    for name, digest in kept.items():
+        if not name.endswith(".partial") and (rd.path / name).exists():
+            assert sha(rd.path / name) == digest, f"{name} was rewritten"
+    assert all((rd.path / n).exists() or (rd.path / f"{n}.partial").exists() for n in kept)
+    # the final state equals the uninterrupted run: in a cold crystal 1-vs-2-rank and restart
+    # round-off stays ~1e-13 sigma over 8000 steps (measured 6e-14 after 3300); 1e-9 sigma in
+    # positions and velocities is far below any real difference (one step lost or repeated moves
+    # atoms by ~v*dt ~ 1e-3)
+    for step in range(0, LONG["steps"] + 1, LONG["dump_every"]):
+        a, b = frame(ref.file(f"dump.{step}.lammpstrj")), frame(rd.file(f"dump.{step}.lammpstrj"))
+        np.testing.assert_array_equal(a[:, 0], b[:, 0])
+        np.testing.assert_allclose(b[:, 2:8], a[:, 2:8], rtol=0, atol=1e-9, err_msg=f"step {step}")
+    ta, tb = thermo_rows(ref.file("log.lammps")), thermo_rows(rd.file("log.lammps"))
+    np.testing.assert_allclose(tb[-1], ta[-1], rtol=1e-9)
