@@ -20,9 +20,12 @@ import math
 import numbers
 import os
 import re
+import select
 import signal
 import subprocess
+import threading
 import time
+from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
 
@@ -221,13 +224,59 @@ class Simulation:
     def _call(self, fn, *args):
         os.chdir(self.directory)
         try:
-            return fn(*args)
+            with self._interruptible():
+                return fn(*args)
         except Exception as exc:  # the lammps module raises plain Exception with the message
-            if isinstance(exc, (KeyboardInterrupt, LammpsError)):
+            if isinstance(exc, (LammpsError, RunInterrupted)):
                 raise
             raise lammps_error(str(exc), self.log_path) from None
         finally:
             os.chdir(self._cwd)
+
+    @contextmanager
+    def _interruptible(self):
+        """Let SIGINT/SIGTERM stop a run that is inside LAMMPS's C code.
+
+        Python handlers only run when the C call returns, but the signal is also written
+        to a wake-up pipe at once; a watcher thread reads it and calls LAMMPS's
+        ``force_timeout`` (ctypes releases the GIL), so the run ends at its next timeout
+        check (every 10 steps) and :class:`RunInterrupted` is raised here.
+        """
+        if threading.current_thread() is not threading.main_thread() or getattr(self, "_guarding", False):
+            yield
+            return
+        self._guarding = True
+        r, w = os.pipe()
+        os.set_blocking(w, False)
+        hit: list[int] = []
+        old_handlers = {s: signal.signal(s, lambda sig, _f: hit.append(sig)) for s in (signal.SIGINT, signal.SIGTERM)}
+        old_fd = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
+        done = threading.Event()
+
+        def watch():
+            while not done.is_set():
+                if select.select([r], [], [], 0.1)[0]:
+                    if set(os.read(r, 64)) & {signal.SIGINT, signal.SIGTERM}:
+                        self.lmp.force_timeout()
+                        return
+
+        watcher = threading.Thread(target=watch, daemon=True)
+        watcher.start()
+        try:
+            yield
+        finally:
+            done.set()
+            watcher.join()
+            signal.set_wakeup_fd(old_fd)
+            for s, h in old_handlers.items():
+                signal.signal(s, h)
+            os.close(r)
+            os.close(w)
+            self._guarding = False
+        if hit:
+            self.lmp.command("timer timeout off")  # later runs of this instance work again
+            raise RunInterrupted(f"signal {signal.Signals(hit[0]).name} at step {self.step}; "
+                                 "resume from the last restart file")
 
     def command(self, line: str):
         self._call(self.lmp.command, line)
@@ -296,16 +345,47 @@ class Simulation:
         buf = (ctype * values.size)(*values.ravel())
         self._call(self.lmp.scatter_atoms, name, kind, count, buf)
 
-    def create_atoms(self, types: np.ndarray, positions: np.ndarray, velocities: np.ndarray | None = None) -> int:
-        """Add atoms in one batch through the library API; returns how many LAMMPS kept."""
+    def create_atoms(self, types: np.ndarray, positions: np.ndarray, radii: np.ndarray, masses: np.ndarray,
+                     velocities: np.ndarray | None = None, group: str | None = None) -> int:
+        """Add atoms in one batch (reduced units); returns how many LAMMPS kept.
+
+        types : (n,) int;  positions : (n, 3) float;  radii, masses : (n,) float;
+        velocities : (n, 3) float or None.  Goes through ``read_data ... add append``
+        of a scratch file: MPI-safe, keeps per-atom radius and mass exact, and avoids
+        ``lammps_create_atoms``, which crashed in ``Atom::map_set`` in this build after
+        an ``mpirun`` child process had run.
+        """
+        from .particles import ParticleModel, write_data
+        from .units import Scales
+
         n = len(types)
         if n == 0:
             return 0
         before = self.natoms
-        x = np.ascontiguousarray(positions, dtype=float).ravel().tolist()
-        v = None if velocities is None else np.ascontiguousarray(velocities, dtype=float).ravel().tolist()
-        self._call(self.lmp.create_atoms, n, None, [int(t) for t in types], x, v, None, True)
+        box = self.box()
+        model = ParticleModel(positions=positions, radii=radii, types=types, masses=masses,
+                              ids=np.arange(1, n + 1), velocities=velocities, box=box, dimension=self.dimension)
+        scratch = self.directory / ".ljw_add.data"
+        write_data(model, scratch, Scales(dimension=self.dimension), ntypes=self.ntypes)
+        try:
+            extra = f" group {ident(group)}" if group else ""
+            self.command(f"read_data {path(scratch.name)} add append{extra}")
+        finally:
+            scratch.unlink(missing_ok=True)
         return self.natoms - before
+
+    @property
+    def dimension(self) -> int:
+        return int(self.lmp.extract_setting("dimension"))
+
+    @property
+    def ntypes(self) -> int:
+        return int(self.lmp.extract_setting("ntypes"))
+
+    def box(self) -> np.ndarray:
+        """(2, 3) float: lower and upper corner of the simulation box."""
+        lo, hi, *_ = self.lmp.extract_box()
+        return np.array([lo, hi], dtype=float)
 
     def warnings(self) -> list[str]:
         if self.log_path and self.log_path.exists():
@@ -360,3 +440,31 @@ def run_mpirun(directory: str | os.PathLike, np: int = 1, deck: str = "in.lmp", 
     if err or proc.returncode != 0:
         raise lammps_error(err or f"mpirun exited with code {proc.returncode}: {(out or '')[-2000:]}", log_path)
     return {"wall_time": wall, "warnings": log_warnings(text), "returncode": proc.returncode, "command": cmd}
+
+
+def run_deck(rundir, deck: str = "in.lmp", np: int = 1, inprocess: bool | None = None, kind: str = "deck",
+             inputs: dict | None = None) -> dict:
+    """Run a prepared deck in its run directory with status bookkeeping; return the record.
+
+    ``inprocess`` (default: ``np == 1``) runs it through :class:`Simulation` in this
+    process, otherwise ``mpirun -np N lmp``.  The manifest goes ``running`` ->
+    ``complete`` / ``failed`` (with the LAMMPS message and log) / ``interrupted``; LAMMPS
+    warnings are kept in it.
+    """
+    inprocess = (np == 1) if inprocess is None else inprocess
+    if inprocess and np != 1:
+        raise InvalidInput("np", np, "an in-process run uses 1 rank; use inprocess=False for mpirun")
+    with rundir.job(kind, inputs or {"deck": deck}, mode="inprocess" if inprocess else "mpirun", np=np) as record:
+        if inprocess:
+            t0 = time.perf_counter()
+            try:
+                with Simulation(rundir.path) as sim:
+                    sim.file(deck)
+                    record.update(natoms=sim.natoms, step=sim.step, pe=sim.thermo("pe"), ke=sim.thermo("ke"))
+                    record["warnings"] = sim.warnings()
+            finally:
+                record["lammps_wall_time"] = time.perf_counter() - t0
+        else:
+            out = run_mpirun(rundir.path, np, deck)
+            record.update(lammps_wall_time=out["wall_time"], warnings=out["warnings"], command=out["command"])
+    return rundir.manifest

@@ -17,10 +17,12 @@ import re
 import socket
 import sys
 import tempfile
+import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import RunDirectoryError
+from .errors import LjwError, RunDirectoryError, RunInterrupted
 
 MANIFEST = "manifest.json"
 STATUSES = ("prepared", "running", "complete", "failed", "interrupted")
@@ -143,6 +145,33 @@ class RunDirectory:
         return self.set_status("running", kind=kind, inputs=inputs, versions=software_versions(),
                                command_line=sys.argv, started=now(), **fields)
 
+    @contextmanager
+    def job(self, kind: str, inputs: dict, **fields):
+        """Status bookkeeping around a job's body::
+
+            with rd.job("fill", inputs) as record:   # status: running (pid, host)
+                ...; record["accuracy"] = {...}      # merged into the manifest at the end
+            # normal exit -> complete; SIGINT / RunInterrupted -> interrupted;
+            # any error -> failed (with the message); SIGKILL leaves running, which
+            # read_status() reports as interrupted once the process is gone.
+        """
+        self.begin(kind, inputs, **fields)
+        t0 = time.perf_counter()
+        record: dict = {}
+        try:
+            yield record
+        except (KeyboardInterrupt, RunInterrupted) as exc:
+            self.set_status("interrupted", reason=str(exc) or "interrupted by signal", **record,
+                            wall_time=time.perf_counter() - t0)
+            raise
+        except BaseException as exc:
+            err = {"error": str(exc), "error_type": type(exc).__name__}
+            if isinstance(exc, LjwError) and getattr(exc, "log_path", None):
+                err["log"] = exc.log_path
+            self.set_status("failed", **err, **record, wall_time=time.perf_counter() - t0)
+            raise
+        self.set_status("complete", **record, finished=now(), wall_time=time.perf_counter() - t0)
+
 
 def read_manifest(path: str | os.PathLike) -> dict:
     p = Path(path)
@@ -176,7 +205,8 @@ def log_warnings(log_text: str) -> list[str]:
 def read_status(path: str | os.PathLike) -> dict:
     """Status of a run directory from what its job left, whoever ran it.
 
-    Order: a manifest that says ``complete``/``failed`` is final; a ``running`` job whose
+    Order: a manifest that says ``complete``/``failed``/``interrupted`` is final (a new
+    run rewrites it); a ``running`` job whose
     process (on this host) is gone is ``interrupted``; a deck run outside Python is judged
     by its log: an ``ERROR`` line -> failed, LAMMPS's closing ``Total wall time`` with the
     deck's own end marker -> complete, otherwise running if the log still grows or
@@ -188,14 +218,14 @@ def read_status(path: str | os.PathLike) -> dict:
     if status is None:
         raise RunDirectoryError(f"{path} is not a run directory (no manifest.json, no in.lmp)")
     out = {"status": status, "path": str(path)}
-    if status in ("complete", "failed"):
-        out.update({k: m[k] for k in ("error", "kind") if k in m})
+    if status in ("complete", "failed", "interrupted"):
+        out.update({k: m[k] for k in ("error", "kind", "reason") if k in m})
         return out
     if status == "running" and m.get("host") == socket.gethostname() and m.get("pid") and not _pid_alive(m["pid"]):
         if not m.get("external"):
             return {**out, "status": "interrupted", "reason": f"process {m['pid']} is gone"}
     log = path / "log.lammps"
-    if log.exists() and (status in ("prepared", "running", "interrupted")):
+    if log.exists():
         text = log.read_text(errors="replace")
         err = log_error(text)
         if err:

@@ -1,0 +1,236 @@
+"""Measurements from a scene's files (dumps, thermo CSV, data files), SI units.
+
+Works on any run directory, however the deck was run (in-process, ``mpirun``, a batch job):
+it reads only what LAMMPS wrote and the scales in ``manifest.json``.
+
+* :func:`frames` -- dump frames read lazily with MDAnalysis (``LAMMPSDUMP``);
+* :func:`aligned_rmsd` -- RMSD after the optimal rigid alignment (MDAnalysis ``rms.rmsd``
+  with centring and Kabsch superposition);
+* :func:`volume` -- the object's volume from the dilated skin mesh (ljworkflow.surface,
+  paper §5.2), the implicit mesh where the skin mesh is not closed;
+* :func:`free_fall` -- acceleration of the centre of mass fitted on ``z(t)``;
+* :func:`compression` -- Young modulus and Poisson ratio from two-plate compression;
+* :func:`measure` -- the scene's figures for the manifest (dispatch on the scene kind).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InvalidInput
+from .particles import read_data
+from .rundir import atomic_write_text, read_manifest
+from .units import Scales
+
+
+def _scales(run_dir: Path) -> Scales:
+    return Scales.from_dict(read_manifest(run_dir)["scales"])
+
+
+def read_thermo(run_dir: str | os.PathLike) -> dict[str, np.ndarray]:
+    """``thermo.csv`` columns, reduced units, one row per step (a resumed run's last copy wins)."""
+    path = Path(run_dir) / "thermo.csv"
+    if not path.exists():
+        raise InvalidInput("run directory", str(run_dir), "has no thermo.csv: run the scene first")
+    lines = path.read_text().splitlines()
+    head = next(ln for ln in lines if ln and not ln[0].isdigit() and not ln.startswith("#")).split(",")
+    rows = {}
+    for ln in lines:
+        if ln[:1].isdigit():
+            vals = [float(x) for x in ln.split(",")]
+            rows[int(vals[0])] = vals
+    data = np.array([rows[k] for k in sorted(rows)], dtype=float).reshape(-1, len(head))
+    return {h.strip(): data[:, k] for k, h in enumerate(head)}
+
+
+def frames(run_dir: str | os.PathLike, dump: str = "traj.lammpstrj", scales: Scales | None = None):
+    """Yield ``(step, positions (n, 3) float m, radii (n,) float m)`` per dump frame, lazily.
+
+    Atoms sorted by id (the deck dumps with ``sort id``); duplicate steps (a resumed run)
+    are yielded once.
+    """
+    import warnings
+
+    import MDAnalysis as mda
+
+    run_dir = Path(run_dir)
+    S = scales or _scales(run_dir)
+    with warnings.catch_warnings():  # MDAnalysis guesses masses and a 1 ps dt: both unused here
+        warnings.simplefilter("ignore", UserWarning)
+        u = mda.Universe(str(run_dir / dump), format="LAMMPSDUMP", additional_columns=["radius"],
+                         lammps_coordinate_convention="unscaled")
+    seen = set()
+    for ts in u.trajectory:
+        step = int(ts.data.get("step", ts.frame)) if hasattr(ts, "data") else ts.frame
+        if step in seen:
+            continue
+        seen.add(step)
+        order = np.argsort(u.atoms.ids)
+        yield step, ts.positions[order].astype(float) * S.length, np.asarray(ts.data["radius"])[order] * S.length
+
+
+def aligned_rmsd(a: np.ndarray, b: np.ndarray) -> float:
+    """RMSD between ``a`` and ``b`` : (n, 3) float after centring and optimal rotation (Kabsch)."""
+    from MDAnalysis.analysis import rms
+
+    return float(rms.rmsd(np.asarray(a, float), np.asarray(b, float), center=True, superposition=True))
+
+
+def size(positions: np.ndarray, radii: np.ndarray) -> float:
+    """Object size, m: the largest extent of the bounding box of the spheres."""
+    return float(np.max(positions.max(axis=0) - positions.min(axis=0)) + 2 * radii.max())
+
+
+def volume(positions: np.ndarray, radii: np.ndarray, method: str = "implicit") -> float:
+    """Volume, m^3, inside the dilated surface of the particles (ljworkflow.surface, §5.2).
+
+    ``implicit`` (default for series): marching cubes on the summed-kernel field, closed by
+    construction, so every frame is measured the same way.  ``triples``: the paper's skin
+    mesh; it is not closed on every frame (a gap in the skin), and where it is closed it
+    sits ~4 % inside the implicit surface on a 12-spacing fcc ball -- mixing the two in one
+    series would show jumps that are not in the object.
+    """
+    from .surface import dilated_mesh
+
+    mesh = dilated_mesh(positions, radii, method=method)
+    if method == "triples" and not mesh.watertight:
+        return math.nan
+    return mesh.volume
+
+
+def free_fall(t: np.ndarray, z: np.ndarray) -> dict:
+    """Fit ``z = z0 + v0 t + a t^2 / 2``: {'acceleration', 'v0', 'z0', 'residual'} (units of the input)."""
+    A = np.stack([np.ones_like(t), t, 0.5 * t**2], axis=1)
+    coef, *_ = np.linalg.lstsq(A, z, rcond=None)
+    res = z - A @ coef
+    return {"z0": float(coef[0]), "v0": float(coef[1]), "acceleration": float(coef[2]),
+            "residual": float(np.sqrt(np.mean(res**2)))}
+
+
+def langevin_fall(t: np.ndarray, z0: float, v0: float, g: float, damp: float) -> np.ndarray:
+    """Analytic fall under gravity ``-g`` with linear drag ``-m v / damp`` (fix langevin at T = 0).
+
+    ``v(t) = -g damp + (v0 + g damp) e^(-t/damp)``, terminal velocity ``-g damp``;
+    ``z(t) = z0 - g damp t + (v0 + g damp) damp (1 - e^(-t/damp))``.
+    """
+    return z0 - g * damp * t + (v0 + g * damp) * damp * (1.0 - np.exp(-t / damp))
+
+
+def compression(th: dict, area: float, scales: Scales, strain_window=(0.25, 1.0)) -> dict:
+    """Young modulus and Poisson ratio from a plate compression (``thermo.csv`` of a compress scene).
+
+    Axial strain from the distance ``h`` between the centres of mass of the end slabs (the
+    plate contacts' own compliance does not enter); stress = top plate force / ``area``
+    (reduced); lateral strain from the width of the middle slab.  Linear fits over the
+    window (fractions of the largest strain).
+    """
+    h, wx, wy = th["h"], th["wx"], th["wy"]
+    strain = 1.0 - h / h[0]
+    stress = np.abs(th["f_top_z"]) / area
+    lat = 0.5 * ((wx - wx[0]) / wx[0] + (wy - wy[0]) / wy[0])
+    lo, hi = strain_window[0] * strain.max(), strain_window[1] * strain.max()
+    sel = (strain >= lo) & (strain <= hi)
+    if sel.sum() < 3:
+        raise InvalidInput("compression", int(sel.sum()), "too few thermo rows in the fit window: lower thermo_every")
+    E = np.polyfit(strain[sel], stress[sel], 1)[0]
+    nu = np.polyfit(strain[sel], lat[sel], 1)[0]
+    return {"young_modulus": float(E * scales.pressure), "poisson": float(nu), "max_strain": float(strain.max())}
+
+
+def _series_csv(path: Path, header: str, rows) -> None:
+    atomic_write_text(path, header + "\n" + "\n".join(",".join(repr(float(x)) for x in r) for r in rows) + "\n")
+
+
+def measure(run_dir: str | os.PathLike) -> dict:
+    """The scene's measured figures (SI), also written as CSV series beside the dumps."""
+    run_dir = Path(run_dir)
+    man = read_manifest(run_dir)
+    S = Scales.from_dict(man["scales"])
+    kind = man["scene"]["kind"]
+    deck, derived = man["deck"], man["derived"]
+    ref = read_data(run_dir / "initial.data", S)
+    out: dict = {}
+    th = read_thermo(run_dir)
+    t = th["time"] * S.time
+    if kind == "fall":
+        fit = free_fall(t, th["zcm"] * S.length)
+        g = deck["gravity"]["magnitude"] * S.acceleration if deck["gravity"] else 0.0
+        out.update(g_measured=-fit["acceleration"], g_set=g, g_error=(-fit["acceleration"] - g) / g if g else None)
+        return out
+    if kind == "compress":
+        area = _compress_area(ref, derived)
+        out.update(compression(th, area / S.length**2, S))
+        from .lattice import elastic_constants
+
+        out["reference"] = _reference_moduli(man, elastic_constants)
+        out["young_error"] = out["young_modulus"] / out["reference"]["young_100"] - 1.0
+        out["poisson_error"] = out["poisson"] - out["reference"]["poisson_100"]
+        return out
+    # volume series from the dumps (drop, volume, relax)
+    v0 = volume(ref.positions, ref.radii)
+    up = -np.asarray(deck["gravity"]["vector"]) if deck.get("gravity") else np.array([0.0, 0.0, 1.0])
+    rows, last = [], None
+    for step, pos, rad in frames(run_dir, scales=S):
+        v = volume(pos, rad)
+        lowest = float((pos @ up).min()) / S.length
+        rows.append((step, step * deck["dt"] * S.time, v, v / v0 - 1.0, lowest))
+        last = (pos, rad)
+    rows = np.array(rows)
+    _series_csv(run_dir / "volume.csv", "step,time_s,volume_m3,relative_change,lowest_reduced", rows)
+    out.update(volume_method="implicit (ljworkflow.surface, marching cubes)", volume_initial=v0,
+               volume_initial_triples=volume(ref.positions, ref.radii, "triples"),
+               volume_final_triples=volume(*last, "triples"))
+    if kind == "drop":
+        floor = deck["floor"]
+        level = float(np.dot(floor["point"], floor["normal"]))
+        contact = rows[:, 4] - level < floor["cutoff"] * 1.0001
+        impact_end = deck["phases"][0]["end"]
+        settle = 2.0 * derived["wave_time"]
+        if contact.any():
+            t_contact = rows[contact.argmax(), 1]
+            after = (rows[:, 1] >= t_contact + settle) & (rows[:, 0] <= impact_end)
+            out.update(first_contact_s=float(t_contact), settle_s=float(settle))
+        else:
+            after = rows[:, 0] <= impact_end
+        out["volume_change_max_after_settle"] = float(np.abs(rows[after, 3]).max()) if after.any() else None
+        out["volume_change_max"] = float(np.abs(rows[:, 3]).max())
+        pos, rad = last
+        sz = size(ref.positions, ref.radii)
+        out["recovery_rmsd"] = aligned_rmsd(pos, ref.positions)
+        out["recovery_rmsd_ratio"] = out["recovery_rmsd"] / sz
+        out["size"] = sz
+        hz0 = np.ptp(ref.positions @ up)
+        hz1 = np.ptp(pos @ up)
+        out["height_ratio"] = float(hz1 / hz0)
+    elif kind == "volume":
+        settle_end = deck["phases"][0]["end"]
+        before = rows[rows[:, 0] <= settle_end][-1]
+        out["volume_ratio_target"] = man["scene"]["volume_ratio"]
+        out["volume_ratio"] = float(rows[-1, 2] / before[2])
+        out["volume_ratio_error"] = out["volume_ratio"] / out["volume_ratio_target"] - 1.0
+    elif kind == "relax":
+        out["volume_drift_final"] = float(rows[-1, 3])
+        out["volume_drift_max"] = float(np.abs(rows[:, 3]).max())
+    return out
+
+
+def _compress_area(ref, derived) -> float:
+    """Cross-section of a compressed block, m^2: centre extents plus one layer spacing each way."""
+    d = derived["layer_spacing"]
+    ext = np.ptp(ref.positions, axis=0)
+    return float((ext[0] + d) * (ext[1] + d))
+
+
+def _reference_moduli(man: dict, elastic_constants) -> dict:
+    """E[100] and nu[100] of the kernel packing (lattice sums, ljworkflow.lattice), SI, stiffness applied."""
+    from .potentials import LJnm
+
+    p = man["deck"]["pairs"][-1]
+    S = Scales.from_dict(man["scales"])
+    el = elastic_constants(LJnm(p["epsilon"], p["r0"], p["n"], p["m"]), p["rc"])
+    return {"young_100": el.young_100 * S.pressure, "poisson_100": el.poisson_100, "young_vrh": el.young * S.pressure,
+            "poisson_vrh": el.poisson}

@@ -1,0 +1,155 @@
+"""External (skin) particles by the paper's voxel method (§5.1).
+
+1. split the bounding box into voxels of side ``voxel``;
+2. first pass: mark every voxel intersecting a particle (exact sphere-box test).
+   Unmarked voxels connected to the outside are removed; unmarked pockets enclosed by
+   the particles and smaller than ``max_cavity`` (the voids of a packing) are marked too,
+   otherwise a voxel finer than the gaps between spheres would see the whole interior as
+   surface.  Larger enclosed pockets are real cavities and keep their inner skin;
+   second pass: remove marked voxels whose 26 neighbours (8 in 2D) are all marked;
+3. the skin is the particles intersecting the remaining (boundary) voxels.
+
+Everything is vectorised over particles: a particle of radius r touches voxels within
+``ceil(r / voxel)`` of its own, so the passes loop over that small stencil of offsets only.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from scipy import ndimage
+
+from .errors import InvalidInput
+from .particles import ParticleModel
+
+#: default voxel side as a fraction of the smallest radius: measured on the reference
+#: fills (tests/test_skin.py): 1.0 keeps recall >= 99 % and precision >= 95 %, finer voxels
+#: cost (r / voxel)^3 more memory for no gain in precision.
+DEFAULT_VOXEL_FRACTION = 1.0
+
+
+def _arrays(particles, radii=None, dimension=None):
+    """positions (n, D) float, radii (n,) float, ids (n,) int, D from a model or plain arrays."""
+    if isinstance(particles, ParticleModel):
+        pos, rad, ids, dim = particles.positions, particles.radii, particles.ids, particles.dimension
+    else:
+        pos = np.asarray(particles, dtype=float)
+        if pos.ndim != 2 or pos.shape[1] not in (2, 3):
+            raise InvalidInput("positions", f"shape {pos.shape}", "expected an (n, 3) or (n, 2) float array")
+        if radii is None:
+            raise InvalidInput("radii", None, "plain position arrays need radii (n,) or a scalar radius")
+        rad = np.ascontiguousarray(np.broadcast_to(np.asarray(radii, dtype=float), (len(pos),)))
+        ids = np.arange(1, len(pos) + 1)
+        dim = pos.shape[1] if dimension is None else dimension
+    dim = dimension or dim
+    pos = pos[:, :dim]
+    n = len(pos)
+    if n == 0:
+        raise InvalidInput("particles", "empty frame", "the frame holds no particles: choose another --frame")
+    if n == 1:
+        raise InvalidInput("particles", "1 particle", "a skin needs at least 2 particles (one particle is its own surface)")
+    if not np.all(np.isfinite(pos)):
+        bad = int(np.flatnonzero(~np.isfinite(pos).all(axis=1))[0])
+        raise InvalidInput("positions", f"row {bad}", "coordinates must be finite (the run may have blown up)")
+    if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
+        raise InvalidInput("radii", "non-positive or non-finite", "every particle needs a finite radius > 0")
+    return pos, rad, ids, dim
+
+
+class _Grid:
+    """Voxel grid over the padded bounding box; each particle's voxel and in-voxel fraction."""
+
+    def __init__(self, pos: np.ndarray, rad: np.ndarray, voxel: float):
+        self.h = float(voxel)
+        rmax = float(rad.max())
+        # one free voxel layer around the particles, so the outside is connected
+        self.origin = pos.min(axis=0) - rmax - 1.5 * self.h
+        top = pos.max(axis=0) + rmax + 1.5 * self.h
+        self.shape = tuple(int(s) for s in np.ceil((top - self.origin) / self.h).astype(int) + 1)
+        cells = math.prod(self.shape)
+        if cells > 2_000_000_000:
+            raise InvalidInput("voxel", voxel, f"gives {cells:.3g} voxels; use a larger voxel (about the smallest radius)")
+        u = (pos - self.origin) / self.h
+        self.cell = np.floor(u).astype(np.int64)
+        self.frac = u - self.cell
+        self.rr = (rad / self.h) ** 2
+        self.reach = np.ceil(rad / self.h).astype(np.int64)
+        self.strides = np.array([math.prod(self.shape[k + 1:]) for k in range(len(self.shape))], dtype=np.int64)
+
+    def touches(self):
+        """Yield (particle indices, flat voxel indices) for every particle-voxel intersection."""
+        D = self.cell.shape[1]
+        for k in np.unique(self.reach):
+            sel = np.flatnonzero(self.reach == k)
+            f, rr, base = self.frac[sel], self.rr[sel], self.cell[sel] @ self.strides
+            offs = np.arange(-k, k + 1)
+            # squared distance, along each axis, from the centre to the voxel at offset o
+            axis = [np.maximum(0.0, np.maximum(offs[:, None] - f[:, a], f[:, a] - offs[:, None] - 1.0)) ** 2
+                    for a in range(D)]
+            for o in itertools.product(range(2 * k + 1), repeat=D):
+                d2 = axis[0][o[0]].copy()
+                for a in range(1, D):
+                    d2 += axis[a][o[a]]
+                hit = np.flatnonzero(d2 < rr)
+                if len(hit):
+                    shift = int(np.dot(offs[list(o)], self.strides))
+                    yield sel[hit], base[hit] + shift
+
+
+def default_voxel(radii: np.ndarray) -> float:
+    """Voxel side (same unit as radii): ``DEFAULT_VOXEL_FRACTION`` x the smallest radius."""
+    return DEFAULT_VOXEL_FRACTION * float(np.min(radii))
+
+
+def boundary_voxels(particles, radii=None, voxel: float | None = None, max_cavity: float | None = None,
+                    dimension: int | None = None):
+    """Both passes of §5.1; returns (grid, marked, boundary) with boolean voxel arrays of ``grid.shape``."""
+    pos, rad, _, dim = _arrays(particles, radii, dimension)
+    voxel = default_voxel(rad) if voxel is None else float(voxel)
+    if not (math.isfinite(voxel) and voxel > 0):
+        raise InvalidInput("voxel", voxel, "must be a finite length > 0 (default: the smallest radius)")
+    grid = _Grid(pos, rad, voxel)
+    marked = np.zeros(math.prod(grid.shape), dtype=bool)
+    for _, vox in grid.touches():
+        marked[vox] = True
+    marked = marked.reshape(grid.shape)
+    # unmarked pockets not connected to the outside (background connectivity: faces only)
+    labels, count = ndimage.label(~marked)
+    if count > 1:
+        sizes = np.bincount(labels.ravel())
+        outside = np.unique(np.concatenate([np.unique(np.take(labels, [0, -1], axis=a)) for a in range(dim)]))
+        if max_cavity is None:
+            # a packing void is smaller than the largest particle
+            max_cavity = (4.0 / 3.0 * math.pi if dim == 3 else math.pi) * float(rad.max()) ** dim
+        small = sizes * voxel**dim <= max_cavity
+        small[outside] = False
+        small[0] = False
+        marked |= small[labels]
+    interior = ndimage.binary_erosion(marked, structure=np.ones((3,) * dim, dtype=bool), border_value=0)
+    return grid, marked, marked & ~interior
+
+
+def skin_mask(particles, radii=None, voxel: float | None = None, max_cavity: float | None = None,
+              dimension: int | None = None) -> np.ndarray:
+    """External particles (paper §5.1).
+
+    particles : ParticleModel, or positions (n, 3) / (n, 2) float with ``radii``
+    radii : (n,) float or scalar, only with plain positions
+    voxel : voxel side, same length unit; default the smallest radius
+    max_cavity : enclosed empty pockets up to this volume (length^D) count as packing voids;
+        default the volume of the largest particle
+    Returns (n,) bool, True for skin particles.
+    """
+    grid, _, boundary = boundary_voxels(particles, radii, voxel, max_cavity, dimension)
+    flat = boundary.ravel()
+    mask = np.zeros(len(grid.cell), dtype=bool)
+    for idx, vox in grid.touches():
+        mask[idx[flat[vox]]] = True
+    return mask
+
+
+def skin_ids(model: ParticleModel, voxel: float | None = None, max_cavity: float | None = None) -> np.ndarray:
+    """LAMMPS ids (k,) int of the external particles of ``model``, sorted."""
+    return np.sort(model.ids[skin_mask(model, voxel=voxel, max_cavity=max_cavity)])

@@ -1,0 +1,218 @@
+"""Foundation: one deck, two ways to run it; LAMMPS failures become distinct Python errors."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ljworkflow import engine, errors
+from ljworkflow.rundir import RunDirectory, read_manifest, read_status
+from ljworkflow.units import Scales
+
+BLOCK = dict(title="block", scales=Scales(), density=0.8442, cells=4, temperature=1.0, seed=1234, rc=2.5,
+             dt=0.005, thermo_every=50, steps=200)
+
+
+def write_block(rd, **kw):
+    rd.file("in.lmp").write_text(engine.render("lj_block.lmp.j2", **{**BLOCK, **kw}))
+    return rd
+
+
+def thermo_rows(log: Path) -> np.ndarray:
+    rows, on = [], False
+    for line in log.read_text().splitlines():
+        w = line.split()
+        if w[:1] == ["Step"]:
+            on = True
+            continue
+        if on:
+            try:
+                rows.append([float(x) for x in w])
+            except ValueError:
+                on = False
+    return np.array(rows)
+
+
+def test_same_deck_inprocess_and_mpirun(tmp_path):
+    a = write_block(RunDirectory.create(tmp_path / "inproc"))
+    b = write_block(RunDirectory.create(tmp_path / "mpi"))
+    ma = engine.run_deck(a, np=1)
+    mb = engine.run_deck(b, np=2)
+    assert ma["status"] == mb["status"] == "complete" and mb["mode"] == "mpirun" and mb["np"] == 2
+    ta, tb = thermo_rows(a.file("log.lammps")), thermo_rows(b.file("log.lammps"))
+    assert ta.shape == tb.shape == (5, 6)
+    # step 0: same positions, velocities (loop geom) and forces, only the summation order differs
+    np.testing.assert_allclose(ta[0], tb[0], rtol=1e-10, atol=0)
+    # after 200 steps (1 tau) of a chaotic LJ liquid, round-off (1e-16) grows by ~e^(lambda t),
+    # lambda ~ 5/tau for LJ near the triple point: 1e-16 * e^5 ~ 1e-14; total energy is
+    # conserved to ~1e-4 by the integrator anyway, so 1e-9 relative is a safe, still sharp bound.
+    np.testing.assert_allclose(ta[-1, 2:5], tb[-1, 2:5], rtol=1e-9)
+    assert abs(ta[-1, 4] - ta[0, 4]) / abs(ta[0, 4]) < 1e-3  # NVE energy conservation
+
+
+def test_numpy_access_between_segments(run_dir):
+    write_block(run_dir, steps=0)
+    with engine.Simulation(run_dir.path) as sim:
+        sim.file("in.lmp")
+        ids, x, v, t = sim.gather("id"), sim.gather("x"), sim.gather("v"), sim.gather("type")
+        assert (ids == np.arange(1, 257)).all() and x.shape == (256, 3) and set(t) == {1}
+        np.testing.assert_allclose(v.sum(axis=0), 0, atol=1e-12)  # velocity create zeroes momentum
+        kept = sim.create_atoms(np.array([1, 1]), np.array([[0.8, 0.8, 0.8], [2.5, 2.5, 2.5]]),
+                                radii=np.array([0.25, 0.3]), masses=np.array([0.5, 2.0]),
+                                velocities=np.array([[1.0, 0, 0], [0, 0, -1.0]]))
+        assert kept == 2 and sim.natoms == 258
+        assert sim.gather("id")[-1] == 258
+        np.testing.assert_allclose(sim.gather("radius")[-2:], [0.25, 0.3], rtol=1e-15)
+        np.testing.assert_allclose(sim.gather("mass")[-2:], [0.5, 2.0], rtol=1e-14)
+        np.testing.assert_allclose(sim.gather("v")[-1], [0, 0, -1.0], rtol=1e-15)
+        np.testing.assert_allclose(sim.gather("x")[-2], [0.8, 0.8, 0.8], rtol=1e-15)
+        sim.command("delete_atoms group all compress yes")
+        assert sim.natoms == 0
+
+
+def test_injected_identifier_refused_and_odd_paths_work(tmp_path):
+    with pytest.raises(errors.InvalidInput, match="identifier"):
+        engine.render("lj_block.lmp.j2", **BLOCK) and engine.ident("x\nshell touch pwned")
+    with pytest.raises(errors.InvalidInput):
+        engine.path("data\nshell touch pwned")
+    with pytest.raises(errors.InvalidInput):
+        engine.comment("ok\nshell touch pwned")
+    with pytest.raises(errors.InvalidInput, match="must be a real number"):
+        engine.render("lj_block.lmp.j2", **{**BLOCK, "density": "0.8\nshell touch pwned"})
+    with pytest.raises(errors.InvalidInput, match="one line"):
+        engine.render("lj_block.lmp.j2", **{**BLOCK, "title": "x\nshell touch pwned"})
+    with pytest.raises(errors.InvalidInput, match="file name"):
+        engine.render("lj_block.lmp.j2", **{**BLOCK, "data_name": "x.data\nshell touch pwned"})
+    odd = RunDirectory.create(tmp_path / "a run 'with' \"quotes\"")
+    write_block(odd, steps=10, data_name="my data 'x' $y #z.data")
+    m = engine.run_deck(odd)
+    assert m["status"] == "complete"
+    assert (odd.path / "my data 'x' $y #z.data").exists()
+    assert not (tmp_path / "pwned").exists() and not Path("pwned").exists()
+
+
+@pytest.mark.parametrize("deck, exc, words", [
+    ("units lj\nfoo_bar 1 2\n", errors.LammpsSyntaxError, "Unknown command"),
+    ("units lj\natom_style sphere\nread_data missing.data\n", errors.LammpsMissingFile, "missing.data"),
+    ("units lj\nregion b block 0 1 0 1 0 1\ncreate_box 1 b\npair_style nonexistent/style 1.0\n",
+     errors.UnknownStyle, "nonexistent"),
+])
+def test_lammps_errors_are_distinct(run_dir, deck, exc, words):
+    run_dir.file("in.lmp").write_text(deck)
+    with pytest.raises(exc) as info:
+        engine.run_deck(run_dir)
+    assert words in info.value.lammps_message and info.value.log_path.endswith("log.lammps")
+    m = read_manifest(run_dir.path)
+    assert m["status"] == "failed" and words in m["error"]
+    with pytest.raises(exc):  # same class through mpirun, parsed from the log
+        engine.run_deck(run_dir, np=2)
+
+
+def test_lost_atoms_and_non_finite_energy(run_dir):
+    # a huge time step on a compressed lattice throws atoms out of a fixed box
+    write_block(run_dir, density=1.3, dt=0.5, steps=200)
+    text = run_dir.file("in.lmp").read_text().replace("boundary        p p p", "boundary        f f f")
+    run_dir.file("in.lmp").write_text(text)
+    with pytest.raises(errors.LostAtoms, match="Lost atoms"):
+        engine.run_deck(run_dir)
+    # energy made infinite: two atoms on top of each other with an unshifted LJ
+    run_dir.file("in.lmp").write_text(
+        "units lj\natom_style sphere\nregion b block 0 5 0 5 0 5\ncreate_box 1 b\n"
+        "create_atoms 1 single 1 1 1\ncreate_atoms 1 single 1 1 1\npair_style lj/cut 2.5\npair_coeff 1 1 1 1\n"
+        "run 0\n")
+    with pytest.raises(errors.NonFiniteEnergy) as info:
+        engine.run_deck(run_dir)
+    assert info.value.log_path and read_manifest(run_dir.path)["status"] == "failed"
+
+
+def test_warnings_kept_in_manifest(run_dir):
+    write_block(run_dir, steps=10)
+    text = run_dir.file("in.lmp").read_text().replace("fix             integrate all nve\n", "")
+    run_dir.file("in.lmp").write_text(text)
+    m = engine.run_deck(run_dir)
+    assert m["status"] == "complete"
+    assert any("No fixes with time integration" in w for w in m["warnings"]), m["warnings"]
+
+
+JOB = """
+import sys
+from ljworkflow import engine
+from ljworkflow.rundir import RunDirectory
+rd = RunDirectory.create(sys.argv[1], overwrite=True)
+engine.run_deck(rd, np=int(sys.argv[2]))
+"""
+
+
+def _start_long_job(tmp_path, np_):
+    rd = write_block(RunDirectory.create(tmp_path / f"long{np_}"), cells=8, steps=10_000_000, thermo_every=1000)
+    proc = subprocess.Popen([sys.executable, "-c", JOB, str(rd.path), str(np_)])
+    deadline = time.time() + 60
+    while time.time() < deadline and not (rd.file("manifest.json").exists()
+                                          and read_manifest(rd.path).get("status") == "running"):
+        time.sleep(0.1)
+    time.sleep(1.5)  # LAMMPS set up and inside its run loop
+    return rd, proc
+
+
+@pytest.mark.parametrize("np_", [1, 2])
+def test_sigint_gives_interrupted(tmp_path, np_):
+    rd, proc = _start_long_job(tmp_path, np_)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(60) != 0
+    assert read_manifest(rd.path)["status"] == "interrupted"
+    assert read_status(rd.path)["status"] == "interrupted"
+
+
+def test_sigkill_never_looks_complete(tmp_path):
+    rd, proc = _start_long_job(tmp_path, 1)
+    proc.kill()
+    proc.wait(30)
+    assert read_manifest(rd.path)["status"] == "running"  # what the killed job left
+    assert read_status(rd.path)["status"] == "interrupted"  # what readers are told
+
+
+def test_complete_directory_refused_unless_overwrite(tmp_path):
+    rd = write_block(RunDirectory.create(tmp_path / "r"), steps=10)
+    engine.run_deck(rd)
+    with pytest.raises(errors.RunDirectoryError, match="overwrite"):
+        RunDirectory.create(rd.path)
+    assert RunDirectory.create(rd.path, overwrite=True).manifest == {}
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root ignores directory permissions")
+def test_read_only_directory_nonroot(tmp_path):  # pragma: no cover - CI runs as root
+    ro = tmp_path / "ro"
+    ro.mkdir(mode=0o500)
+    with pytest.raises(errors.RunDirectoryError, match="read-only|cannot"):
+        RunDirectory.create(ro / "x")
+
+
+def test_read_only_filesystem(tmp_path):
+    # root ignores permission bits, so use a path whose parent is a file: the kernel refuses
+    (tmp_path / "file").write_text("")
+    with pytest.raises(errors.RunDirectoryError, match="cannot create run directory"):
+        RunDirectory.create(tmp_path / "file" / "run")
+    with pytest.raises(errors.RunDirectoryError, match="read-only|cannot"):
+        RunDirectory.create("/proc/ljw-run")
+
+
+def test_missing_executable_is_clear(monkeypatch):
+    from ljworkflow import _runtime
+
+    _runtime.executable.cache_clear()
+    monkeypatch.setattr(_runtime, "_env_bin", lambda: Path("/nonexistent"))
+    monkeypatch.setenv("PATH", "/nonexistent")
+    with pytest.raises(errors.ExecutableMissing, match="pip install"):
+        _runtime.executable("lmp")
+    _runtime.executable.cache_clear()
+
+
+def test_oversubscribed_mpirun_still_runs(run_dir):
+    write_block(run_dir, steps=20)
+    m = engine.run_deck(run_dir, np=(os.cpu_count() or 2) + 1)
+    assert m["status"] == "complete"

@@ -1,0 +1,79 @@
+"""LAMMPS loads with no user set-up: plain subprocess, mpirun -np 2 python, ljw info."""
+
+import json
+import os
+import subprocess
+import sys
+
+from ljworkflow import _runtime
+
+MPI_SCRIPT = r"""
+import ljworkflow.engine as engine
+from mpi4py import MPI
+lmp = engine.new_lammps()
+lmp.commands_string('''
+units lj
+atom_style sphere
+lattice fcc 0.8442
+region b block 0 4 0 4 0 4
+create_box 1 b
+create_atoms 1 box
+pair_style lj/cut 2.5
+pair_coeff 1 1 1 1
+run 0
+''')
+pe = lmp.get_thermo("pe")
+n = lmp.get_natoms()
+rows = MPI.COMM_WORLD.gather(f"rank {MPI.COMM_WORLD.Get_rank()} of {MPI.COMM_WORLD.Get_size()} natoms {n} pe {pe!r}")
+if rows:
+    print("\n".join(rows), flush=True)
+"""
+
+
+def clean_env():
+    env = {k: v for k, v in os.environ.items() if k != "LD_LIBRARY_PATH"}
+    env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if ".venv" not in p)
+    return env
+
+
+def test_import_and_run_in_plain_subprocess():
+    out = subprocess.run([sys.executable, "-c", MPI_SCRIPT], env=clean_env(), capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "rank 0 of 1 natoms 256" in out.stdout
+
+
+def test_under_mpirun_two_ranks():
+    cmd = [str(_runtime.executable("mpirun")), "-np", "2", sys.executable, "-c", MPI_SCRIPT]
+    out = subprocess.run(cmd, env=clean_env(), capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stderr
+    lines = sorted(line for line in out.stdout.splitlines() if line.startswith("rank"))
+    assert [ln.split()[1:4] for ln in lines] == [["0", "of", "2"], ["1", "of", "2"]]
+    pes = {ln.split()[-1] for ln in lines}
+    assert len(pes) == 1  # both ranks agree on the reduced energy
+    assert abs(float(pes.pop()) - fcc_lattice_sum(0.8442, 2.5)) < 1e-12
+
+
+def fcc_lattice_sum(rho, rc):
+    """Energy per atom of a perfect fcc LJ 12-6 crystal, plain-cut at rc (independent reference)."""
+    import numpy as np
+
+    a = (4 / rho) ** (1 / 3)
+    k = np.arange(-4, 5)
+    cells = np.array(np.meshgrid(k, k, k)).reshape(3, -1).T
+    basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
+    r = np.linalg.norm((cells[:, None, :] + basis[None]).reshape(-1, 3) * a, axis=1)
+    r = r[(r > 0) & (r < rc)]
+    return 0.5 * np.sum(4 * (r**-12 - r**-6))
+
+
+def test_ljw_info_lists_required_styles():
+    exe = os.path.join(os.path.dirname(sys.executable), "ljw")
+    out = subprocess.run([exe, "info", "--json"], env=clean_env(), capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    info = json.loads(out.stdout)
+    assert info["lammps"] >= 20250722 and info["lammps_mpi"] is True
+    for style in ("pair table", "pair nm/cut", "pair dpd/tstat", "fix langevin", "fix wall/region",
+                  "fix gravity", "fix deform"):
+        assert info["styles"][style] is True, style
+    assert "MPICH" in info["mpi"]
