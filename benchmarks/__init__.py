@@ -1,0 +1,52 @@
+"""Benchmarks: each module ``benchmarks/<name>.py`` has ``main()`` and writes CSV + PNG into
+``benchmarks/results/`` with :func:`meta` (machine, date, versions) beside the numbers.
+Run all with ``make bench`` (``python -m benchmarks``) or one with ``python -m benchmarks.<name>``.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent / "results"
+
+
+def meta() -> dict:
+    """Machine, date and software versions of a benchmark run."""
+    from ljworkflow.rundir import now, software_versions
+
+    cpu = "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"date": now(), "host": platform.node(), "cpu": cpu, "cores": os.cpu_count(),
+            "machine": platform.machine(), "versions": software_versions()}
+
+
+def write_csv(name: str, rows: list[dict], info: dict | None = None) -> Path:
+    """``results/<name>.csv`` from dict rows, and ``results/<name>.meta.json`` beside it."""
+    from ljworkflow.rundir import atomic_write_json, atomic_write_text
+
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    path = RESULTS / f"{name}.csv"
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    import io
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys)
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(path, buf.getvalue())
+    atomic_write_json(RESULTS / f"{name}.meta.json", {**meta(), **(info or {})})
+    return path
+
+
+def read_meta(name: str) -> dict:
+    return json.loads((RESULTS / f"{name}.meta.json").read_text())
