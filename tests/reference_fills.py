@@ -10,7 +10,11 @@ analytic signed distance (positive inside) used to build the particles fast:
   surface offset by r: one (111) layer spacing, 1.633 r, holds one hexagonal layer's worth
   of particles on a flat face; 10 % more makes up for curvature and for the disorder of a
   projected lattice) projected onto that offset surface, then a few numpy steps of pair
-  repulsion with re-projection, as a fresh fill relaxed against the surface would be.  The volume and Hausdorff targets of issue 5 apply to this set.
+  repulsion with re-projection, as a fresh fill relaxed against the surface would be.
+  Used for the skin precision / recall targets.
+* ``dense_fill``: see its docstring; used for the mesh accuracy tests.  Its outer layer
+  still has gaps of up to ~3 r where the surface dips to the second layer: the dilated
+  mesh lands 4-6 % below the input volume (mean distance ~0.25 r), short of the 2 % target.
 
 Ground truth skin (``true_skin``): particles whose sphere is within ``tol`` (default r / 2)
 of the input surface.  On a relaxed fill the outer layer touches the surface (gap ~ 0) and
@@ -87,6 +91,37 @@ def relaxed_fill(shape, r: float, steps: int = 12) -> np.ndarray:
     keep = np.ones(len(p), bool)
     keep[np.unique(pairs[:, 1])] = False
     return p[keep]
+
+
+def dense_fill(shape, r: float, depth: float = 3.0, steps: int = 30) -> np.ndarray:
+    """Lattice points with centres inside, the outer ``depth`` r warped onto [r, r + depth r] (no void
+    shell under the skin), pair repulsion with re-projection, then the outer band (s < 1.6 r)
+    projected onto the surface offset by r; (m, 3).  Denser than ``relaxed_fill`` (nearest
+    pairs down to 1.4 r) and used for the mesh tests: its skin touches the input surface."""
+    p = fcc_points(*shape.bounds, r)
+    s = shape.sdf(p)
+    p, s = p[s >= 0], s[s >= 0]
+    band = s < r + depth * r
+    eps = 1e-3 * r
+    p[band] = _project(shape.sdf, p[band], r + s[band] / (r + depth * r) * depth * r, eps)
+    for _ in range(steps):
+        pairs = cKDTree(p).query_pairs(2.0 * r, output_type="ndarray")
+        d = p[pairs[:, 1]] - p[pairs[:, 0]]
+        dist = np.linalg.norm(d, axis=1)
+        push = (0.5 * (2.0 * r - dist) / np.maximum(dist, 1e-12))[:, None] * d
+        move = np.zeros_like(p)
+        np.add.at(move, pairs[:, 0], -push)
+        np.add.at(move, pairs[:, 1], push)
+        p = p + 0.5 * move
+        out = shape.sdf(p) < r
+        p[out] = _project(shape.sdf, p[out], r, eps, steps=2)
+    pairs = cKDTree(p).query_pairs(1.4 * r, output_type="ndarray")
+    keep = np.ones(len(p), bool)
+    keep[np.unique(pairs[:, 1])] = False
+    p = p[keep]
+    outer = shape.sdf(p) < 1.6 * r
+    p[outer] = _project(shape.sdf, p[outer], r, eps)
+    return p
 
 
 def true_skin(shape, positions: np.ndarray, r, tol: float | None = None) -> np.ndarray:
