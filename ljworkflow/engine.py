@@ -202,6 +202,7 @@ class Simulation:
     def __init__(self, directory: str | os.PathLike, log: str = "log.lammps", screen: bool = False, comm=None):
         self.directory = Path(directory).absolute()
         self.log_path = self.directory / log if log else None
+        self.comm = comm
         self._cwd = os.getcwd()
         os.chdir(self.directory)
         try:
@@ -366,13 +367,24 @@ class Simulation:
         model = ParticleModel(positions=positions, radii=radii, types=types, masses=masses,
                               ids=np.arange(1, n + 1), velocities=velocities, box=box, dimension=self.dimension)
         scratch = self.directory / ".ljw_add.data"
-        write_data(model, scratch, Scales(dimension=self.dimension), ntypes=self.ntypes)
+        # under `mpirun python`, every rank runs this: one writes, all read
+        comm = self._comm()
+        if comm.Get_rank() == 0:
+            write_data(model, scratch, Scales(dimension=self.dimension), ntypes=self.ntypes)
+        comm.Barrier()
         try:
             extra = f" group {ident(group)}" if group else ""
             self.command(f"read_data {path(scratch.name)} add append{extra}")
         finally:
-            scratch.unlink(missing_ok=True)
+            comm.Barrier()
+            if comm.Get_rank() == 0:
+                scratch.unlink(missing_ok=True)
         return self.natoms - before
+
+    def _comm(self):
+        from mpi4py import MPI
+
+        return self.comm if self.comm is not None else MPI.COMM_WORLD
 
     @property
     def dimension(self) -> int:

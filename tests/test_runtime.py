@@ -30,6 +30,42 @@ if rows:
 """
 
 
+SEGMENTS_SCRIPT = r"""
+import sys
+import numpy as np
+from mpi4py import MPI
+from ljworkflow import engine
+from ljworkflow.units import Scales
+d = sys.argv[1]
+if MPI.COMM_WORLD.Get_rank() == 0:
+    open(d + "/in.lmp", "w").write(engine.render("lj_block.lmp.j2", title="seg", scales=Scales(), density=0.8442,
+        cells=4, temperature=0.5, seed=7, rc=2.5, dt=0.005, thermo_every=10, steps=20))
+MPI.COMM_WORLD.Barrier()
+sim = engine.Simulation(d)
+sim.file("in.lmp")
+x = sim.gather("x")                                  # every rank sees all atoms, by id
+a = (4 / 0.8442) ** (1 / 3)
+new = np.array([[0.5, 0, 0], [1.5, 0, 0], [0.5, 1, 2]]) * a   # octahedral holes of the fcc lattice
+kept = sim.create_atoms(np.ones(3, int), new, radii=np.full(3, 0.3), masses=np.full(3, 1.0))
+assert x.shape == (256, 3) and sim.natoms == 259
+sim.run(20)
+sim.command("group newbies id 257:259")
+sim.command("delete_atoms group newbies compress no")
+sim.run(20)
+ids = sim.gather("id")
+if MPI.COMM_WORLD.Get_rank() == 0:
+    print("RESULT", kept, sim.natoms, int(ids.max()), len(ids), flush=True)
+"""
+
+
+def test_atoms_created_and_deleted_between_segments_under_mpirun(tmp_path):
+    cmd = [str(_runtime.executable("mpirun")), "-np", "2", sys.executable, "-c", SEGMENTS_SCRIPT, str(tmp_path)]
+    out = subprocess.run(cmd, env=clean_env(), capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stderr[-3000:]
+    res = [ln.split()[1:] for ln in out.stdout.splitlines() if ln.startswith("RESULT")]
+    assert res == [["3", "256", "256", "256"]]
+
+
 def clean_env():
     env = {k: v for k, v in os.environ.items() if k != "LD_LIBRARY_PATH"}
     env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if ".venv" not in p)
