@@ -57,6 +57,7 @@ _MPI = re.compile(r"^[a-z0-9_]{1,32}$")
 PREAMBLE_COMMANDS = ("module", "ml", "source", ".", "export", "unset", "ulimit", "umask", "spack", "conda")
 _PREAMBLE_BAD = re.compile(r"[;&|<>`\\\"'\n\r\0]|\$\(")
 _RESTART = re.compile(r"^restart\.(\d+)$")
+_LOOP = re.compile(r"^Loop time of \S+ on (\d+) procs", re.M)
 
 
 # --------------------------------------------------------------------------------------
@@ -204,12 +205,13 @@ def sbatch_path() -> Path:
         raise SbatchMissing(f"{exc}. The deck also runs without a scheduler: cd RUN_DIR && bash submit.sh") from None
 
 
-def submit(run_dir, wait: bool = False, chain: int = 1, sbatch_args=()) -> list[str]:
+def submit(run_dir, wait: bool = False, chain: int = 1, sbatch_args=(), poll: float = 0.5) -> list[str]:
     """Submit ``run_dir/submit.sh`` with ``sbatch`` from ``run_dir``; return the job ids.
 
     ``chain`` > 1 submits a dependency chain (each link ``afternotok`` on the previous,
     ``--kill-on-invalid-dep=yes``: see the module docstring) for runs longer than one
-    wall time.  ``wait`` blocks until the last link has ended (``sbatch --wait``).
+    wall time.  ``wait`` blocks until every link has ended (polling the scheduler every
+    ``poll`` s: like ``sbatch --wait``, whose back-off can add tens of seconds).
     ``sbatch_args``: extra options checked by sbatch itself (passed as separate words,
     never through a shell).  The ids go to the manifest's ``jobs`` list.
     """
@@ -219,34 +221,20 @@ def submit(run_dir, wait: bool = False, chain: int = 1, sbatch_args=()) -> list[
     chain = _positive("chain", chain)
     sbatch = str(sbatch_path())
     ids: list[str] = []
-    for k in range(chain):
+    for _ in range(chain):
         cmd = [sbatch, "--parsable", *map(str, sbatch_args)]
         if ids:
             cmd += [f"--dependency=afternotok:{ids[-1]}", "--kill-on-invalid-dep=yes"]
-        last = k == chain - 1
-        if wait and last:
-            cmd.append("--wait")
         cmd.append(SUBMIT)
-        proc = subprocess.Popen(cmd, cwd=rd.path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        first = proc.stdout.readline().strip()  # --parsable prints "id[;cluster]" as soon as it is queued
-        if not first:
-            proc.wait()
-            raise SchedulerError(f"sbatch refused {rd.path / SUBMIT}: {proc.stderr.read().strip()}. "
-                                 "Fix: check partition/account/time with your site (sinfo, sacctmgr)")
-        job = first.split(";")[0]
+        proc = subprocess.run(cmd, cwd=rd.path, capture_output=True, text=True, timeout=120)
+        job = proc.stdout.strip().split(";")[0]
+        if proc.returncode != 0 or not job.isdigit():
+            raise SchedulerError(f"sbatch refused {rd.path / SUBMIT}: {proc.stderr.strip() or proc.stdout.strip()}. "
+                                 "Fix: check partition, account and time with your site (sinfo, sacctmgr)")
         ids.append(job)
-        jobs = rd.manifest.get("jobs", []) + [{"id": job, "submitted": _now(), "command": cmd[1:]}]
-        rd.update(jobs=jobs)
-        if wait and last:
-            try:
-                proc.wait()
-            except BaseException:
-                proc.kill()
-                raise
-        else:
-            proc.wait()
-        proc.stdout.close()
-        proc.stderr.close()
+        rd.update(jobs=rd.manifest.get("jobs", []) + [{"id": job, "submitted": _now(), "command": cmd[1:]}])
+    if wait:
+        wait_for(ids, poll=poll)
     return ids
 
 
@@ -356,6 +344,14 @@ def status(run_dir) -> dict:
     ev = events.get(job, [])
     state = job_state(job)
     out.update(job=job, job_state=state)
+    started = next((e for e in reversed(ev) if e.startswith("start")), "")
+    asked = re.search(r"\bntasks=(\d+)", started)
+    ran = {int(n) for n in _LOOP.findall(text)}
+    if out["status"] == "complete" and asked and ran - {int(asked.group(1))}:
+        return {**out, "status": "failed",
+                "error": f"LAMMPS ran on {sorted(ran)} ranks, the job asked for {asked.group(1)}: the launcher started "
+                         "separate serial copies (the MPI library does not speak srun's --mpi plugin). "
+                         "Fix: write_submit(launcher='mpirun') or srun_mpi='pmi2'"}
     if out["status"] in ("complete", "failed"):
         return out
     resumable = bool(restarts) and (path / "in.lmp").exists() and _resumable(path)
@@ -407,7 +403,7 @@ def collect(run_dir) -> dict:
     return st
 
 
-def wait(job_ids, poll: float = 1.0, timeout: float | None = None) -> dict[str, str | None]:
+def wait_for(job_ids, poll: float = 1.0, timeout: float | None = None) -> dict[str, str | None]:
     """Block until every job in ``job_ids`` has left the active states; return their states."""
     t0 = _time.monotonic()
     while True:

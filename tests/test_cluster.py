@@ -42,6 +42,12 @@ _WHY = _slurm_up()
 needs_slurm = pytest.mark.skipif(_WHY is not None, reason=str(_WHY))
 
 
+def run_inprocess(rd: RunDirectory) -> None:
+    """The reference: the same deck in this process, 1 rank (ljworkflow.engine.Simulation)."""
+    with engine.Simulation(rd.path) as sim:
+        sim.file("in.lmp")
+
+
 def deck(path, template="lj_block.lmp.j2", **kw) -> RunDirectory:
     rd = RunDirectory.create(path)
     params = {**(LONG if template == "slurm_lj_block.lmp.j2" else BLOCK), **kw}
@@ -122,7 +128,7 @@ def test_sbatch_missing_names_what_to_install(tmp_path, monkeypatch):
 @needs_slurm
 def test_sbatch_wait_matches_inprocess_run(tmp_path, np_=2):
     ref = deck(tmp_path / "inproc")
-    engine.run_deck(ref, np=1)
+    run_inprocess(ref)
     rd = deck(tmp_path / "slurm")
     cluster.write_submit(rd.path, ntasks=np_, time="00:05:00")
     # the conventional way, exactly as a user types it
@@ -142,6 +148,24 @@ def test_sbatch_wait_matches_inprocess_run(tmp_path, np_=2):
     np.testing.assert_allclose(a[-1, 2:5], b[-1, 2:5], rtol=1e-9)
     assert cluster.collect(rd.path)["status"] == "complete"
     assert read_manifest(rd.path)["status"] == "complete" and read_status(rd.path)["status"] == "complete"
+
+
+@pytest.mark.slurm
+@needs_slurm
+def test_srun_launcher_and_serial_copies_detected(tmp_path):
+    ok = deck(tmp_path / "pmi2")
+    cluster.write_submit(ok.path, ntasks=2, time="00:05:00", launcher="srun", srun_mpi="pmi2")
+    cluster.submit(ok.path, wait=True)
+    st = cluster.status(ok.path)
+    assert st["status"] == "complete", st
+    assert "Loop time of" in ok.file("log.lammps").read_text() and " on 2 procs " in ok.file("log.lammps").read_text()
+    # --mpi=none: srun starts 2 independent 1-rank LAMMPS runs that both "finish" -- must not pass as complete
+    bad = deck(tmp_path / "none")
+    cluster.write_submit(bad.path, ntasks=2, time="00:05:00", launcher="srun", srun_mpi="none")
+    cluster.submit(bad.path)
+    cluster.wait_for(cluster.status(bad.path)["jobs"], poll=0.3, timeout=120)
+    st = cluster.status(bad.path)
+    assert st["status"] == "failed" and "separate serial copies" in st["error"], st
 
 
 @pytest.mark.slurm
@@ -186,7 +210,7 @@ def test_job_failing_inside_lammps_is_failed_with_its_message(tmp_path):
 @needs_slurm
 def test_cancelled_job_resumes_to_the_uninterrupted_result(tmp_path):
     ref = deck(tmp_path / "ref", "slurm_lj_block.lmp.j2")
-    engine.run_deck(ref, np=1)  # uninterrupted, in-process
+    run_inprocess(ref)  # uninterrupted
     rd = deck(tmp_path / "job", "slurm_lj_block.lmp.j2")
     cluster.write_submit(rd.path, ntasks=2, time="00:05:00")
     (first,) = cluster.submit(rd.path)
@@ -195,7 +219,7 @@ def test_cancelled_job_resumes_to_the_uninterrupted_result(tmp_path):
         assert time.monotonic() - t0 < 120 and cluster.job_state(first) in cluster.ACTIVE_STATES
         time.sleep(0.05)
     cluster.cancel(first)
-    cluster.wait([first], timeout=60)
+    cluster.wait_for([first], timeout=60)
     st = cluster.status(rd.path)
     assert st["status"] == "interrupted" and st["resumable"] and st["restart_step"] >= 2000, st
     assert st["restart_step"] < LONG["steps"], "the job ended before it was cancelled: lengthen LONG"
@@ -203,7 +227,7 @@ def test_cancelled_job_resumes_to_the_uninterrupted_result(tmp_path):
     first_log = rd.file("log.lammps").read_text()
 
     (second,) = cluster.submit(rd.path)
-    cluster.wait([second], timeout=300)
+    cluster.wait_for([second], timeout=300)
     st = cluster.collect(rd.path)
     assert st["status"] == "complete" and st["step"] == LONG["steps"], st
     ev = cluster.job_events(rd.path)
