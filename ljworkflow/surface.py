@@ -36,7 +36,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay, cKDTree
 
 from .errors import InvalidInput, MeshDefect
-from .skin import _arrays, skin_mask
+from .skin import _arrays
 
 METHODS = ("triples", "implicit")
 
@@ -59,6 +59,8 @@ class SurfaceMesh:
     particles : (v,) int, index of each vertex's particle in the model (triples), else None
     holes : number of boundary loops (0 for a closed mesh)
     nonmanifold_edges : number of edges shared by more than two triangles
+    uncovered : particles left outside the mesh (triples: torn or sparse skin), estimated
+        from up to 4000 of the particles that are not vertices
     """
 
     vertices: np.ndarray
@@ -68,6 +70,7 @@ class SurfaceMesh:
     particles: np.ndarray | None = None
     holes: int = 0
     nonmanifold_edges: int = 0
+    uncovered: int = 0
     _mesh: trimesh.Trimesh | None = field(default=None, repr=False)
 
     @property
@@ -79,6 +82,11 @@ class SurfaceMesh:
     @property
     def watertight(self) -> bool:
         return bool(len(self.faces)) and self.holes == 0 and self.nonmanifold_edges == 0 and self.trimesh.is_watertight
+
+    @property
+    def closed(self) -> bool:
+        """Watertight and enclosing every particle: what the visualisation needs."""
+        return self.watertight and self.uncovered == 0
 
     @property
     def volume(self) -> float:
@@ -102,15 +110,17 @@ class SurfaceMesh:
         ext = path.suffix.lower().lstrip(".")
         if ext not in ("ply", "stl", "obj", "off"):
             raise InvalidInput("mesh file", str(path), "extension must be .ply, .stl, .obj or .off")
-        data = self.trimesh.export(file_type=ext, encoding="ascii") if ext in ("ply", "stl") else self.trimesh.export(file_type=ext)
+        # text formats, so the atomic text writer serves them all
+        kw = {"ply": {"file_type": "ply", "encoding": "ascii"}, "stl": {"file_type": "stl_ascii"}}.get(ext, {"file_type": ext})
+        data = self.trimesh.export(**kw)
         atomic_write_text(path, data if isinstance(data, str) else data.decode())
 
     def check_closed(self) -> "SurfaceMesh":
         """Raise MeshDefect if the mesh is not a closed 2-manifold, naming the repair."""
-        if not self.watertight:
+        if not self.closed:
             raise MeshDefect(
                 f"the {self.method} mesh is not closed: {self.holes} hole(s), {self.nonmanifold_edges} non-manifold "
-                "edge(s) -- the skin is torn or sparse (gaps wider than the adjoining tolerance). Fix: use "
+                f"edge(s), {self.uncovered} particle(s) outside -- the skin is torn or sparse (gaps wider than the adjoining tolerance). Fix: use "
                 "method='implicit' (ljw mesh --method implicit), or a larger gap tolerance")
         return self
 
@@ -136,70 +146,77 @@ def _edge_stats(faces: np.ndarray) -> tuple[int, int]:
     return int(connected_components(g, directed=False)[0]), nonmanifold
 
 
-def triangle_mesh(particles, radii=None, skin: np.ndarray | None = None, gap: float = DEFAULT_GAP,
-                  voxel: float | None = None) -> SurfaceMesh:
-    """Mesh through the centres of the skin particles from adjoining triples (not dilated).
+def triangle_mesh(particles, radii=None, gap: float = DEFAULT_GAP) -> SurfaceMesh:
+    """Mesh through the centres of the external particles from adjoining triples (not dilated).
 
     particles : ParticleModel or positions (n, 3) float with ``radii`` (n,) float
-    skin : (n,) bool skin mask; default :func:`ljworkflow.skin.skin_mask` with ``voxel``
     gap : two particles adjoin when their centre distance < (r_i + r_j) * (1 + gap)
+
+    A Delaunay tetrahedron of the centres is *solid* when its four particles mutually
+    adjoin; the outside is flooded from infinity through the tetrahedra that are not solid;
+    the surface is the faces of solid tetrahedra on the outside, oriented towards it.
+    Every such face is a triple of mutually adjoining external particles (§5.2); the
+    surface is closed by construction; enclosed voids of the packing are ignored.
     """
     pos, rad, _, dim = _arrays(particles, radii)
     if dim != 3:
         raise InvalidInput("dimension", dim, "triangle meshes are 3D; a 2D system's outline is its skin")
     if not (math.isfinite(gap) and gap >= 0):
         raise InvalidInput("gap", gap, "must be a finite fraction >= 0 (default 0.5)")
-    skin = skin_mask(pos, rad, voxel=voxel) if skin is None else np.asarray(skin, bool)
-    S = np.flatnonzero(skin)
-    if len(S) < 4:
-        raise InvalidInput("skin", f"{len(S)} particles", "a closed mesh needs at least 4 skin particles")
-    p, r = pos[S], rad[S]
+    if len(pos) < 4:
+        raise InvalidInput("particles", f"{len(pos)} particles", "a closed mesh needs at least 4 particles")
     try:
-        tri = Delaunay(p)
-    except Exception as exc:  # qhull: flat or degenerate skin
-        raise InvalidInput("skin", f"{len(S)} particles", f"cannot be tetrahedralised ({exc}); "
+        tri = Delaunay(pos)
+    except Exception as exc:  # qhull: flat or degenerate set
+        raise InvalidInput("particles", f"{len(pos)} particles", f"cannot be tetrahedralised ({exc}); "
                            "use method='implicit'") from exc
     T, N = tri.simplices, tri.neighbors
     m = len(T)
-
-    def adjoin(a, b):
-        return np.linalg.norm(p[a] - p[b], axis=-1) < (r[a] + r[b]) * (1.0 + gap)
-
-    fv = T[:, _TET_FACES]  # (m, 4, 3) face vertices
-    wall = adjoin(fv[..., 0], fv[..., 1]) & adjoin(fv[..., 1], fv[..., 2]) & adjoin(fv[..., 2], fv[..., 0])
-    # flood the outside from infinity (node m) through non-wall faces
-    t_idx = np.repeat(np.arange(m), 4).reshape(m, 4)
+    pairs = T[:, [[0, 1], [0, 2], [0, 3], [1, 2], [1, 3], [2, 3]]]
+    length = np.linalg.norm(pos[pairs[..., 0]] - pos[pairs[..., 1]], axis=-1)
+    solid = np.all(length < (rad[pairs[..., 0]] + rad[pairs[..., 1]]) * (1.0 + gap), axis=1)
     nb = np.where(N < 0, m, N)
-    open_ = ~wall
-    g = sparse.coo_matrix((np.ones(int(open_.sum())), (t_idx[open_], nb[open_])), shape=(m + 1, m + 1))
+    solid_ext = np.append(solid, False)  # node m is infinity
+    t_idx = np.repeat(np.arange(m), 4).reshape(m, 4)
+    link = ~solid[:, None] & ~solid_ext[nb]
+    g = sparse.coo_matrix((np.ones(int(link.sum())), (t_idx[link], nb[link])), shape=(m + 1, m + 1))
     comp = connected_components(g, directed=False)[1]
-    outside = np.append(comp[:m] == comp[m], True)
-    inner_side = ~outside[:m, None] & outside[nb] & wall  # walls seen from an inside tet
-    sheet = outside[:m, None] & outside[nb] & wall & ((nb > t_idx) | (N < 0))
-    faces = fv[inner_side]
-    # orient: the fourth vertex of the inside tet must be behind the triangle
-    a, b, c = p[faces[:, 0]], p[faces[:, 1]], p[faces[:, 2]]
-    tet, k = np.nonzero(inner_side)
-    fourth = T[tet, k]
+    outside = ~solid_ext & (comp == comp[m])
+    face = solid[:, None] & outside[nb]
+    tet, k = np.nonzero(face)
+    faces = T[tet][np.arange(len(tet))[:, None], _TET_FACES[k]]
+    a, b, c = pos[faces[:, 0]], pos[faces[:, 1]], pos[faces[:, 2]]
     nrm = np.cross(b - a, c - a)
-    flip = np.einsum("ij,ij->i", nrm, p[fourth] - a) > 0
+    behind = np.einsum("ij,ij->i", nrm, pos[T[tet, k]] - a)  # < 0 when oriented outwards
+    # a flat (sliver) solid tetrahedron cannot tell: ask the outside one, in front of the face
+    other = N[tet, k]
+    has = other >= 0
+    front = np.zeros(len(tet))
+    opp = _opposite(T, other[has], faces[has])
+    front[has] = np.einsum("ij,ij->i", nrm[has], pos[opp] - a[has])
+    behind = np.where(has & (np.abs(front) > np.abs(behind)), -front, behind)
+    flip = behind > 0
     faces[flip] = faces[flip][:, ::-1]
-    if sheet.any():
-        # torn skin: orient the sheet walls away from the local mass of particles
-        sf = fv[sheet]
-        cen = p[sf].mean(axis=1)
-        tree = cKDTree(pos)
-        near = tree.query_ball_point(cen, 3.0 * float(rad.max()))
-        inward = np.array([pos[k].mean(axis=0) for k in near]) - cen
-        sn = np.cross(p[sf[:, 1]] - p[sf[:, 0]], p[sf[:, 2]] - p[sf[:, 0]])
-        f2 = np.einsum("ij,ij->i", sn, inward) > 0
-        sf[f2] = sf[f2][:, ::-1]
-        faces = np.concatenate([faces, sf])
     used, inv = np.unique(faces, return_inverse=True)
     faces = inv.reshape(-1, 3)
     holes, nonmanifold = _edge_stats(faces)
-    return SurfaceMesh(vertices=p[used], faces=faces, method="triples", particles=S[used],
+    mesh = SurfaceMesh(vertices=pos[used], faces=faces, method="triples", particles=used,
                        holes=holes, nonmanifold_edges=nonmanifold)
+    rest = np.setdiff1d(np.arange(len(pos)), used)
+    uncovered = 0
+    if len(rest):
+        probe = rest[np.linspace(0, len(rest) - 1, min(len(rest), 4000)).astype(int)]
+        inside = mesh.trimesh.contains(pos[probe]) if len(faces) and mesh.trimesh.is_watertight else np.zeros(len(probe), bool)
+        uncovered = int(round((~inside).mean() * len(rest)))
+    return SurfaceMesh(vertices=mesh.vertices, faces=faces, method="triples", particles=used, holes=holes,
+                       nonmanifold_edges=nonmanifold, uncovered=uncovered)
+
+
+def _opposite(T: np.ndarray, tets: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(k,) int: the vertex of each tetrahedron ``tets`` (k,) not on its face ``faces`` (k, 3)."""
+    v = T[tets]
+    off = ~(v[:, :, None] == faces[:, None, :]).any(axis=2)
+    return v[np.arange(len(v)), off.argmax(axis=1)]
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -221,7 +238,7 @@ def dilate(mesh: SurfaceMesh, radii: np.ndarray) -> SurfaceMesh:
         radii = radii[mesh.particles]
     v = mesh.vertices + vertex_normals(mesh.vertices, mesh.faces) * radii[:, None]
     return SurfaceMesh(vertices=v, faces=mesh.faces, method=mesh.method, dilated=True, particles=mesh.particles,
-                       holes=mesh.holes, nonmanifold_edges=mesh.nonmanifold_edges)
+                       holes=mesh.holes, nonmanifold_edges=mesh.nonmanifold_edges, uncovered=mesh.uncovered)
 
 
 # ---------------------------------------------------------------- implicit alternative
@@ -316,14 +333,14 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
 
 
 def dilated_mesh(particles, radii=None, method: str = "triples", voxel: float | None = None,
-                 gap: float = DEFAULT_GAP, skin: np.ndarray | None = None) -> SurfaceMesh:
-    """The visualisation mesh of §5: ``triples`` (skin, triangles, dilation) or ``implicit``.
+                 gap: float = DEFAULT_GAP) -> SurfaceMesh:
+    """The visualisation mesh of §5: ``triples`` (adjoining triples, dilation) or ``implicit``.
 
-    ``voxel`` is the skin voxel for ``triples`` and the marching-cubes voxel for ``implicit``.
+    ``voxel`` is the marching-cubes voxel of ``implicit`` (unused by ``triples``).
     """
     if method == "triples":
         pos, rad, _, _ = _arrays(particles, radii)
-        return dilate(triangle_mesh(pos, rad, skin=skin, gap=gap, voxel=voxel), rad)
+        return dilate(triangle_mesh(pos, rad, gap=gap), rad)
     if method == "implicit":
         return implicit_mesh(particles, radii, voxel=voxel)
     raise InvalidInput("method", method, f"must be one of {', '.join(METHODS)}")
@@ -332,30 +349,38 @@ def dilated_mesh(particles, radii=None, method: str = "triples", voxel: float | 
 # ---------------------------------------------------------------- accuracy
 
 
-def _one_sided(a: trimesh.Trimesh, b: trimesh.Trimesh, n: int, refine: int, seed: int):
+def _one_sided(a: trimesh.Trimesh, b: trimesh.Trimesh, n: int, seed: int, chunk: int = 256):
+    """(n,) float distances from samples of ``a`` to ``b``; exact wherever they can be the maximum."""
     pa = trimesh.sample.sample_surface(a, n, seed=seed)[0]
     pb = trimesh.sample.sample_surface(b, 4 * n, seed=seed + 1)[0]
-    d = cKDTree(pb).query(pa)[0]
-    # exact point-to-triangle distance for the farthest samples: the Hausdorff candidates
-    top = np.argsort(d)[-refine:]
-    d[top] = trimesh.proximity.closest_point(b, pa[top])[1]
+    d = cKDTree(pb).query(pa)[0]  # an upper bound of the distance to the surface b
+    order = np.argsort(d)[::-1]
+    exact = 0.0
+    for start in range(0, n, chunk):
+        # refine, farthest first, until no bound left can beat the exact maximum
+        idx = order[start:start + chunk]
+        if d[idx[0]] <= exact:
+            break
+        d[idx] = trimesh.proximity.closest_point(b, pa[idx])[1]
+        exact = max(exact, float(d[idx].max()))
     return d
 
 
 def compare(mesh, reference: trimesh.Trimesh, samples: int = 50_000, seed: int = 0) -> dict:
     """Accuracy of ``mesh`` (SurfaceMesh or trimesh) against the input surface ``reference``.
 
-    Distances from ``samples`` random surface points of each mesh to the other (nearest of 4x
-    denser samples, exact for the 200 farthest: the mean carries a bias of about a third of
-    the sample spacing, the Hausdorff distance is exact up to sampling).
+    Distances from ``samples`` random surface points of each mesh to the other: the nearest
+    of 4x denser samples (an upper bound, biased by about a third of the sample spacing in
+    the mean), made exact (point to triangle) for every sample that could be the maximum,
+    so the Hausdorff distance is exact up to sampling.
     Returns hausdorff, mean_distance (symmetric), volume_ratio, area_ratio, watertight,
     euler and reference_euler.
     """
     tm = mesh.trimesh if isinstance(mesh, SurfaceMesh) else mesh
     if not len(tm.faces):
         raise InvalidInput("mesh", "no triangles", "nothing to compare")
-    dab = _one_sided(tm, reference, samples, 200, seed)
-    dba = _one_sided(reference, tm, samples, 200, seed + 2)
+    dab = _one_sided(tm, reference, samples, seed)
+    dba = _one_sided(reference, tm, samples, seed + 2)
     watertight = mesh.watertight if isinstance(mesh, SurfaceMesh) else bool(tm.is_watertight)
     return {
         "hausdorff": float(max(dab.max(), dba.max())),
