@@ -31,6 +31,8 @@ from scipy.optimize import brentq
 from .errors import InfeasibleTargets, InvalidInput
 
 PACKINGS = {"fcc": 3, "hex": 2}
+#: Largest cutoff, in nearest-neighbour distances, a lattice sum accepts (~1e5 neighbours in fcc).
+MAX_REACH = 30.0
 
 
 def default_packing(dimension: int) -> str:
@@ -61,6 +63,10 @@ def _vectors(packing: str, reach: int) -> np.ndarray:
 def neighbour_vectors(packing: str, rmax: float) -> np.ndarray:
     """Lattice vectors of length < ``rmax`` for a unit nearest-neighbour distance: (k, D) float."""
     _check(packing)
+    if not rmax <= MAX_REACH:
+        raise InfeasibleTargets(f"the cutoff reaches {rmax:.3g} neighbour spacings (more than {MAX_REACH}): "
+                                "about {:.2g} neighbours per particle; raise eta_c or the attractive exponent m"
+                                .format(4.19 * rmax**3 if packing == "fcc" else 3.6 * rmax**2))
     reach = int(math.ceil(rmax * (math.sqrt(2.0) if packing == "fcc" else 2.0 / math.sqrt(3.0)))) + 1
     v = _vectors(packing, reach)
     return v[np.linalg.norm(v, axis=1) < rmax]
@@ -103,7 +109,11 @@ def equilibrium_spacing(potential, rc: float, packing: str = "fcc") -> float:
     if virial(hi) > 0:  # only the first shell inside: the spacing is r0
         return r0
     while virial(lo) < 0:
-        lo *= 0.8
+        lo *= 0.9
+        if lo < 0.3 * r0:
+            raise InfeasibleTargets(f"the lattice collapses: with n = {getattr(potential, 'n', '?')}, "
+                                    f"m = {getattr(potential, 'm', '?')} and rc = {rc:.4g} the far-shell "
+                                    "attraction beats the repulsion; raise the exponents or eta_c")
     a = brentq(virial, lo, hi, xtol=1e-15 * r0, rtol=1e-15, maxiter=500)
     scale = abs(potential.f_min) * r0 * len(_distances(packing, a, rc))
     if abs(virial(a)) > 1e-8 * scale:

@@ -1,0 +1,301 @@
+"""Macroscopic targets -> Lennard-Jones n-m parameters of every type pair (paper §3).
+
+The user's quantities (SI) and what they set:
+
+* resolution (§3.1): particle radii ``r_i`` -> ``r0_ij = r_i + r_j`` (particles touch at rest);
+* cutoff tolerance ``eta_c`` (§3.3) -> ``rc`` solving ``F(rc) = eta_c F_min`` exactly;
+* Young modulus ``E`` (§3.4) -> ``epsilon`` through the *bulk* modulus of the packing
+  (lattice sums, :mod:`ljworkflow.lattice`), not the two-particle eq. 16;
+* binding energy ``D`` (§3.2) -> ``epsilon`` through the unrelaxed extraction energy of a
+  surface (default) or bulk particle of the packing: in fcc 12-6 with rc = 2.5 sigma these
+  are 10.6 eps and 14.9 eps, not eps as the paper says;
+* both ``E`` and ``D`` with free exponents -> ``n`` and ``m`` (generally non-integer):
+  ``D / (E r0^D)`` is a dimensionless function of (n, m, eta_c) alone; with n = 2m (the
+  12-6 ratio) it fixes m, with a cutoff range ``rc`` too it fixes n and m separately;
+* density -> masses: particle ``i`` carries the mass of its volume in the packing it fills,
+  ``rho * Omega(a_ii)`` with ``Omega = a^3/sqrt(2)`` (fcc) or ``sqrt(3)/2 a^2`` (hexagonal) at
+  the zero-pressure spacing ``a_ii`` of its own type (so a filled object weighs rho V).
+
+Multi-radius models keep one material: every pair has the same exponents and the same
+``rc / r0``, and ``eps_ij = eps_11 (r0_ij / r0_11)^D``, so each layer has the same modulus
+and binding energy per volume.  Type 1 is the skin (smallest radius), type K the kernel.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import brentq
+
+from . import lattice
+from .errors import InfeasibleTargets, InvalidInput
+from .potentials import LJnm
+from .units import Scales
+
+#: Default tolerance F(rc)/F_min: 12-6 cut at 2.35 sigma (2.09 r0), first four fcc shells.
+DEFAULT_ETA_C = 0.02
+#: dt = TIME_STEP_FACTOR / omega_max, omega_max = max_ij sqrt(k_ij / min(m_i, m_j)).
+#: Measured (benchmarks/results/pair_speed_dt.csv): velocity Verlet on fcc 12-6 near melting
+#: blows up at C ~ 0.5 and drifts below 1e-4 of kT per particle per 1000 steps at C = 0.1.
+TIME_STEP_FACTOR = 0.1
+#: Neighbours per particle beyond which the cutoff is called too costly (eta_c too small).
+MAX_NEIGHBOURS = 2000
+#: Exponent range searched when n and m are solved from the targets (n = 2m unless rc is given).
+M_RANGE = (2.5, 64.0)
+
+
+@dataclass(frozen=True)
+class PairParams:
+    """LJ n-m parameters of one type pair, SI.
+
+    epsilon : J, binding energy of the pair, ``Phi(r0) = -epsilon``
+    r0 : m, equilibrium distance ``r_i + r_j``
+    n, m : exponents, n > m > 0
+    rc : m, cutoff
+    """
+
+    epsilon: float
+    r0: float
+    n: float
+    m: float
+    rc: float
+
+    @property
+    def potential(self) -> LJnm:
+        return LJnm(self.epsilon, self.r0, self.n, self.m)
+
+    @property
+    def eta_c(self) -> float:
+        """F(rc) / F_min of this pair."""
+        p = self.potential
+        return float(p.force(self.rc) / p.f_min)
+
+    def to_dict(self) -> dict:
+        return dict(epsilon=self.epsilon, r0=self.r0, n=self.n, m=self.m, rc=self.rc)
+
+
+@dataclass(frozen=True)
+class Material:
+    """Everything the simulation needs from the targets, SI.
+
+    radii : m per type, type 1 = skin (smallest) ... type K = kernel (largest)
+    masses : kg per type
+    pairs : ((i, j, PairParams), ...) for every 1 <= i <= j <= K
+    scales : reduced units: length = r0 of (1,1), energy = its epsilon, mass = type-1 mass
+    dt : s, recommended time step (:func:`time_step`)
+    """
+
+    radii: tuple
+    masses: tuple
+    pairs: tuple
+    scales: Scales
+    dt: float
+    eta_c: float
+    young: float | None = None
+    density: float | None = None
+    dimension: int = 3
+    binding_energy: float | None = None
+    binding: str = "surface"
+    extras: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def ntypes(self) -> int:
+        return len(self.radii)
+
+    @property
+    def packing(self) -> str:
+        return lattice.default_packing(self.dimension)
+
+    def pair(self, i: int, j: int) -> PairParams:
+        i, j = min(i, j), max(i, j)
+        for a, b, p in self.pairs:
+            if (a, b) == (i, j):
+                return p
+        raise InvalidInput("type pair", (i, j), f"types run from 1 to {self.ntypes}")
+
+    def to_dict(self) -> dict:
+        return dict(radii=list(self.radii), masses=list(self.masses),
+                    pairs=[dict(i=i, j=j, **p.to_dict()) for i, j, p in self.pairs],
+                    scales=self.scales.to_dict(), dt=self.dt, eta_c=self.eta_c, young=self.young,
+                    density=self.density, dimension=self.dimension, binding_energy=self.binding_energy,
+                    binding=self.binding, extras=dict(self.extras))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Material":
+        pairs = tuple((int(p["i"]), int(p["j"]), PairParams(p["epsilon"], p["r0"], p["n"], p["m"], p["rc"]))
+                      for p in d["pairs"])
+        return cls(tuple(d["radii"]), tuple(d["masses"]), pairs, Scales.from_dict(d["scales"]), d["dt"],
+                   d["eta_c"], d.get("young"), d.get("density"), d.get("dimension", 3), d.get("binding_energy"),
+                   d.get("binding", "surface"), dict(d.get("extras", {})))
+
+
+# --------------------------------------------------------------------------------------
+# dimensionless properties of the reduced potential (eps = r0 = 1)
+
+
+def reduced_properties(n: float, m: float, eta_c: float, dimension: int = 3, binding: str = "surface",
+                       rc: float | None = None) -> dict:
+    """Packing properties of LJ n-m with eps = r0 = 1 cut at ``rc`` (default: from ``eta_c``).
+
+    Returns rc, spacing, young (VRH, in eps/r0^D), young_100, poisson, binding (extraction
+    energy in eps), neighbours.
+    """
+    u = LJnm(1.0, 1.0, n, m)
+    rc = u.cutoff(eta_c) if rc is None else float(rc)
+    if rc <= u.r_fmin:
+        raise InfeasibleTargets(f"cutoff rc = {rc:.4g} r0 is inside the force minimum r_fmin = {u.r_fmin:.4g} r0 "
+                                f"(n = {n:g}, m = {m:g}): raise rc above {u.r_fmin:.4g} r0")
+    packing = lattice.default_packing(dimension)
+    el = lattice.elastic_constants(u, rc, packing)
+    mod = el.moduli()
+    return dict(rc=rc, spacing=el.spacing, young=mod["young"], young_100=mod["young_100"], poisson=mod["poisson"],
+                binding=lattice.extraction_energy(u, rc, packing, binding, el.spacing), neighbours=el.neighbours,
+                eta_c=float(u.force(rc) / u.f_min))
+
+
+def _solve_exponents(ratio: float, eta_c: float, dimension: int, binding: str, rc_over_r0: float | None):
+    """n, m with extraction / (E r0^D) = ratio; n = 2m unless the cutoff range is fixed."""
+
+    def n_of(m):
+        if rc_over_r0 is None:
+            return 2.0 * m
+        # fixed cutoff range: n such that F(rc) = eta_c F_min at the given rc / r0
+        g = lambda n: LJnm(1.0, 1.0, n, m).cutoff(eta_c) - rc_over_r0  # noqa: E731 - decreasing in n
+        lo, hi = m * (1 + 1e-3), 400.0
+        if g(lo) < 0 or g(hi) > 0:
+            return None
+        return brentq(g, lo, hi, xtol=1e-10)
+
+    def beta(m):
+        n = n_of(m)
+        if n is None:
+            return None
+        try:
+            p = reduced_properties(n, m, eta_c, dimension, binding)
+        except InfeasibleTargets:
+            return None
+        return p["binding"] / p["young"] if p["neighbours"] <= MAX_NEIGHBOURS else None
+
+    grid = np.geomspace(*M_RANGE, 48)
+    vals = [beta(m) for m in grid]
+    ok = [(m, b) for m, b in zip(grid, vals) if b is not None]
+    if not ok:
+        raise InfeasibleTargets("no n > m > 0 in the searched range reaches the cutoff range: move rc closer to "
+                                "2 r0 or raise eta_c")
+    # prefer the largest m (shortest cutoff, cheapest) among the brackets
+    for (m1, b1), (m2, b2) in reversed(list(zip(ok[:-1], ok[1:]))):
+        if (b1 - ratio) * (b2 - ratio) <= 0:
+            m = brentq(lambda x: (beta(x) if beta(x) is not None else b1) - ratio, m1, m2, xtol=1e-8)
+            return n_of(m), m
+    bmin, bmax = min(b for _, b in ok), max(b for _, b in ok)
+    want = "lower" if ratio > bmax else "raise"
+    bound = bmax if ratio > bmax else bmin
+    raise InfeasibleTargets(f"binding energy / (young * r0^{dimension}) = {ratio:.4g} is out of reach: n-m "
+                            f"potentials{' with n = 2m' if rc_over_r0 is None else ''} give {bmin:.4g} .. {bmax:.4g}; "
+                            f"{want} the binding energy by a factor {ratio / bound:.3g} (to {bound / ratio:.3g} x "
+                            f"its value), or {'raise' if want == 'lower' else 'lower'} young by that factor")
+
+
+def time_step(pairs, masses, factor: float = TIME_STEP_FACTOR) -> float:
+    """``dt = factor / omega_max``, ``omega_max = max_ij sqrt(k_ij / min(m_i, m_j))``, SI seconds.
+
+    ``k_ij = n m eps / r0^2`` is the curvature of pair (i, j) at its minimum.
+    """
+    omega = max(math.sqrt(p.potential.stiffness / min(masses[i - 1], masses[j - 1])) for i, j, p in pairs)
+    return factor / omega
+
+
+def derive(radii, *, young: float | None = None, eta_c: float = DEFAULT_ETA_C, n: float | None = None,
+           m: float | None = None, binding_energy: float | None = None, binding: str = "surface",
+           rc: float | None = None, density: float = 1000.0, dimension: int = 3,
+           modulus: str = "vrh") -> Material:
+    """Material from SI targets.
+
+    radii : float or sequence of float, m; sorted ascending (type 1 = skin)
+    young : Pa (3D) or N/m (2D), bulk Young modulus of the packing; ``modulus="vrh"`` (isotropic
+        Voigt-Reuss-Hill average, default) or ``"100"`` (along a cube axis of the fcc packing)
+    eta_c : F(rc) / F_min in (0, 1)
+    n, m : exponents (default 12, 6); leave None with ``binding_energy`` and ``young`` to solve them
+    binding_energy : J, energy to extract a type-1 particle (``binding="surface"`` from a close-packed
+        face, ``"bulk"`` from the interior); sets epsilon when young is not given
+    rc : m, cutoff range of the (1, 1) pair: with fixed exponents it replaces eta_c; with solved
+        exponents it is a third target (n and m then both free)
+    density : kg/m^3 (kg/m^2 in 2D)
+    """
+    r = np.atleast_1d(np.asarray(radii, dtype=float))
+    if r.ndim != 1 or not len(r) or not np.all(np.isfinite(r)) or np.any(r <= 0):
+        raise InvalidInput("radii", radii, "one or more finite radii > 0 in metres")
+    if np.any(np.diff(r) <= 0):
+        raise InvalidInput("radii", tuple(r), "strictly increasing: type 1 is the skin (smallest), the last the kernel")
+    if dimension not in (2, 3):
+        raise InvalidInput("dimension", dimension, "must be 2 or 3")
+    if not (math.isfinite(density) and density > 0):
+        raise InvalidInput("density", density, "kg/m^3 (kg/m^2 in 2D), > 0")
+    if binding not in ("surface", "bulk"):
+        raise InvalidInput("binding", binding, "surface or bulk")
+    if modulus not in ("vrh", "100"):
+        raise InvalidInput("modulus", modulus, "vrh or 100")
+    for name, v in (("young", young), ("binding_energy", binding_energy), ("rc", rc)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise InvalidInput(name, v, "must be a finite SI value > 0")
+    if (n is None) != (m is None):
+        raise InvalidInput("n, m", (n, m), "give both exponents or neither")
+    r0_11 = 2.0 * float(r[0])
+    rc_red = None if rc is None else rc / r0_11
+    if rc_red is not None and rc_red <= 1.0:
+        raise InfeasibleTargets(f"cutoff range rc = {rc:.4g} m is not beyond r0 = {r0_11:.4g} m: raise rc above "
+                                f"{r0_11:.4g} m (at least the force minimum)")
+    if n is None:
+        if young is not None and binding_energy is not None:
+            ratio = binding_energy / (young * r0_11**dimension)
+            n, m = _solve_exponents(ratio, eta_c, dimension, binding, rc_red)
+            if rc_red is not None:  # eta_c was used with rc to fix n; keep it
+                rc_red = None
+        else:
+            n, m = 12.0, 6.0
+    elif young is not None and binding_energy is not None:
+        raise InvalidInput("binding_energy", binding_energy, "with fixed n and m, young alone sets epsilon: "
+                           "drop n/m to solve them from both targets, or drop one target")
+    if rc_red is not None:  # fixed exponents, cutoff range given: it defines eta_c
+        u = LJnm(1.0, 1.0, n, m)
+        if rc_red <= u.r_fmin:
+            raise InfeasibleTargets(f"cutoff range rc = {rc:.4g} m is inside the force minimum "
+                                    f"{u.r_fmin * r0_11:.4g} m of LJ {n:g}-{m:g}: raise rc by "
+                                    f"{(u.r_fmin * r0_11 - rc) * 1.01:.3g} m at least")
+        eta_c = float(u.force(rc_red) / u.f_min)
+    props = reduced_properties(n, m, eta_c, dimension, binding)
+    if props["neighbours"] > MAX_NEIGHBOURS:
+        base = reduced_properties(12.0, 6.0, DEFAULT_ETA_C, dimension)["neighbours"]
+        raise InfeasibleTargets(f"eta_c = {eta_c:.3g} puts the cutoff at {props['rc']:.3g} r0: {props['neighbours']} "
+                                f"neighbours per particle, ~{props['neighbours'] / base:.0f}x the cost of 12-6 at "
+                                f"eta_c = {DEFAULT_ETA_C}; raise eta_c (at most {MAX_NEIGHBOURS} neighbours allowed)")
+    e_red = props["young"] if modulus == "vrh" else props["young_100"]
+    if young is not None:
+        eps_11 = young * r0_11**dimension / e_red
+    elif binding_energy is not None:
+        eps_11 = binding_energy / props["binding"]
+    else:
+        raise InvalidInput("young", None, "give a Young modulus or a binding energy (or use default_material)")
+    pairs = []
+    for i in range(len(r)):
+        for j in range(i, len(r)):
+            r0 = float(r[i] + r[j])
+            pairs.append((i + 1, j + 1, PairParams(eps_11 * (r0 / r0_11) ** dimension, r0, float(n), float(m),
+                                                   props["rc"] * r0)))
+    packing = lattice.default_packing(dimension)
+    masses = tuple(float(density * lattice.volume_per_particle(packing, props["spacing"] * 2.0 * ri)) for ri in r)
+    pairs = tuple(pairs)
+    scales = Scales(length=r0_11, energy=eps_11, mass=masses[0], dimension=dimension)
+    extras = dict(spacing_over_r0=props["spacing"], rc_over_r0=props["rc"], neighbours=props["neighbours"],
+                  young_reduced=e_red, poisson=props["poisson"], binding_reduced=props["binding"],
+                  modulus=modulus, packing=packing)
+    return Material(tuple(float(x) for x in r), masses, pairs, scales, time_step(pairs, masses), float(eta_c),
+                    young if young is not None else e_red * eps_11 / r0_11**dimension, density, dimension,
+                    binding_energy if binding_energy is not None else props["binding"] * eps_11, binding, extras)
+
+
+def default_material(radii, dimension: int = 3) -> Material:
+    """A soft solid: E = 3e5 Pa (soft tissue, 3e5 N/m in 2D), 1000 kg/m^3, LJ 12-6, eta_c = 0.02."""
+    return derive(radii, young=3e5, eta_c=DEFAULT_ETA_C, n=12.0, m=6.0, density=1000.0, dimension=dimension)

@@ -1,0 +1,69 @@
+"""Targets -> Material: moduli and binding energies reproduced, both directions, infeasible targets."""
+
+import json
+
+import pytest
+
+from ljworkflow import lattice
+from ljworkflow.errors import InfeasibleTargets, InvalidInput
+from ljworkflow.targets import Material, default_material, derive
+
+
+def test_young_target_reproduced_by_lattice_sums_every_pair():
+    mat = derive([1e-3, 2.5e-3], young=4e5, eta_c=0.02, n=11.3, m=5.7, density=1100.0)
+    assert mat.ntypes == 2 and [(i, j) for i, j, _ in mat.pairs] == [(1, 1), (1, 2), (2, 2)]
+    for i, j, p in mat.pairs:
+        assert p.r0 == pytest.approx(mat.radii[i - 1] + mat.radii[j - 1])
+        assert p.eta_c == pytest.approx(0.02, rel=1e-9)
+        el = lattice.elastic_constants(p.potential, p.rc, "fcc")
+        assert el.young == pytest.approx(4e5, rel=1e-9)  # same modulus in every layer
+    # masses: density times the fcc volume per particle at the zero-pressure spacing
+    for t in (1, 2):
+        a = lattice.equilibrium_spacing(mat.pair(t, t).potential, mat.pair(t, t).rc)
+        assert mat.masses[t - 1] == pytest.approx(1100.0 * a**3 / 2**0.5, rel=1e-9)
+    assert mat.scales.length == mat.pair(1, 1).r0 and mat.scales.energy == mat.pair(1, 1).epsilon
+    back = Material.from_dict(json.loads(json.dumps(mat.to_dict())))
+    assert back.pairs == mat.pairs and back.masses == mat.masses and back.dt == mat.dt
+
+
+def test_binding_energy_target_surface_vs_bulk():
+    d = 1e-6
+    s = derive(1e-3, binding_energy=d, binding="surface")
+    b = derive(1e-3, binding_energy=d, binding="bulk")
+    for mat, site in ((s, "surface"), (b, "bulk")):
+        p = mat.pair(1, 1)
+        assert lattice.extraction_energy(p.potential, p.rc, "fcc", site) == pytest.approx(d, rel=1e-9)
+    assert s.pair(1, 1).epsilon > b.pair(1, 1).epsilon  # fewer bonds at the surface
+
+
+def test_solve_exponents_from_binding_energy_and_young():
+    r, e = 1e-3, 3e5
+    ref = derive(r, young=e, n=10.0, m=5.0)  # a target pair that is reachable
+    mat = derive(r, young=e, binding_energy=ref.binding_energy)
+    p = mat.pair(1, 1)
+    assert p.n == pytest.approx(2 * p.m)
+    el = lattice.elastic_constants(p.potential, p.rc)
+    assert el.young == pytest.approx(e, rel=1e-6)
+    assert lattice.extraction_energy(p.potential, p.rc, "fcc", "surface") == pytest.approx(ref.binding_energy, rel=1e-6)
+    assert p.m == pytest.approx(5.0, rel=1e-6)  # the cheapest (largest-m) root
+
+
+def test_infeasible_targets_say_what_to_move():
+    r, e = 1e-3, 3e5
+    with pytest.raises(InfeasibleTargets, match="lower the binding energy by a factor"):
+        derive(r, young=e, binding_energy=100 * e * (2 * r) ** 3)
+    with pytest.raises(InfeasibleTargets, match="raise the binding energy"):
+        derive(r, young=e, binding_energy=1e-6 * e * (2 * r) ** 3)
+    with pytest.raises(InfeasibleTargets, match="inside the force minimum"):
+        derive(r, young=e, rc=2.1 * r)  # below r_fmin = 1.109 r0
+    with pytest.raises(InfeasibleTargets, match=r"neighbours per particle.*raise eta_c"):
+        derive(r, young=e, eta_c=1e-7)
+    with pytest.raises(InvalidInput, match="strictly increasing"):
+        derive([2e-3, 1e-3], young=e)
+
+
+def test_default_material_is_soft_solid():
+    mat = default_material([1e-3, 2e-3, 4e-3])
+    assert mat.young == 3e5 and mat.density == 1000.0 and mat.ntypes == 3
+    assert mat.pair(1, 1).n == 12 and 2.0 < mat.pair(1, 1).rc / mat.pair(1, 1).r0 < 2.3
+    assert mat.dt > 0
