@@ -12,12 +12,15 @@ every post-processing stage sees a cluster run exactly as an in-process one.
 
 Long runs: chains of jobs
     A scene longer than the wall-time limit runs as a chain of jobs through restart files:
-    ``submit(run_dir, chain=K)`` submits K copies of ``submit.sh``, each depending on the
-    previous one with ``afternotok`` and ``--kill-on-invalid-dep=yes``.  A link that ends
-    the run (exit 0) leaves the rest without a satisfiable dependency and SLURM removes
-    them at once, so no empty jobs queue; a link stopped by its wall time (LAMMPS's timer
-    writes a restart and exits with 3), cancelled or lost with its node lets the next one
-    continue from the newest readable restart file.  A dependency chain is preferred to a
+    ``submit(run_dir, chain=K)`` submits K copies of ``submit.sh``, link k depending on
+    every earlier link with ``afternotok`` and ``--kill-on-invalid-dep=yes``: it starts
+    only when all of them ended without success.  The link that ends the run (exit 0) --
+    or that finds it already ended, complete or failed (it exits 0 without running) --
+    leaves every later link without a satisfiable dependency and SLURM removes them at
+    once, so no empty jobs run; a link stopped by its wall time (LAMMPS's timer writes a
+    restart and exits with 3), cancelled or lost with its node lets the next one continue
+    from the newest readable restart file.  (Depending on the previous link only would
+    not do: a removed link counts as "not ok" and would release the one after it.)  A dependency chain is preferred to a
     job array because array tasks are independent: ``%1`` serialises them but neither
     orders them by their outcome nor stops the rest when the run is done.  Resubmitting by
     hand (after an ``interrupted`` status) is the same operation with ``chain=1``.
@@ -37,7 +40,7 @@ from markupsafe import Markup
 
 from . import _runtime
 from .errors import ExecutableMissing, InvalidInput, RunDirectoryError, SbatchMissing, SchedulerError
-from .rundir import MANIFEST, RunDirectory, log_error, read_manifest, read_status
+from .rundir import MANIFEST, RunDirectory, atomic_write_text, log_error, now, read_manifest, read_status
 
 SUBMIT = "submit.sh"
 JOBS_LOG = "jobs.log"
@@ -170,15 +173,13 @@ def write_submit(run_dir, ntasks: int = 1, nodes: int = 1, time: str = "01:00:00
     options = dict(ntasks=ntasks, nodes=nodes, time=str(time), partition=partition, account=account,
                    preamble=[str(p) for p in preamble], launcher=launcher, srun_mpi=str(srun_mpi))
     text = _jinja().get_template("submit.sh.j2").render(
-        job_name=_name("job_name", job_name or re.sub(r"[^A-Za-z0-9_.-]", "_", rd.path.name)[:64] or "ljw"),
+        job_name=_name("job_name", job_name or re.sub(r"[^A-Za-z0-9_.-]", "_", rd.path.name).lstrip(".-")[:64] or "ljw"),
         ntasks=ntasks, nodes=nodes, time=Markup(str(time)),
-        partition=None if partition is None else _name("partition", partition),
+        partition=None if partition is None else Markup(",".join(_name("partition", p) for p in str(partition).split(","))),
         account=None if account is None else _name("account", account),
         preamble=[_preamble_line(p) for p in preamble], launcher=launcher, srun_mpi=Markup(srun_mpi),
         lmp=_runtime.executable("lmp"), mpirun=_runtime.executable("mpirun"), ld_library_path=_venv_ld_library_path())
     script = rd.file(SUBMIT)
-    from .rundir import atomic_write_text
-
     atomic_write_text(script, text)
     script.chmod(0o755)
     fields = {"submit": {**options, "wall_time_s": secs, "script": SUBMIT, "resumable": _resumable(rd.path)}}
@@ -208,7 +209,7 @@ def sbatch_path() -> Path:
 def submit(run_dir, wait: bool = False, chain: int = 1, sbatch_args=(), poll: float = 0.5) -> list[str]:
     """Submit ``run_dir/submit.sh`` with ``sbatch`` from ``run_dir``; return the job ids.
 
-    ``chain`` > 1 submits a dependency chain (each link ``afternotok`` on the previous,
+    ``chain`` > 1 submits a dependency chain (each link ``afternotok`` on all earlier ones,
     ``--kill-on-invalid-dep=yes``: see the module docstring) for runs longer than one
     wall time.  ``wait`` blocks until every link has ended (polling the scheduler every
     ``poll`` s: like ``sbatch --wait``, whose back-off can add tens of seconds).
@@ -224,7 +225,7 @@ def submit(run_dir, wait: bool = False, chain: int = 1, sbatch_args=(), poll: fl
     for _ in range(chain):
         cmd = [sbatch, "--parsable", *map(str, sbatch_args)]
         if ids:
-            cmd += [f"--dependency=afternotok:{ids[-1]}", "--kill-on-invalid-dep=yes"]
+            cmd += ["--dependency=afternotok:" + ":".join(ids), "--kill-on-invalid-dep=yes"]
         cmd.append(SUBMIT)
         proc = subprocess.run(cmd, cwd=rd.path, capture_output=True, text=True, timeout=120)
         job = proc.stdout.strip().split(";")[0]
@@ -232,7 +233,7 @@ def submit(run_dir, wait: bool = False, chain: int = 1, sbatch_args=(), poll: fl
             raise SchedulerError(f"sbatch refused {rd.path / SUBMIT}: {proc.stderr.strip() or proc.stdout.strip()}. "
                                  "Fix: check partition, account and time with your site (sinfo, sacctmgr)")
         ids.append(job)
-        rd.update(jobs=rd.manifest.get("jobs", []) + [{"id": job, "submitted": _now(), "command": cmd[1:]}])
+        rd.update(jobs=rd.manifest.get("jobs", []) + [{"id": job, "submitted": now(), "command": cmd[1:]}])
     if wait:
         wait_for(ids, poll=poll)
     return ids
@@ -251,12 +252,6 @@ def _scheduler_tool(name: str) -> Path:
         return _runtime.executable(name)
     except ExecutableMissing as exc:
         raise SbatchMissing(str(exc)) from None
-
-
-def _now() -> str:
-    from .rundir import now
-
-    return now()
 
 
 # --------------------------------------------------------------------------------------
@@ -286,8 +281,8 @@ def job_state(job_id: str) -> str | None:
 
 
 def job_events(run_dir) -> dict[str, list[str]]:
-    """Events ``submit.sh`` appended to ``jobs.log``, by job id, in order: ``start ...``,
-    ``signal TERM``, ``end rc=N``, ``skip complete``, ``partial restart.N``."""
+    """Events ``submit.sh`` appended to ``jobs.log``, by job id, in order: ``start t=EPOCH ...``,
+    ``signal TERM``, ``end rc=N t=EPOCH``, ``skip complete``, ``partial restart.N``."""
     p = Path(run_dir) / JOBS_LOG
     out: dict[str, list[str]] = {}
     if p.exists():
@@ -358,25 +353,27 @@ def status(run_dir) -> dict:
     ended = next((e for e in reversed(ev) if e.startswith("end rc=")), None)
     if state in ACTIVE_STATES and ended is None:
         return {**out, "status": "running"}
-    rc = int(ended.split("=", 1)[1]) if ended else None
-    if rc == 0 and any(e == "skip complete" for e in ev):
-        return {**out, "status": "complete"}
-    if rc == TIMEOUT_EXIT and "LJW-TIMEOUT" in text:
-        reason = f"stopped before its wall time at step {out['step']}; submit again to continue"
+    rc = int(re.match(r"end rc=(\d+)", ended).group(1)) if ended else None
+    at = f"at step {out['step']}" if out["step"] is not None else "before its first thermo output"
+    if not ev and state in (None, *INTERRUPTED_STATES):  # cancelled or lost while queued
+        reason = f"job {job} ended ({state or 'unknown to the scheduler'}) before it started"
+    elif not ev:  # the script itself could not run (bad interpreter, no in.lmp where it ran, ...)
+        return {**out, "status": "failed", "error": f"job {job} {state}: {_tail(path / f'slurm-{job}.out')}"}
+    elif "skip not-resumable" in ev:
+        return {**out, "status": "interrupted", "resumable": False,
+                "reason": "an earlier job stopped and this deck cannot continue from restart files; nothing was "
+                          "overwritten. Fix: ljw run --resume --out DIR, or prepare the deck again"}
+    elif rc == TIMEOUT_EXIT and "LJW-TIMEOUT" in text:
+        reason = f"stopped itself before its wall time {at}; submit again to continue"
     elif any(e.startswith("signal") for e in ev) or state in INTERRUPTED_STATES:
-        reason = f"job {job} {(state or 'signalled').lower()} at step {out['step']}"
-    elif ev and not ended and state is None:
-        reason = f"job {job} vanished without an exit record (killed, node lost) at step {out['step']}"
+        reason = f"job {job} {(state or 'signalled').lower()} {at}"
     elif rc is not None and rc != 0:
         err = log_error(text) or f"job {job} exited with code {rc}: {_tail(path / f'slurm-{job}.out')}"
         return {**out, "status": "failed", "error": err}
-    elif not ev and state in (None, *INTERRUPTED_STATES):  # cancelled or lost while queued
-        return {**out, "status": "interrupted", "resumable": resumable,
-                "reason": f"job {job} ended ({state or 'unknown'}) before it started"}
-    elif not ev:  # the script itself could not run (bad interpreter, no in.lmp where it ran, ...)
-        return {**out, "status": "failed", "error": f"job {job} {state}: {_tail(path / f'slurm-{job}.out')}"}
-    else:
-        return out
+    elif ended is None:
+        reason = f"job {job} vanished without an exit record (killed, node lost) {at}"
+    else:  # exit 0 without the deck's end marker
+        reason = f"job {job} ended (exit 0) without the deck's LJW-END marker {at}"
     return {**out, "status": "interrupted", "reason": reason, "resumable": resumable}
 
 

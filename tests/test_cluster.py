@@ -6,6 +6,7 @@ Tests marked ``slurm`` need a running one-node cluster (``bash .ci/slurm-up.sh``
 
 import hashlib
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -120,6 +121,29 @@ def test_sbatch_missing_names_what_to_install(tmp_path, monkeypatch):
     assert cluster.status(rd.path)["status"] == "prepared"  # nothing was submitted, nothing changed
 
 
+def test_script_runs_without_scheduler_and_never_restarts_a_deck_over_its_outputs(tmp_path):
+    """`bash submit.sh` works outside SLURM; stopped by SIGTERM it is interrupted; a deck that
+    cannot resume in-deck is then refused rather than rerun from step 0 over the old log."""
+    rd = deck(tmp_path / "r", cells=6, steps=100000, thermo_every=100)
+    cluster.write_submit(rd.path, ntasks=1)
+    proc = subprocess.Popen(["bash", "submit.sh"], cwd=rd.path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    t0 = time.monotonic()
+    while "Step" not in (rd.file("log.lammps").read_text() if rd.file("log.lammps").exists() else ""):
+        assert proc.poll() is None and time.monotonic() - t0 < 60
+        time.sleep(0.05)
+    time.sleep(0.5)
+    proc.terminate()  # what scancel and the wall time send first
+    assert proc.wait(30) != 0
+    st = cluster.status(rd.path)
+    assert st["status"] == "interrupted" and st["job"].startswith("local-") and not st["resumable"], st
+    before = sha(rd.file("log.lammps"))
+    again = subprocess.run(["bash", "submit.sh"], cwd=rd.path, capture_output=True, text=True, timeout=60)
+    assert again.returncode == 0 and "cannot continue from restart files" in again.stderr
+    st = cluster.status(rd.path)
+    assert st["status"] == "interrupted" and "nothing was overwritten" in st["reason"], st
+    assert sha(rd.file("log.lammps")) == before and not rd.file("log.1.lammps").exists()
+
+
 # --------------------------------------------------------------------------------------
 # a real scheduler
 
@@ -137,7 +161,7 @@ def test_sbatch_wait_matches_inprocess_run(tmp_path, np_=2):
     st = cluster.status(rd.path)
     assert st["status"] == "complete" and st["step"] == 200 and st["job_state"] == "COMPLETED", st
     events = cluster.job_events(rd.path)[st["job"]]
-    assert events[0].startswith("start") and f"ntasks={np_}" in events[0] and events[-1] == "end rc=0"
+    assert events[0].startswith("start") and f"ntasks={np_}" in events[0] and events[-1].startswith("end rc=0 t=")
     a, b = thermo_rows(ref.file("log.lammps")), thermo_rows(rd.file("log.lammps"))
     assert a.shape == b.shape == (5, 6)
     # step 0: identical state, only the force summation order of 1 vs 2 ranks differs
@@ -250,3 +274,38 @@ def test_cancelled_job_resumes_to_the_uninterrupted_result(tmp_path):
         np.testing.assert_allclose(b[:, 2:8], a[:, 2:8], rtol=0, atol=1e-9, err_msg=f"step {step}")
     ta, tb = thermo_rows(ref.file("log.lammps")), thermo_rows(rd.file("log.lammps"))
     np.testing.assert_allclose(tb[-1], ta[-1], rtol=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.slurm
+@needs_slurm
+def test_run_longer_than_wall_time_continues_as_a_job_chain(tmp_path):
+    """A 1-minute wall time, a run of ~2.5 minutes: LAMMPS's timer stops each link ~10 s
+    before its limit and writes a restart (exit 3); the next link (afternotok) continues;
+    the link after the one that finishes is dropped by SLURM.  About 5 minutes."""
+    calib = deck(tmp_path / "calib", "slurm_lj_block.lmp.j2", steps=2000)
+    rate = 2000 / engine.run_mpirun(calib.path, 2)["wall_time"]  # steps/s on 2 ranks, start-up included
+    steps = max(4000, int(rate * 150) // 1000 * 1000)  # ~3 links of ~50 s
+    kw = dict(steps=steps, restart_every=max(1000, steps // 20 // 1000 * 1000), dump_every=steps, thermo_every=1000)
+    rd = deck(tmp_path / "chain", "slurm_lj_block.lmp.j2", **kw)
+    cluster.write_submit(rd.path, ntasks=2, time="1")
+    ids = cluster.submit(rd.path, chain=6, wait=True)
+    st = cluster.collect(rd.path)
+    assert st["status"] == "complete" and st["step"] == steps, st
+    ev = cluster.job_events(rd.path)
+    ran = [j for j in ids if j in ev]
+    assert len(ran) >= 2, f"one job did it all ({rate:.0f} steps/s measured): the chain was not exercised"
+    assert ran == ids[: len(ran)], "links ran out of order"
+    assert all(cluster.job_state(j) != "COMPLETED" for j in ids[len(ran):])  # dropped, never ran
+    logs = [rd.file(f"log.{k}.lammps") for k in range(1, len(ran))] + [rd.file("log.lammps")]
+    for k, (job, log) in enumerate(zip(ran, logs)):
+        assert not any(e.startswith("signal") for e in ev[job]), "SLURM killed a link: the timer margin is too small"
+        if k < len(ran) - 1:  # stopped itself, restart written at the stop step: nothing lost, nothing repeated
+            assert any(e.startswith("end rc=3") for e in ev[job]), ev[job]
+            stop = int(re.search(r"LJW-TIMEOUT at step (\d+)", log.read_text()).group(1))
+            assert f"resume={stop} " in ev[ran[k + 1]][0] and rd.file(f"restart.{stop}").exists()
+    ref = deck(tmp_path / "ref", "slurm_lj_block.lmp.j2", **kw)
+    engine.run_mpirun(ref.path, 2)  # the uninterrupted run, same ranks
+    a, b = frame(ref.file(f"dump.{steps}.lammpstrj")), frame(rd.file(f"dump.{steps}.lammpstrj"))
+    # cold crystal: restart round-off stays ~1e-13 sigma (see LONG); 1e-9 is far below one lost step
+    np.testing.assert_allclose(b[:, 2:8], a[:, 2:8], rtol=0, atol=1e-9)
