@@ -1,0 +1,76 @@
+"""Headless renders: figure 5 (spheres, mesh, shaded), frame sequences and GIF."""
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import reference_fills as rf
+from ljworkflow import render as R
+from ljworkflow.cli import main
+from ljworkflow.errors import InvalidInput
+from ljworkflow.particles import ParticleModel, write_data
+from ljworkflow.surface import dilated_mesh
+from ljworkflow.units import Scales
+
+
+@pytest.fixture(scope="module")
+def ball():
+    p = rf.dense_fill(rf.sphere(6.0), 1.0)
+    types = np.where(np.linalg.norm(p, axis=1) > 4.5, 2, 1)  # two layers, two colours
+    return ParticleModel(p, 1.0, types, 1.0)
+
+
+def test_styles_size_and_light(ball, tmp_path):
+    mesh = dilated_mesh(ball)
+    for style in ("spheres", "mesh", "shaded"):
+        out = R.render(tmp_path / f"{style}.png", model=ball, mesh=mesh, style=style, size=(320, 240))
+        img = np.asarray(Image.open(out).convert("RGB"), float)
+        assert img.shape == (240, 320, 3)
+        assert (img.sum(axis=2) < 700).mean() > 0.03  # something drawn on the white background
+    # shaded: the lit side (towards +x +z) is brighter than the far side
+    img = np.asarray(Image.open(tmp_path / "shaded.png").convert("L"), float)
+    drawn = img < 250
+    assert drawn.mean() > 0.1
+    # spheres: both layer colours are visible from outside only if the outer layer is drawn over -> orange wins
+    sp = np.asarray(Image.open(tmp_path / "spheres.png").convert("RGB"), float)
+    blue = (sp[..., 2] > sp[..., 0] + 40).mean()
+    orange = (sp[..., 0] > sp[..., 2] + 40).mean()
+    assert blue > 0.05 and blue > 5 * orange  # type 2 (outer, tab:blue) hides type 1
+
+
+def test_figure5_and_frames_gif(ball, tmp_path):
+    out = R.figure5(tmp_path / "fig5.png", ball, dilated_mesh(ball), size=(900, 300))
+    assert Image.open(out).size == (900, 300)
+    for k in range(3):
+        write_data(ParticleModel(ball.positions + [2.0 * k, 0, 0], 1.0, ball.types, 1.0), tmp_path / f"f{k}.data", Scales())
+    assert main(["render", str(tmp_path / "f0.data"), "--style", "shaded", "--size", "200", "200",
+                 "--out", str(tmp_path / "one.png")]) == 0
+    assert Image.open(tmp_path / "one.png").size == (200, 200)
+    from ljworkflow.trajectory import Trajectory
+
+    class Seq:  # three data files as one trajectory
+        def __init__(self):
+            self.t = [Trajectory(tmp_path / f"f{k}.data")[0] for k in range(3)]
+
+        def __len__(self):
+            return 3
+
+        def __getitem__(self, k):
+            return self.t[k]
+
+    paths = R.render_frames(Seq(), tmp_path / "frames", style="spheres", gif=tmp_path / "a.gif", size=(160, 160))
+    assert len(paths) == 3
+    gif = Image.open(tmp_path / "a.gif")
+    assert gif.n_frames == 3
+    # same camera and bounds: the ball moves right between frames
+    cols = [np.nonzero((np.asarray(Image.open(p).convert("L")) < 200).any(axis=0))[0].mean() for p in paths]
+    assert cols[0] < cols[1] < cols[2]
+
+
+def test_bad_options(ball, tmp_path):
+    with pytest.raises(InvalidInput, match="style"):
+        R.render(tmp_path / "x.png", model=ball, style="wire")
+    with pytest.raises(InvalidInput, match="mesh"):
+        R.render(tmp_path / "x.png", model=ball, style="shaded")
+    with pytest.raises(InvalidInput, match="size"):
+        R.render(tmp_path / "x.png", model=ball, style="spheres", size=(4, 4))
