@@ -86,6 +86,9 @@ def main(argv: list[str] | None = None) -> None:
     from ljworkflow import cluster
 
     cluster.sbatch_path()  # fail early, saying what to install
+    import os
+
+    load_before = os.getloadavg()
     work = Path(__file__).resolve().parents[1] / "runs" / "bench-cluster"
     rows = []
     for rep in range(args.repeats):
@@ -114,7 +117,8 @@ def main(argv: list[str] | None = None) -> None:
                             "step_ratio_sbatch_over_mpirun": m["step_ms"] / med["mpirun", np_]["step_ms"],
                             "wall_ratio_sbatch_over_mpirun": m["wall_s"] / med["mpirun", np_]["wall_s"]})
     info = {"deck": "templates/lj_block.lmp.j2", "cells": args.cells, "natoms": natoms, "steps": args.steps,
-            "repeats": args.repeats, "note": "100k-atom LJ block stands in for the scenes' 100k drop deck"}
+            "repeats": args.repeats, "note": "100k-atom LJ block stands in for the scenes' 100k drop deck",
+            "loadavg_before": load_before, "loadavg_after": os.getloadavg()}
     write_csv(f"{NAME}_runs", rows, info)
     write_csv(NAME, summary, info)
     _plot(summary, natoms, args)

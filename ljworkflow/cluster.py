@@ -147,15 +147,18 @@ def _venv_ld_library_path() -> str:
 
 def write_submit(run_dir, ntasks: int = 1, nodes: int = 1, time: str = "01:00:00", partition: str | None = None,
                  account: str | None = None, preamble=(), launcher: str = "mpirun", srun_mpi: str = "pmi2",
-                 job_name: str | None = None) -> Path:
+                 job_name: str | None = None, margin: int | None = None) -> Path:
     """Write ``run_dir/submit.sh`` for the deck ``run_dir/in.lmp``; return its path.
 
     ``ntasks`` MPI ranks on ``nodes`` nodes for at most ``time`` (SLURM ``--time``);
     ``partition`` / ``account`` as the site names them; ``preamble``: site lines run before
     LAMMPS (``module load ...``, ``export ...``; validated, see :data:`PREAMBLE_COMMANDS`);
     ``launcher``: ``"mpirun"`` (this environment's MPICH ``mpirun``, default) or ``"srun"``
-    (``srun --mpi=<srun_mpi>``: needs an MPI that speaks the site's PMI).  The manifest
-    (status ``prepared`` if it had none) records the options.
+    (``srun --mpi=<srun_mpi>``: needs an MPI that speaks the site's PMI).  ``margin``:
+    seconds before the wall time at which a resumable deck stops itself and writes its
+    restart (default: 10 % of the time left at job start, between 10 s and 300 s; raise it
+    where writing a restart of a large system is slow).  The manifest (status ``prepared``
+    if it had none) records the options.
     """
     rd = RunDirectory(Path(run_dir).absolute())
     if not rd.file("in.lmp").exists():
@@ -168,16 +171,18 @@ def write_submit(run_dir, ntasks: int = 1, nodes: int = 1, time: str = "01:00:00
     if nodes > ntasks:
         raise InvalidInput("nodes", nodes, f"at most ntasks = {ntasks} (every node needs one task)")
     secs = wall_time_seconds(time)
+    if margin is not None and not (_positive("margin", margin) < secs):
+        raise InvalidInput("margin", margin, f"seconds, less than the wall time ({secs} s)")
     if isinstance(preamble, str):
         preamble = preamble.splitlines()
     options = dict(ntasks=ntasks, nodes=nodes, time=str(time), partition=partition, account=account,
-                   preamble=[str(p) for p in preamble], launcher=launcher, srun_mpi=str(srun_mpi))
+                   preamble=[str(p) for p in preamble], launcher=launcher, srun_mpi=str(srun_mpi), margin=margin)
     text = _jinja().get_template("submit.sh.j2").render(
         job_name=_name("job_name", job_name or re.sub(r"[^A-Za-z0-9_.-]", "_", rd.path.name).lstrip(".-")[:64] or "ljw"),
         ntasks=ntasks, nodes=nodes, time=Markup(str(time)),
         partition=None if partition is None else Markup(",".join(_name("partition", p) for p in str(partition).split(","))),
         account=None if account is None else _name("account", account),
-        preamble=[_preamble_line(p) for p in preamble], launcher=launcher, srun_mpi=Markup(srun_mpi),
+        preamble=[_preamble_line(p) for p in preamble], launcher=launcher, srun_mpi=Markup(srun_mpi), margin=margin,
         lmp=_runtime.executable("lmp"), mpirun=_runtime.executable("mpirun"), ld_library_path=_venv_ld_library_path())
     script = rd.file(SUBMIT)
     atomic_write_text(script, text)

@@ -280,21 +280,20 @@ def test_cancelled_job_resumes_to_the_uninterrupted_result(tmp_path):
 @pytest.mark.slurm
 @needs_slurm
 def test_run_longer_than_wall_time_continues_as_a_job_chain(tmp_path):
-    """A 1-minute wall time, a run of ~2.5 minutes: LAMMPS's timer stops each link ~10 s
-    before its limit and writes a restart (exit 3); the next link (afternotok) continues;
-    the link after the one that finishes is dropped by SLURM.  About 5 minutes."""
-    calib = deck(tmp_path / "calib", "slurm_lj_block.lmp.j2", steps=2000)
-    rate = 2000 / engine.run_mpirun(calib.path, 2)["wall_time"]  # steps/s on 2 ranks, start-up included
-    steps = max(4000, int(rate * 150) // 1000 * 1000)  # ~3 links of ~50 s
-    kw = dict(steps=steps, restart_every=max(1000, steps // 20 // 1000 * 1000), dump_every=steps, thermo_every=1000)
+    """Links of ~12 s (SLURM's shortest wall time, 1 minute, with a 48 s stop margin) and a run
+    of 30000 steps (~25-90 s here, load dependent): LAMMPS's timer stops each link before its
+    limit and writes a restart at that step (exit 3); the next link (afternotok) continues;
+    the links after the one that finishes are dropped by SLURM.  1-3 minutes."""
+    steps = 30000
+    kw = dict(steps=steps, restart_every=5000, dump_every=steps, thermo_every=1000)
     rd = deck(tmp_path / "chain", "slurm_lj_block.lmp.j2", **kw)
-    cluster.write_submit(rd.path, ntasks=2, time="1")
-    ids = cluster.submit(rd.path, chain=6, wait=True)
+    cluster.write_submit(rd.path, ntasks=2, time="1", margin=48)
+    ids = cluster.submit(rd.path, chain=12, wait=True)
     st = cluster.collect(rd.path)
     assert st["status"] == "complete" and st["step"] == steps, st
     ev = cluster.job_events(rd.path)
     ran = [j for j in ids if j in ev]
-    assert len(ran) >= 2, f"one job did it all ({rate:.0f} steps/s measured): the chain was not exercised"
+    assert len(ran) >= 2, "one job did it all: the chain was not exercised (lengthen the run)"
     assert ran == ids[: len(ran)], "links ran out of order"
     assert all(cluster.job_state(j) != "COMPLETED" for j in ids[len(ran):])  # dropped, never ran
     logs = [rd.file(f"log.{k}.lammps") for k in range(1, len(ran))] + [rd.file("log.lammps")]
@@ -307,5 +306,5 @@ def test_run_longer_than_wall_time_continues_as_a_job_chain(tmp_path):
     ref = deck(tmp_path / "ref", "slurm_lj_block.lmp.j2", **kw)
     engine.run_mpirun(ref.path, 2)  # the uninterrupted run, same ranks
     a, b = frame(ref.file(f"dump.{steps}.lammpstrj")), frame(rd.file(f"dump.{steps}.lammpstrj"))
-    # cold crystal: restart round-off stays ~1e-13 sigma (see LONG); 1e-9 is far below one lost step
+    # cold crystal: 2 resumes over 30000 steps measured 1e-11 sigma here; 1e-9 is far below one lost step
     np.testing.assert_allclose(b[:, 2:8], a[:, 2:8], rtol=0, atol=1e-9)
