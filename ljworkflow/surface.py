@@ -41,8 +41,10 @@ from .skin import _arrays
 METHODS = ("triples", "implicit")
 
 #: default adjoining tolerance: the diagonal of a square facet of touching spheres is
-#: sqrt(2) (r_i + r_j), so 0.5 bridges it and the slight gaps of a relaxed skin.
-DEFAULT_GAP = 0.5
+#: sqrt(2) (r_i + r_j), so >= 0.42 is needed; 0.8 also bridges the vacancies of a relaxed
+#: outer layer (measured on the reference fills: the volume error falls from 4-5 % at 0.5
+#: to 1-3 % at 0.8).  Cost: slots narrower than 0.8 particle diameters are bridged.
+DEFAULT_GAP = 0.8
 #: implicit method: kernel support in radii and default voxel in smallest radii
 SUPPORT = 2.0
 IMPLICIT_VOXEL_FRACTION = 0.5
@@ -59,8 +61,8 @@ class SurfaceMesh:
     particles : (v,) int, index of each vertex's particle in the model (triples), else None
     holes : number of boundary loops (0 for a closed mesh)
     nonmanifold_edges : number of edges shared by more than two triangles
-    uncovered : particles left outside the mesh (triples: torn or sparse skin), estimated
-        from up to 4000 of the particles that are not vertices
+    uncovered : particles left outside the mesh (triples: torn or sparse skin; those that are
+        no corner of an inside tetrahedron)
     """
 
     vertices: np.ndarray
@@ -162,7 +164,7 @@ def triangle_mesh(particles, radii=None, gap: float = DEFAULT_GAP) -> SurfaceMes
     if dim != 3:
         raise InvalidInput("dimension", dim, "triangle meshes are 3D; a 2D system's outline is its skin")
     if not (math.isfinite(gap) and gap >= 0):
-        raise InvalidInput("gap", gap, "must be a finite fraction >= 0 (default 0.5)")
+        raise InvalidInput("gap", gap, "must be a finite fraction >= 0 (default 0.8)")
     if len(pos) < 4:
         raise InvalidInput("particles", f"{len(pos)} particles", "a closed mesh needs at least 4 particles")
     try:
@@ -200,16 +202,11 @@ def triangle_mesh(particles, radii=None, gap: float = DEFAULT_GAP) -> SurfaceMes
     used, inv = np.unique(faces, return_inverse=True)
     faces = inv.reshape(-1, 3)
     holes, nonmanifold = _edge_stats(faces)
-    mesh = SurfaceMesh(vertices=pos[used], faces=faces, method="triples", particles=used,
-                       holes=holes, nonmanifold_edges=nonmanifold)
-    rest = np.setdiff1d(np.arange(len(pos)), used)
-    uncovered = 0
-    if len(rest):
-        probe = rest[np.linspace(0, len(rest) - 1, min(len(rest), 4000)).astype(int)]
-        inside = mesh.trimesh.contains(pos[probe]) if len(faces) and mesh.trimesh.is_watertight else np.zeros(len(probe), bool)
-        uncovered = int(round((~inside).mean() * len(rest)))
-    return SurfaceMesh(vertices=mesh.vertices, faces=faces, method="triples", particles=used, holes=holes,
-                       nonmanifold_edges=nonmanifold, uncovered=uncovered)
+    # a particle is enclosed when some inside (not flooded) tetrahedron has it as a corner
+    covered = np.zeros(len(pos), bool)
+    covered[T[~outside[:m]].ravel()] = True
+    return SurfaceMesh(vertices=pos[used], faces=faces, method="triples", particles=used, holes=holes,
+                       nonmanifold_edges=nonmanifold, uncovered=int(np.sum(~covered)))
 
 
 def _opposite(T: np.ndarray, tets: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -219,24 +216,43 @@ def _opposite(T: np.ndarray, tets: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return v[np.arange(len(v)), off.argmax(axis=1)]
 
 
+def _face_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    fn = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    return fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+
+
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """(v, 3) float unit normals: the average of the unit normals of the triangles at each vertex (§5.2)."""
-    fn = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    fn = _face_normals(vertices, faces)
     vn = np.zeros_like(vertices)
     for k in range(3):
         np.add.at(vn, faces[:, k], fn)
     return vn / np.maximum(np.linalg.norm(vn, axis=1, keepdims=True), 1e-300)
 
 
-def dilate(mesh: SurfaceMesh, radii: np.ndarray) -> SurfaceMesh:
-    """Move every vertex along its normal by ``radii`` ((v,) float, or (n,) per particle of the model)."""
+def dilate(mesh: SurfaceMesh, radii: np.ndarray, mitre: bool = True) -> SurfaceMesh:
+    """Move every vertex along its normal by its radius ((v,) float, or (n,) per particle of the model).
+
+    mitre : the paper moves each vertex by exactly r; then, where the surface bends, the
+        triangles' planes end up closer than r to the centres (a 90-degree edge by 0.29 r) and
+        the spheres poke through.  With ``mitre`` the move is r / cos, cos the mean of
+        n_vertex . n_triangle over the vertex's triangles (bounded to 2 r), so each plane
+        lies about r out and sharp edges stay sharp.  Identical on smooth parts.
+    """
     if mesh.dilated:
         return mesh
     radii = np.asarray(radii, float)
     if mesh.particles is not None and len(radii) != len(mesh.vertices):
         radii = radii[mesh.particles]
-    v = mesh.vertices + vertex_normals(mesh.vertices, mesh.faces) * radii[:, None]
+    vn = vertex_normals(mesh.vertices, mesh.faces)
+    if mitre:
+        fn = _face_normals(mesh.vertices, mesh.faces)
+        cos, count = np.zeros(len(vn)), np.zeros(len(vn))
+        for k in range(3):
+            np.add.at(cos, mesh.faces[:, k], np.einsum("ij,ij->i", vn[mesh.faces[:, k]], fn))
+            np.add.at(count, mesh.faces[:, k], 1.0)
+        radii = radii / np.clip(cos / np.maximum(count, 1.0), 0.5, 1.0)
+    v = mesh.vertices + vn * radii[:, None]
     return SurfaceMesh(vertices=v, faces=mesh.faces, method=mesh.method, dilated=True, particles=mesh.particles,
                        holes=mesh.holes, nonmanifold_edges=mesh.nonmanifold_edges, uncovered=mesh.uncovered)
 
@@ -333,14 +349,14 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
 
 
 def dilated_mesh(particles, radii=None, method: str = "triples", voxel: float | None = None,
-                 gap: float = DEFAULT_GAP) -> SurfaceMesh:
+                 gap: float = DEFAULT_GAP, mitre: bool = True) -> SurfaceMesh:
     """The visualisation mesh of §5: ``triples`` (adjoining triples, dilation) or ``implicit``.
 
     ``voxel`` is the marching-cubes voxel of ``implicit`` (unused by ``triples``).
     """
     if method == "triples":
         pos, rad, _, _ = _arrays(particles, radii)
-        return dilate(triangle_mesh(pos, rad, gap=gap), rad)
+        return dilate(triangle_mesh(pos, rad, gap=gap), rad, mitre=mitre)
     if method == "implicit":
         return implicit_mesh(particles, radii, voxel=voxel)
     raise InvalidInput("method", method, f"must be one of {', '.join(METHODS)}")

@@ -12,9 +12,9 @@ analytic signed distance (positive inside) used to build the particles fast:
   projected lattice) projected onto that offset surface, then a few numpy steps of pair
   repulsion with re-projection, as a fresh fill relaxed against the surface would be.
   Used for the skin precision / recall targets.
-* ``dense_fill``: see its docstring; used for the mesh accuracy tests.  Its outer layer
-  still has gaps of up to ~3 r where the surface dips to the second layer: the dilated
-  mesh lands 4-6 % below the input volume (mean distance ~0.25 r), short of the 2 % target.
+* ``dense_fill``: see its docstring; used for the mesh accuracy tests (volume and
+  Hausdorff targets).  Its outer layer keeps vacancies up to ~3.5 r wide, which is why the
+  triples mesh needs a gap tolerance of 0.8 (see ljworkflow.surface.DEFAULT_GAP).
 
 Ground truth skin (``true_skin``): particles whose sphere is within ``tol`` (default r / 2)
 of the input surface.  On a relaxed fill the outer layer touches the surface (gap ~ 0) and

@@ -2,11 +2,10 @@
 
 Reference set: ``reference_fills.dense_fill`` (fcc lattice warped so its outer layer lies on
 the surface offset by r, relaxed, outer band re-projected): its spheres touch the input
-surface like a fresh fill's.  Measured here (r = 1): triples volume 0.945-0.958 of the input,
-implicit 0.979-0.985; Hausdorff 1.2-2.7 r (triples), 0.8-2.0 r (implicit).  The issue's 2 %
-volume target is met by the implicit mesh on sphere, torus and cube with holes; the triples
-mesh misses it by 3-4 % because this emulated outer layer keeps gaps up to ~3 r where the
-mesh dips to the second layer -- asserted at 6 % here, to re-measure on real fills.
+surface like a fresh fill's, so the issue's targets apply -- dilated volume within 2 % of
+the input, Hausdorff <= one skin diameter (2 r).  Measured (r = 1, gap 0.8, mitred
+dilation): volume ratio sphere 0.989, torus 0.987, cube with holes 1.000, slab with fin
+0.999; Hausdorff 0.12-1.2 r.  Implicit: 0.979-0.985, Hausdorff 0.8-2.0 r.
 """
 
 import numpy as np
@@ -27,18 +26,24 @@ def fill(name):
     return FILLS[name]
 
 
-@pytest.mark.parametrize("name", ["sphere", "torus", "cube_with_holes"])
-def test_triples_closed_right_topology_and_close(name):
+@pytest.mark.parametrize("name", list(SHAPES))
+def test_triples_meets_targets(name):
     shape, p = SHAPES[name], fill(name)
     m = dilated_mesh(p, 1.0, method="triples")
     assert m.closed and m.watertight
     acc = compare(m, shape.mesh, samples=8000)
-    # genus 0, 1 and 5 (three crossing tunnels); one spurious handle at a sharp tunnel rim of the cube
-    assert abs(acc["euler"] - acc["reference_euler"]) <= (0 if name != "cube_with_holes" else 2)
-    assert abs(acc["volume_ratio"] - 1) < 0.06, acc
-    assert acc["hausdorff"] <= 3.0 and acc["mean_distance"] < 0.35, acc
-    if name != "cube_with_holes":  # its rims are sharp concave edges: 2.7 r
-        assert acc["hausdorff"] <= 2.0
+    assert acc["euler"] == acc["reference_euler"]  # genus 0, 1, 5 (three crossing tunnels), 0
+    assert abs(acc["volume_ratio"] - 1) <= 0.02, acc
+    assert acc["hausdorff"] <= 2.0 and acc["mean_distance"] < 0.25, acc
+
+
+def test_paper_dilation_cuts_edges():
+    # the paper's literal dilation (every vertex moved by r) chamfers the cube's edges:
+    # spheres poke out there and the volume falls short; the mitred one keeps the edges
+    shape, p = SHAPES["cube_with_holes"], fill("cube_with_holes")
+    plain = dilated_mesh(p, 1.0, mitre=False).volume / shape.mesh.volume
+    mitred = dilated_mesh(p, 1.0).volume / shape.mesh.volume
+    assert plain < 0.98 < mitred
 
 
 @pytest.mark.parametrize("name", ["sphere", "torus", "cube_with_holes"])
@@ -54,11 +59,9 @@ def test_implicit_meets_volume_target(name):
 def test_dilation_puts_every_particle_inside_and_moves_by_radius():
     p = fill("sphere")
     raw = triangle_mesh(p, 1.0)
-    dil = dilate(raw, np.ones(len(p)))
-    # undilated vertices are centres: 75 % on the outer layer (R - r = 13), the rest second-layer
-    # particles seen through gaps of the emulated outer layer -- the cause of the 4 % volume deficit
-    on_layer = np.abs(np.linalg.norm(raw.vertices, axis=1) - 13.0) < 1e-6
-    assert on_layer.mean() > 0.7 and np.all(np.linalg.norm(raw.vertices, axis=1) > 13.0 - 2.0)
+    dil = dilate(raw, np.ones(len(p)), mitre=False)
+    # undilated vertices are the outer centres (R - r = 13); the paper's move is exactly r
+    assert np.allclose(np.linalg.norm(raw.vertices, axis=1), 13.0, atol=1e-6)
     assert np.allclose(np.linalg.norm(dil.vertices - raw.vertices, axis=1), 1.0)
     assert np.all(dil.trimesh.contains(p))
     assert dilate(dil, np.ones(len(p))) is dil
@@ -75,7 +78,9 @@ def test_torn_skin_reported_and_implicit_offered():
     p = fill("sphere")
     sparse = p[np.random.default_rng(1).random(len(p)) >= 0.5]  # a fragmenting object
     m = dilated_mesh(sparse, 1.0, method="triples")
-    assert not m.closed and m.uncovered > 50 and m.nonmanifold_edges > 0
+    assert not m.closed and m.nonmanifold_edges > 50
+    scattered = dilated_mesh(p[np.random.default_rng(1).random(len(p)) >= 0.7], 1.0)
+    assert scattered.uncovered > 10  # isolated particles left outside every triangle
     with pytest.raises(MeshDefect, match="implicit"):
         m.check_closed()
     alt = dilated_mesh(sparse, 1.0, method="implicit")
@@ -83,9 +88,11 @@ def test_torn_skin_reported_and_implicit_offered():
 
 
 def test_gap_tolerance_edge():
-    # a gap tolerance below the square-facet diagonal (sqrt 2 - 1 = 0.414) tears the mesh
-    p = fill("torus")
-    assert dilated_mesh(p, 1.0, gap=0.5).closed
+    # a gap tolerance below the square-facet diagonal (sqrt 2 - 1 = 0.414) tears the mesh;
+    # 0.5 stays closed but dips into the vacancies of the outer layer
+    shape, p = SHAPES["torus"], fill("torus")
+    half = dilated_mesh(p, 1.0, gap=0.5)
+    assert half.closed and half.volume < 0.995 * dilated_mesh(p, 1.0).volume
     assert not dilated_mesh(p, 1.0, gap=0.2).closed
 
 

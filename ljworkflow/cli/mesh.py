@@ -15,7 +15,7 @@ def add_arguments(p):
     p.add_argument("--method", choices=("triples", "implicit"), default="triples")
     p.add_argument("--voxel", type=float, default=None, help="implicit: marching-cubes voxel in metres "
                    "(default half the smallest radius)")
-    p.add_argument("--gap", type=float, default=0.5, help="triples: adjoining tolerance, fraction of r_i + r_j")
+    p.add_argument("--gap", type=float, default=0.8, help="triples: adjoining tolerance, fraction of r_i + r_j")
     p.add_argument("--require-closed", action="store_true", help="fail instead of writing an open mesh")
     p.add_argument("--out", required=True, help="mesh file: .ply, .stl, .obj or .off")
 
