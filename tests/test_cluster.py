@@ -5,6 +5,7 @@ Tests marked ``slurm`` need a running one-node cluster (``bash .ci/slurm-up.sh``
 """
 
 import hashlib
+import importlib.util
 import json
 import re
 import shutil
@@ -155,9 +156,7 @@ def test_sbatch_wait_matches_inprocess_run(tmp_path, np_=2):
     run_inprocess(ref)
     rd = deck(tmp_path / "slurm")
     cluster.write_submit(rd.path, ntasks=np_, time="00:05:00")
-    # the conventional way, exactly as a user types it
-    proc = subprocess.run(["sbatch", "--wait", "submit.sh"], cwd=rd.path, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr
+    cluster.submit(rd.path, wait=True)
     st = cluster.status(rd.path)
     assert st["status"] == "complete" and st["step"] == 200 and st["job_state"] == "COMPLETED", st
     events = cluster.job_events(rd.path)[st["job"]]
@@ -172,6 +171,41 @@ def test_sbatch_wait_matches_inprocess_run(tmp_path, np_=2):
     np.testing.assert_allclose(a[-1, 2:5], b[-1, 2:5], rtol=1e-9)
     assert cluster.collect(rd.path)["status"] == "complete"
     assert read_manifest(rd.path)["status"] == "complete" and read_status(rd.path)["status"] == "complete"
+
+
+@pytest.mark.slurm
+@needs_slurm
+@pytest.mark.skipif(importlib.util.find_spec("ljworkflow.cli.run") is None, reason="ljw run (scenes) not available")
+def test_drop_scene_via_sbatch_matches_inprocess_and_postprocesses_alike(tmp_path):
+    ljw = str(Path(sys.executable).parent / "ljw")
+    out = tmp_path / "drop"
+    prep = subprocess.run([ljw, "run", "drop-elastic", "--out", str(out), "--deck-only", "--np", "2", "--time", "00:10:00"],
+                          capture_output=True, text=True)
+    assert prep.returncode == 0, prep.stderr
+    assert cluster.status(out)["status"] == "prepared" and (out / "submit.sh").exists()
+    ref = tmp_path / "inproc"
+    shutil.copytree(out, ref)
+    run_inprocess(RunDirectory(ref))
+    # the conventional way, exactly as a user types it
+    proc = subprocess.run(["sbatch", "--wait", "submit.sh"], cwd=out, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    st = json.loads(subprocess.run([ljw, "status", str(out), "--json", "--collect"], capture_output=True,
+                                   text=True).stdout)
+    assert st["status"] == "complete" and st["job_state"] == "COMPLETED", st
+    assert read_manifest(out)["status"] == "complete"
+    from ljworkflow.particles import read_data
+
+    a, b = read_data(ref / "final.data"), read_data(out / "final.data")
+    # the damped drop (friction at zero temperature: no random forces) is deterministic; 1 vs 2
+    # ranks differ by force summation order only: measured 5e-12 of the ~9-unit object size over
+    # 7537 steps; 1e-8 (as the scenes' own in-process vs mpirun test) is far from any real change
+    assert np.max(np.abs(a.positions - b.positions)) < 1e-8
+    # post-processing reads the cluster run exactly as the in-process one
+    for d in (ref, out):
+        r = subprocess.run([ljw, "skin", str(d), "--out", str(d / "skin.txt")], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+    assert (ref / "skin.txt").read_text() == (out / "skin.txt").read_text()
+    assert len((out / "skin.txt").read_text().split()) > 0
 
 
 @pytest.mark.slurm
