@@ -144,13 +144,19 @@ def choose_table(sections, tol: float = DEFAULT_FORCE_TOLERANCE) -> tuple[str, i
     if not (0 < tol < 1):
         raise InvalidInput("force_tolerance", tol, "relative force error in (0, 1), e.g. 1e-5")
     best = None
-    for style in ("linear", "spline"):
+    for style in ("spline", "linear"):
+        if best is not None:  # skip a style whose predicted N (error ~ N^-2 or N^-4) already costs more
+            order = 2 if style == "linear" else 4
+            pred = max(256 * (force_error(p, inner, rc, 256, style) / (SAFETY * tol)) ** (1 / order)
+                       for p, inner, rc in sections)
+            if cost(style, max(int(pred / 1.5), N_MIN)) >= best[0]:
+                continue
         ns = [_smallest_n(p, inner, rc, style, tol) for p, inner, rc in sections]
         if None in ns:
             continue
         n = max(ns)
         c = cost(style, n)
-        if best is None or c < best[0]:
+        if best is None or c <= best[0]:  # ties go to linear (simpler, exact at the grid points)
             err = max(force_error(p, inner, rc, n, style) for p, inner, rc in sections)
             best = (c, style, n, err)
     if best is None:

@@ -37,8 +37,10 @@ from .units import Scales
 #: Default tolerance F(rc)/F_min: 12-6 cut at 2.35 sigma (2.09 r0), first four fcc shells.
 DEFAULT_ETA_C = 0.02
 #: dt = TIME_STEP_FACTOR / omega_max, omega_max = max_ij sqrt(k_ij / min(m_i, m_j)).
-#: Measured (benchmarks/results/pair_speed_dt.csv): velocity Verlet on fcc 12-6 near melting
-#: blows up at C ~ 0.5 and drifts below 1e-4 of kT per particle per 1000 steps at C = 0.1.
+#: Measured (elasticity.measure_time_step; benchmarks/results/pair_speed_dt.csv): velocity
+#: Verlet on a 256-particle fcc solid at kT = 0.1 eps is lost at C = 0.4 (12-6 and 11.3-5.7),
+#: still bounded at C = 0.3; at C = 0.1 the energy drifts < 0.004 kT per particle in 2000 steps.
+#: C = 0.1 is thus a safety factor ~4 below the blow-up.
 TIME_STEP_FACTOR = 0.1
 #: Neighbours per particle beyond which the cutoff is called too costly (eta_c too small).
 MAX_NEIGHBOURS = 2000

@@ -1,0 +1,203 @@
+"""Bulk elasticity and time-step stability measured with LAMMPS (paper §3.4; issue items 4b, 4c, 6).
+
+:func:`measure_moduli` strains a periodic sample (the material's lattice, or any data file
+such as a filled object's interior) by ``+-strain`` in each of the 3 (2D) or 6 (3D) Voigt
+components, reads the stress (``-p_IJ``) after ``run 0`` (or after relaxing the atoms at
+fixed box, for samples that are not Bravais lattices) and returns the central-difference
+stiffness matrix with the VRH moduli.  At fixed geometry every force scales with epsilon, so
+one measurement calibrates epsilon to a target modulus (:func:`calibrate`).
+
+:func:`measure_time_step` runs a thermal solid NVE at ``dt = C / omega_max`` for several
+``C`` and reports the energy drift and blow-ups, from which
+:data:`ljworkflow.targets.TIME_STEP_FACTOR` is chosen.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from . import engine, lattice
+from .errors import InvalidInput, LammpsError, UnstableSimulation
+from .tables import write_tables
+from .targets import Material, PairParams, time_step
+
+_VOIGT = {3: ("xx", "yy", "zz", "yz", "xz", "xy"), 2: ("xx", "yy", "xy")}
+
+
+@dataclass(frozen=True, eq=False)
+class Measurement:
+    """Moduli measured on a periodic sample, SI (Pa in 3D, N/m in 2D).
+
+    C : (6, 6) or (3, 3) float Voigt stiffness, SI; natoms, strain used, residual pressure
+    (SI) of the unstrained sample.
+    """
+
+    C: np.ndarray
+    natoms: int
+    strain: float
+    residual_pressure: float
+
+    def moduli(self) -> dict:
+        return lattice.isotropic_moduli(self.C)
+
+    @property
+    def young(self) -> float:
+        return self.moduli()["young"]
+
+    @property
+    def poisson(self) -> float:
+        return self.moduli()["poisson"]
+
+    @property
+    def young_100(self) -> float:
+        return self.moduli()["young_100"]
+
+
+def _lattice_density(material: Material) -> float:
+    a = material.extras["spacing_over_r0"]  # nn distance in reduced units (r0 of (1,1) = 1)
+    return 4.0 / (a * math.sqrt(2.0)) ** 3 if material.dimension == 3 else 2.0 / (math.sqrt(3.0) * a * a)
+
+
+def _single_type(material: Material) -> Material:
+    """The type-1 material alone (a lattice sample has one type)."""
+    if material.ntypes == 1:
+        return material
+    return replace(material, radii=material.radii[:1], masses=material.masses[:1],
+                   pairs=tuple(p for p in material.pairs if p[:2] == (1, 1)))
+
+
+def _box(sim) -> dict:
+    lo, hi, xy, yz, xz, _, _ = sim.lmp.extract_box()
+    return dict(xlo=lo[0], xhi=hi[0], ylo=lo[1], yhi=hi[1], zlo=lo[2], zhi=hi[2], xy=xy, xz=xz, yz=yz)
+
+
+def _strained(box: dict, comp: str, e: float, dimension: int) -> dict:
+    b = dict(box)
+    if comp in ("xx", "yy", "zz"):
+        ax = comp[0]
+        lo, hi = b[f"{ax}lo"], b[f"{ax}hi"]
+        mid, half = 0.5 * (lo + hi), 0.5 * (hi - lo) * (1 + e)
+        b[f"{ax}lo"], b[f"{ax}hi"] = mid - half, mid + half
+        if ax == "y":  # tilts scale with the box
+            b["xy"] *= 1 + e
+        if ax == "z":
+            b["xz"] *= 1 + e
+            b["yz"] *= 1 + e
+    else:  # engineering shear gamma: tilt = gamma * length of the second axis
+        second = {"xy": "y", "xz": "z", "yz": "z"}[comp]
+        b[comp] += e * (b[f"{second}hi"] - b[f"{second}lo"])
+    return b
+
+
+def measure_moduli(material: Material, directory, *, cells: int = 5, strain: float = 1e-5,
+                   data_file: str | None = None, relax: bool = False, relax_box: bool = False,
+                   perturb: float = 0.0, seed: int = 12345, force_tolerance: float = 1e-7,
+                   native: bool = True) -> Measurement:
+    """Stiffness of a periodic sample of ``material`` by +-``strain`` in every Voigt component.
+
+    Sample: ``cells``^D unit cells of the type-1 lattice at the zero-pressure spacing, or
+    ``data_file`` (a LAMMPS data file in ``directory``, reduced units of ``material.scales``).
+    ``perturb`` (reduced length) displaces atoms randomly first; ``relax_box`` then relaxes
+    box and atoms to zero stress, ``relax`` relaxes the atoms after every strain (needed for
+    any sample that is not a Bravais lattice).  The pair style is the material's
+    (``write_tables``; ``native=False`` forces the table even for 12-6).
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    if not (0 < strain < 0.05):
+        raise InvalidInput("strain", strain, "a small strain in (0, 0.05), e.g. 1e-5")
+    dim = material.dimension
+    mat1 = material if data_file else _single_type(material)
+    tb = write_tables(mat1, directory, force_tolerance=force_tolerance, native=native)
+    ctx = dict(title="strain measurement", scales=material.scales, dimension=dim, tables=tb, cells=cells,
+               lattice_density=_lattice_density(material), perturb=perturb, seed=seed, relax_box=relax_box)
+    if data_file:
+        ctx["data_file"] = data_file
+    comps = _VOIGT[dim]
+    with engine.Simulation(directory, log="log.strain.lammps") as sim:
+        sim.commands(engine.render("strain.lmp.j2", **ctx))
+        box0 = _box(sim)
+        p0 = np.array([sim.thermo(f"p{c}") for c in comps])
+        C = np.empty((len(comps), len(comps)))
+        for I, comp in enumerate(comps):
+            stress = []
+            for sgn in (1.0, -1.0):
+                sim.commands(engine.render("strain_step.lmp.j2", box=_strained(box0, comp, sgn * strain, dim),
+                                           relax=relax, dimension=dim))
+                stress.append(-np.array([sim.thermo(f"p{c}") for c in comps]))
+            C[:, I] = (stress[0] - stress[1]) / (2 * strain)
+        natoms = sim.natoms
+    C = 0.5 * (C + C.T) * material.scales.pressure
+    return Measurement(C, natoms, strain, float(np.max(np.abs(p0))) * material.scales.pressure)
+
+
+def scale_epsilon(material: Material, factor: float) -> Material:
+    """``material`` with every epsilon times ``factor`` (geometry, masses unchanged; dt follows)."""
+    if not (math.isfinite(factor) and factor > 0):
+        raise InvalidInput("factor", factor, "a finite epsilon scale factor > 0")
+    pairs = tuple((i, j, PairParams(p.epsilon * factor, p.r0, p.n, p.m, p.rc)) for i, j, p in material.pairs)
+    sc = replace(material.scales, energy=material.scales.energy * factor)
+    young = None if material.young is None else material.young * factor
+    be = None if material.binding_energy is None else material.binding_energy * factor
+    return replace(material, pairs=pairs, scales=sc, dt=time_step(pairs, material.masses), young=young,
+                   binding_energy=be)
+
+
+def calibrate(material: Material, directory, target: float | None = None, modulus: str = "vrh",
+              **measure) -> tuple[Material, Measurement]:
+    """Scale epsilon so that the measured Young modulus equals ``target`` (default: material.young).
+
+    Forces are linear in epsilon at fixed geometry, so one measurement fixes the factor;
+    returns the calibrated material and the measurement it came from.
+    """
+    target = material.young if target is None else float(target)
+    if target is None or not target > 0:
+        raise InvalidInput("target", target, "a Young modulus > 0 (Pa, N/m in 2D)")
+    meas = measure_moduli(material, directory, **measure)
+    got = meas.moduli()["young" if modulus == "vrh" else "young_100"]
+    cal = scale_epsilon(material, target / got)
+    return replace(cal, young=target, extras={**cal.extras, "calibrated_from": got}), meas
+
+
+def measure_time_step(material: Material, directory, factors=(0.05, 0.1, 0.2, 0.3, 0.5, 0.8), *,
+                      temperature: float = 0.1, steps: int = 2000, cells: int = 4, seed: int = 4242,
+                      force_tolerance: float = 1e-7) -> list[dict]:
+    """NVE runs of a thermal type-1 solid at ``dt = C / omega_max`` for each ``C`` in ``factors``.
+
+    ``temperature`` is kT in units of the (1,1) binding energy.  Returns rows
+    ``{factor, dt (s), drift, fluctuation, stable}``: drift = |E_end - E_0| and fluctuation
+    = std(E) per particle, both in units of kT; unstable runs are those the energy guard or
+    LAMMPS stops (non-finite energy, lost atoms) or whose energy grows by more than 10 kT.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    mat1 = _single_type(material)
+    tb = write_tables(mat1, directory, force_tolerance=force_tolerance)
+    base = time_step(mat1.pairs, mat1.masses, 1.0) / material.scales.time  # 1 / omega_max, reduced
+    rows = []
+    for c in factors:
+        every = max(steps // 50, 1)
+        deck = engine.render("pair_dt.lmp.j2", scales=material.scales, dimension=material.dimension, tables=tb,
+                             cells=cells, lattice_density=_lattice_density(material), temperature=temperature,
+                             seed=seed, dt=c * base, thermo_every=every)
+        row = dict(factor=float(c), dt=float(c * base * material.scales.time))
+        try:
+            with engine.Simulation(directory, log=f"log.dt_{c:g}.lammps") as sim:
+                sim.commands(deck)
+                es = []
+                for _ in range(50):
+                    sim.run(every)
+                    es.append(sim.thermo("etotal"))
+                es = np.array(es)
+                row.update(drift=float(abs(es[-1] - es[0]) / temperature),
+                           fluctuation=float(np.std(es) / temperature))
+                row["stable"] = bool(np.all(np.isfinite(es)) and np.max(np.abs(es - es[0])) < 10 * temperature)
+        except (UnstableSimulation, LammpsError) as exc:
+            row.update(drift=math.inf, fluctuation=math.inf, stable=False, error=type(exc).__name__)
+        rows.append(row)
+    return rows

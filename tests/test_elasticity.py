@@ -1,0 +1,41 @@
+"""LAMMPS strain measurements vs lattice sums, calibration of epsilon, time-step stability edge."""
+
+import pytest
+
+from ljworkflow import elasticity, lattice
+from ljworkflow.targets import TIME_STEP_FACTOR, derive
+
+
+@pytest.mark.parametrize("n,m,dim", [(12.0, 6.0, 3), (11.3, 5.7, 3), (11.3, 5.7, 2)])
+def test_strain_measurement_matches_lattice_sums(tmp_path, n, m, dim):
+    mat = derive(1e-3, young=3e5, n=n, m=m, dimension=dim)
+    p = mat.pair(1, 1)
+    el = lattice.elastic_constants(p.potential, p.rc, lattice.default_packing(dim))
+    meas = elasticity.measure_moduli(mat, tmp_path, cells=5 if dim == 3 else 8)
+    assert meas.residual_pressure < 1e-6 * mat.young  # the lattice sums' spacing is stress-free in LAMMPS
+    got, ref = meas.moduli(), el.moduli()
+    for key in ("young", "poisson", "young_100", "bulk", "shear"):
+        assert got[key] == pytest.approx(ref[key], rel=0.01), key
+    assert got["young"] == pytest.approx(3e5, rel=0.01)
+    assert meas.C[0, 1] == pytest.approx(meas.C[-1, -1], rel=0.01)  # Cauchy relation measured
+
+
+def test_calibration_reaches_target_modulus(tmp_path):
+    """epsilon set from E[100] (wrong target measure); one VRH measurement recalibrates it."""
+    target = 3e5
+    mat = derive(1e-3, young=target, n=11.3, m=5.7, modulus="100")
+    cal, meas = elasticity.calibrate(mat, tmp_path / "a", target=target, cells=4, perturb=0.02, relax=True,
+                                     relax_box=True)
+    assert abs(meas.young / target - 1) > 0.3  # the uncalibrated sample was far off
+    check = elasticity.measure_moduli(cal, tmp_path / "b", cells=4, perturb=0.02, relax=True, relax_box=True, seed=99)
+    assert check.young == pytest.approx(target, rel=0.02)
+    assert cal.dt > mat.dt  # E[100] < E_VRH: epsilon was too large; softer pairs, longer time step
+
+
+def test_time_step_above_the_stable_one_is_detected(tmp_path):
+    mat = derive(1e-3, young=3e5, n=11.3, m=5.7)
+    ok, bad = elasticity.measure_time_step(mat, tmp_path, factors=(TIME_STEP_FACTOR, 6 * TIME_STEP_FACTOR),
+                                           steps=1000, cells=3)
+    assert ok["stable"] and ok["drift"] < 0.02  # energy per particle conserved to 2% of kT
+    assert ok["dt"] == pytest.approx(mat.dt, rel=1e-9)
+    assert not bad["stable"] and bad["error"] in ("LostAtoms", "NonFiniteEnergy", "UnstableSimulation", "LammpsError")
