@@ -67,3 +67,29 @@ def test_default_material_is_soft_solid():
     assert mat.young == 3e5 and mat.density == 1000.0 and mat.ntypes == 3
     assert mat.pair(1, 1).n == 12 and 2.0 < mat.pair(1, 1).rc / mat.pair(1, 1).r0 < 2.3
     assert mat.dt > 0
+
+
+def test_cli_json_and_table_contract(tmp_path, capsys):
+    from ljworkflow.cli import main
+    from ljworkflow.tables import read_table_file
+
+    table = tmp_path / "pair.table"
+    rc = main(["targets", "--radius", "1e-3", "--young", "3e5", "--eta-c", "0.02", "--n", "11.3", "--m", "5.7",
+               "--density", "1000", "--json", "--table", str(table)])
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("epsilon", "r0", "n", "m", "rc", "dt", "pair_style", "pair_coeff", "table_length_scale",
+                "table_energy_scale"):
+        assert key in out
+    assert out["r0"] == 2e-3 and out["n"] == 11.3
+    ref = derive(1e-3, young=3e5, eta_c=0.02, n=11.3, m=5.7)
+    assert out["epsilon"] == pytest.approx(ref.pair(1, 1).epsilon, rel=1e-12)
+    assert out["pair_style"].startswith("table ") and out["pair_coeff"] == ['1 1 "pair.table" PAIR_1_1']
+    assert out["table_length_scale"] == out["r0"] and out["table_energy_scale"] == out["epsilon"]
+    # the file in SI after scaling: energy at r0 is -(epsilon - |Phi(rc)|)
+    r, e, _ = read_table_file(table)["PAIR_1_1"]
+    assert r[-1] * out["table_length_scale"] == pytest.approx(out["rc"], rel=1e-12)
+    assert int(out["pair_style"].split()[-1]) == len(r)
+    # infeasible targets exit 2 with the target to move
+    assert main(["targets", "--radius", "1e-3", "--young", "3e5", "--binding-energy", "1e-2"]) == 2
+    assert "lower the binding energy" in capsys.readouterr().err
