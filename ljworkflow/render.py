@@ -47,8 +47,11 @@ def _view_dir(elev, azim):
 
 
 def draw(ax, model=None, mesh=None, style: str = "shaded", colors=None, elev: float = 25.0, azim: float = -60.0,
-         light=(1.0, 0.5, 1.0), bounds=None):
-    """Draw one frame on a 3D axis: ``model`` (ParticleModel) for spheres, ``mesh`` (SurfaceMesh) otherwise."""
+         light=None, bounds=None):
+    """Draw one frame on a 3D axis: ``model`` (ParticleModel) for spheres, ``mesh`` (SurfaceMesh) otherwise.
+
+    light : (3,) direction towards the light; default above and left of the camera
+    """
     from matplotlib.colors import to_rgb
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
@@ -83,11 +86,12 @@ def draw(ax, model=None, mesh=None, style: str = "shaded", colors=None, elev: fl
     else:
         n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-        L = np.asarray(light, float) / np.linalg.norm(light)
+        L = _view_dir(elev + 35.0, azim - 35.0) if light is None else np.asarray(light, float)
+        L = L / np.linalg.norm(L)
         lambert = np.clip(n @ L, 0.0, 1.0)
         base = np.array(to_rgb((colors or ["lightsteelblue"])[0]))
-        coll = Poly3DCollection(tris, facecolors=np.clip(base * (0.25 + 0.75 * lambert[:, None]), 0, 1),
-                                edgecolors="none")
+        rgb = np.clip(base * (0.25 + 0.75 * lambert[:, None]), 0, 1)
+        coll = Poly3DCollection(tris, facecolors=rgb, edgecolors=rgb, linewidths=0.2)  # no seams between faces
     ax.add_collection3d(coll)
     return ax
 

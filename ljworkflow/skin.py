@@ -24,9 +24,11 @@ from scipy import ndimage
 from .errors import InvalidInput
 from .particles import ParticleModel
 
-#: default voxel side as a fraction of the smallest radius: measured on the reference
-#: fills (tests/test_skin.py): 1.0 keeps recall >= 99 % and precision >= 95 %, finer voxels
-#: cost (r / voxel)^3 more memory for no gain in precision.
+#: default voxel side as a fraction of the smallest radius.  Measured on relaxed reference
+#: fills (tests/test_skin.py, benchmarks/skin_mesh.py): recall 1.000 from 0.5 to 1.5;
+#: precision 0.56 at 0.5 (voxels fall through the vacancies of the outer layer and touch the
+#: second one), 0.92-0.99 at 1.0, falling again above 1.3 (a voxel then reaches a second
+#: layer itself).  1.0 also keeps the stencil at 3^3 voxels: 1M particles in ~3 s.
 DEFAULT_VOXEL_FRACTION = 1.0
 
 

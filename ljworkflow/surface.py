@@ -2,18 +2,21 @@
 
 Two methods:
 
-* ``triples`` -- the paper's: triangles of three mutually adjoining skin particles (centre
-  distance below ``(r_i + r_j) * (1 + gap)``), then a dilation of every vertex along the
-  average of its triangles' normals by the particle's radius.  Which adjoining triples form
-  *the* surface is decided on the Delaunay tetrahedralisation of the skin centres: a
-  triangle is a *wall* when its three edges adjoin; the outside is flooded from infinity
-  through every face that is not a wall; the surface is the walls between the outside and
-  the rest, oriented towards the outside.  This drops the triples that cross the skin where
-  it is more than one particle thick (edges, corners, thin parts) -- the non-manifold fans
-  a plain enumeration of triples gives -- and never makes crossing triangles.  Where the
-  skin is torn (gaps wider than the gap tolerance) the flood enters the object; walls
-  with the outside on both sides are kept once, oriented away from the particles, and the
-  mesh reports its ``holes`` (boundary loops): use the ``implicit`` method there.
+* ``triples`` -- the paper's: triangles of three mutually adjoining particles (centre
+  distance below ``(r_i + r_j) * (1 + gap)``) covering the object, then a dilation of every
+  vertex along the average of its triangles' normals by the particle's radius.  Which
+  adjoining triples form *the* surface is decided on the Delaunay tetrahedralisation of
+  the centres (qhull): a tetrahedron is *solid* when its four particles mutually adjoin;
+  the outside is flooded from infinity through the non-solid ones; the surface is the
+  faces between solid tetrahedra and the outside, oriented towards it.  So it is closed by
+  construction, its vertices are external particles (99 % of them in the §5.1 skin), and it
+  never has crossing triangles nor the non-manifold fans a plain enumeration of adjoining
+  triples gives where the skin is more than one particle thick (edges, corners, thin
+  parts); voids of the packing that the outside does not reach are ignored.  Where the
+  skin is torn or sparse (gaps wider than the tolerance) solid tetrahedra touch by an edge
+  only or particles are left alone: the mesh counts its ``nonmanifold_edges`` and the
+  ``uncovered`` particles, and :meth:`SurfaceMesh.check_closed` points to ``implicit``.
+  The dilation is mitred by default (see :func:`dilate`).
 * ``implicit`` -- marching cubes (scikit-image) on a smooth summed-kernel field (Desbrun
   1997 style: ``F(x) = sum_i w(|x - p_i| / (s r_i))``, ``w(q) = (1 - q^2)^3``).  The iso
   level puts the surface of a flat fcc (111) face at one radius above its outer centres,

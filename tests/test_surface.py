@@ -37,6 +37,17 @@ def test_triples_meets_targets(name):
     assert acc["hausdorff"] <= 2.0 and acc["mean_distance"] < 0.25, acc
 
 
+def test_vertices_are_the_skin():
+    # the triples surface and the voxel skin (§5.1) agree on which particles are external
+    from ljworkflow.skin import skin_mask
+
+    p = fill("cube_with_holes")
+    m = triangle_mesh(p, 1.0)
+    skin = skin_mask(p, 1.0)
+    assert skin[m.particles].mean() >= 0.99
+    assert len(m.particles) / skin.sum() > 0.85  # the voxel skin also takes some second-layer ones seen through vacancies
+
+
 def test_paper_dilation_cuts_edges():
     # the paper's literal dilation (every vertex moved by r) chamfers the cube's edges:
     # spheres poke out there and the volume falls short; the mitred one keeps the edges
