@@ -249,9 +249,13 @@ def _section_text(s: TableSection, pot, n: int) -> str:
 
 
 def write_table_file(path, pots, tol: float = DEFAULT_FORCE_TOLERANCE, native: bool = True,
-                     length_scale: float = 1.0, energy_scale: float = 1.0, header: str = "") -> PairTables:
+                     length_scale: float = 1.0, energy_scale: float = 1.0, header: str = "",
+                     style: str | None = None, n: int | None = None) -> PairTables:
     """Tabulate ``pots``: ((i, j, potential, rc), ...) in the units of the file; any potential with
-    energy/force/dforce/r0/depth (LJnm, Morse, Murrell).  Written atomically."""
+    energy/force/dforce/r0/depth (LJnm, Morse, Murrell).  Written atomically.
+
+    ``style`` and ``n`` fix the table instead of choosing it from ``tol`` (benchmarks, edge tests).
+    """
     path = Path(path)
     secs, plist = [], []
     for i, j, pot, rc in pots:
@@ -260,7 +264,15 @@ def write_table_file(path, pots, tol: float = DEFAULT_FORCE_TOLERANCE, native: b
         secs.append(TableSection(int(i), int(j), f"PAIR_{int(i)}_{int(j)}", inner, float(rc),
                                  pot.epsilon if lj else pot.depth, pot.r0, pot.n if lj else 0.0, pot.m if lj else 0.0))
         plist.append(pot)
-    style, n, err = choose_table([(p, s.inner, s.rc) for p, s in zip(plist, secs)], tol)
+    if (style is None) != (n is None):
+        raise InvalidInput("style, n", (style, n), "fix both the table style and N, or neither")
+    if style is None:
+        style, n, err = choose_table([(p, s.inner, s.rc) for p, s in zip(plist, secs)], tol)
+    else:
+        if style not in ("linear", "spline") or int(n) < 2:
+            raise InvalidInput("style, n", (style, n), "linear or spline, N >= 2")
+        n = int(n)
+        err = max(force_error(p, s.inner, s.rc, n, style) for p, s in zip(plist, secs))
     lines = [f"# ljworkflow pair table: {len(secs)} section(s), RSQ spacing, N = {n}, {style} interpolation",
              f"# force error <= {err:.3g} |F_min| over [{ERROR_FROM} r0, rc); energy shifted to 0 at rc",
              f"# 1 length unit = {fmt(length_scale)} m, 1 energy unit = {fmt(energy_scale)} J"]
@@ -275,7 +287,8 @@ def write_table_file(path, pots, tol: float = DEFAULT_FORCE_TOLERANCE, native: b
 
 
 def write_tables(material, directory, filename: str = "pair.table",
-                 force_tolerance: float = DEFAULT_FORCE_TOLERANCE, native: bool = True) -> PairTables:
+                 force_tolerance: float = DEFAULT_FORCE_TOLERANCE, native: bool = True,
+                 style: str | None = None, n: int | None = None) -> PairTables:
     """Write ``directory/filename`` for every type pair of ``material`` in its reduced units.
 
     ``native=False`` keeps ``pair_style table`` even for 12-6 (which otherwise runs as ``lj/cut/opt``
@@ -285,7 +298,8 @@ def write_tables(material, directory, filename: str = "pair.table",
         raise InvalidInput("filename", filename, "a plain file name; the directory is a separate argument")
     sc = material.scales
     pots = [(i, j, p.potential.scaled(sc.length, sc.energy), p.rc / sc.length) for i, j, p in material.pairs]
-    return write_table_file(Path(directory) / filename, pots, force_tolerance, native, sc.length, sc.energy)
+    return write_table_file(Path(directory) / filename, pots, force_tolerance, native, sc.length, sc.energy,
+                            style=style, n=n)
 
 
 def read_table_file(path) -> dict:

@@ -42,6 +42,10 @@ DEFAULT_ETA_C = 0.02
 #: still bounded at C = 0.3; at C = 0.1 the energy drifts < 0.004 kT per particle in 2000 steps.
 #: C = 0.1 is thus a safety factor ~4 below the blow-up.
 TIME_STEP_FACTOR = 0.1
+#: Largest cutoff tolerance accepted: above it rc is so close to r_fmin that a bond stretched a
+#: few percent beyond rc snaps with a force jump of eta_c |F_min| (energy kicks; see
+#: benchmarks/results/pair_speed_eta.csv for the NVE drift against eta_c).
+MAX_ETA_C = 0.5
 #: Neighbours per particle beyond which the cutoff is called too costly (eta_c too small).
 MAX_NEIGHBOURS = 2000
 #: Exponent range searched when n and m are solved from the targets (n = 2m unless rc is given).
@@ -267,6 +271,14 @@ def derive(radii, *, young: float | None = None, eta_c: float = DEFAULT_ETA_C, n
                                     f"{u.r_fmin * r0_11:.4g} m of LJ {n:g}-{m:g}: raise rc by "
                                     f"{(u.r_fmin * r0_11 - rc) * 1.01:.3g} m at least")
         eta_c = float(u.force(rc_red) / u.f_min)
+    if not 0 < eta_c < 1:
+        raise InvalidInput("eta_c", eta_c, "the cutoff tolerance F(rc)/F_min must lie in (0, 1)")
+    if eta_c > MAX_ETA_C:
+        u = LJnm(1.0, 1.0, n, m)
+        raise InfeasibleTargets(f"eta_c = {eta_c:.3g} cuts the force at {100 * eta_c:.0f}% of its strongest "
+                                f"attraction (rc = {u.cutoff(eta_c):.3f} r0, force minimum at {u.r_fmin:.3f} r0): "
+                                f"bonds snap with a force jump; lower eta_c to at most {MAX_ETA_C} "
+                                f"(rc = {u.cutoff(MAX_ETA_C):.3f} r0)")
     props = reduced_properties(n, m, eta_c, dimension, binding)
     if props["neighbours"] > MAX_NEIGHBOURS:
         base = reduced_properties(12.0, 6.0, DEFAULT_ETA_C, dimension)["neighbours"]

@@ -39,3 +39,17 @@ def test_time_step_above_the_stable_one_is_detected(tmp_path):
     assert ok["stable"] and ok["drift"] < 0.02  # energy per particle conserved to 2% of kT
     assert ok["dt"] == pytest.approx(mat.dt, rel=1e-9)
     assert not bad["stable"] and bad["error"] in ("LostAtoms", "NonFiniteEnergy", "UnstableSimulation", "LammpsError")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("dim", [2, 3])
+def test_calibration_on_relaxed_disordered_sample(tmp_path, dim):
+    """A perturbed, box-relaxed sample measured through the table (not the native style)."""
+    target = 2e5
+    mat = derive(1e-3, young=target, n=12.0, m=6.0, dimension=dim, modulus="100")
+    kw = dict(cells=6 if dim == 3 else 10, perturb=0.05, relax=True, relax_box=True, native=False,
+              force_tolerance=1e-5)
+    cal, meas = elasticity.calibrate(mat, tmp_path / "a", target=target, **kw)
+    check = elasticity.measure_moduli(cal, tmp_path / "b", seed=7, **kw)
+    assert check.young == pytest.approx(target, rel=0.02)
+    assert check.poisson == pytest.approx(meas.poisson, rel=0.02)

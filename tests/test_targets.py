@@ -58,6 +58,10 @@ def test_infeasible_targets_say_what_to_move():
         derive(r, young=e, rc=2.1 * r)  # below r_fmin = 1.109 r0
     with pytest.raises(InfeasibleTargets, match=r"neighbours per particle.*raise eta_c"):
         derive(r, young=e, eta_c=1e-7)
+    with pytest.raises(InfeasibleTargets, match=r"lower eta_c to at most"):
+        derive(r, young=e, eta_c=0.95)  # eta_c -> 1: rc on the force minimum
+    with pytest.raises(InvalidInput, match="eta_c"):
+        derive(r, young=e, eta_c=1.0)
     with pytest.raises(InvalidInput, match="strictly increasing"):
         derive([2e-3, 1e-3], young=e)
 

@@ -1,0 +1,231 @@
+"""Pair-style speed vs force accuracy, cutoff tolerance trade-off, and time-step stability.
+
+1. ``pair_speed.csv``: one thermal fcc solid (``--cells``^3 x 4 atoms, 1 core, in-process
+   LAMMPS, kT = 0.1 eps), the same cutoff for every style (12-6 at eta_c = 0.02, rc = 2.162 r0):
+   ljworkflow tables (auto N and style for 1e-5 and 1e-3, and fixed linear / spline N) vs
+   ``lj/cut`` vs ``lj/cut/opt`` vs ``nm/cut`` vs ``mie/cut`` vs ``lepton``, for 12-6 and 11.3-5.7.
+   Time per step: median over ``--repeats`` alternating runs of ``--steps`` steps (after a
+   warm-up); ratio to lj/cut of the same repeat.  Force error: max |F - F_exact| / |F_min|
+   over [0.85 r0, rc) from LAMMPS ``pair_write`` (7777 points, off the table grid).
+2. ``pair_speed_eta.csv``: eta_c vs rc, neighbours, time per step (auto table), NVE energy
+   drift, and the measured Young modulus's deviation from the long-cutoff value at fixed eps.
+3. ``pair_speed_dt.csv``: time-step factor C (dt = C / omega_max) vs energy drift and blow-up.
+
+    python -m benchmarks.pair_speed [--cells 13] [--steps 300] [--repeats 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks import RESULTS, write_csv
+
+NAME = "pair_speed"
+RC_OVER_R0 = None  # set from 12-6 at eta_c = 0.02
+
+
+def _material(n, m, rc=None, eta_c=0.02):
+    from ljworkflow.targets import derive
+
+    return derive(1e-3, young=3e5, n=n, m=m, rc=rc, eta_c=eta_c)
+
+
+def _lattice_density(mat):
+    a = mat.extras["spacing_over_r0"] * 2**0.5
+    return 4.0 / a**3
+
+
+def _force_error(mat, directory, pw):
+    from ljworkflow.tables import read_table_file
+
+    pot = mat.pair(1, 1).potential.scaled(mat.scales.length, mat.scales.energy)
+    r, _, f = read_table_file(directory / pw)["PW"]
+    return float(np.max(np.abs(f - pot.force(r))) / abs(pot.f_min))
+
+
+def _sim(mat, tb, style, directory, cells, steps_thermo, writes=()):
+    from ljworkflow import engine
+
+    deck = engine.render("pair_bench.lmp.j2", scales=mat.scales, tables=tb, style=style, cells=cells,
+                         lattice_density=_lattice_density(mat), temperature=0.1, seed=2024, dt=mat.dt / mat.scales.time,
+                         thermo_every=steps_thermo, writes=list(writes))
+    sim = engine.Simulation(directory, log=None)
+    sim.commands(deck)
+    return sim
+
+
+def speed(cells: int, steps: int, repeats: int, work: Path) -> list[dict]:
+    from ljworkflow.tables import ERROR_FROM, write_tables
+
+    m126 = _material(12.0, 6.0)
+    rc = m126.pair(1, 1).rc
+    mnon = _material(11.3, 5.7, rc=rc)
+    configs = []  # (label, material, style, tables kwargs)
+    for tag, mat in (("12-6", m126), ("11.3-5.7", mnon)):
+        base = [("table auto 1e-5", "material", dict(force_tolerance=1e-5, native=False)),
+                ("table auto 1e-3", "material", dict(force_tolerance=1e-3, native=False)),
+                ("table linear 1000", "material", dict(style="linear", n=1000, native=False)),
+                ("table linear 20000", "material", dict(style="linear", n=20000, native=False)),
+                ("table linear 100000", "material", dict(style="linear", n=100000, native=False)),
+                ("table spline 2000", "material", dict(style="spline", n=2000, native=False)),
+                ("nm/cut", "nm", {}), ("mie/cut", "mie", {}), ("lepton", "lepton", {})]
+        if tag == "12-6":
+            base = [("lj/cut", "lj/cut", {}), ("lj/cut/opt", "lj/cut/opt", {}),
+                    ("ljworkflow default (lj/cut/opt)", "material", dict(force_tolerance=1e-5))] + base
+        for label, style, kw in base:
+            configs.append((tag, label, mat, style, kw))
+    prepared = []
+    for k, (tag, label, mat, style, kw) in enumerate(configs):
+        d = work / f"speed_{k}"
+        d.mkdir(parents=True, exist_ok=True)
+        tb = write_tables(mat, d, **kw)
+        s = tb.sections[0]
+        writes = [dict(i=1, j=1, points=7777, lo=ERROR_FROM * s.r0, hi=s.rc * (1 - 1e-9), file="pw.txt", keyword="PW")]
+        (d / "pw.txt").unlink(missing_ok=True)
+        with _sim(mat, tb, style, d, 2, 100, writes):
+            pass
+        err = _force_error(mat, d, "pw.txt")
+        prepared.append(dict(pot=tag, config=label, style=style, table_style=tb.table_style if style == "material" else "",
+                             N=tb.N if style == "material" and tb.style == "table" else "", force_error=err,
+                             _mat=mat, _tb=tb, _dir=d, times=[]))
+        print(f"{tag:9s} {label:32s} force error {err:.2e}", flush=True)
+    for rep in range(repeats):
+        order = prepared if rep % 2 == 0 else prepared[::-1]  # alternate the order against drifts
+        for row in order:
+            with _sim(row["_mat"], row["_tb"], row["style"], row["_dir"], cells, steps) as sim:
+                sim.run(20)  # warm-up: neighbour lists, caches
+                t0 = time.perf_counter()
+                sim.run(steps)
+                row["times"].append((time.perf_counter() - t0) / steps)
+                natoms = sim.natoms
+        print(f"repeat {rep + 1}/{repeats} done", flush=True)
+    ref = {rep: next(r for r in prepared if r["config"] == "lj/cut")["times"][rep] for rep in range(repeats)}
+    rows = []
+    for r in prepared:
+        ratios = [t / ref[k] for k, t in enumerate(r["times"])]
+        rows.append(dict(pot=r["pot"], config=r["config"], table_style=r["table_style"], N=r["N"], natoms=natoms,
+                         steps=steps, repeats=repeats, ms_per_step=1e3 * statistics.median(r["times"]),
+                         ratio_lj_cut=statistics.median(ratios), ratio_min=min(ratios), ratio_max=max(ratios),
+                         force_error=r["force_error"]))
+    return rows
+
+
+def eta_sweep(work: Path, cells: int, steps: int) -> list[dict]:
+    from ljworkflow import elasticity, lattice
+    from ljworkflow.potentials import LJnm
+    from ljworkflow.tables import write_tables
+
+    rows = []
+    u = LJnm(1.0, 1.0)
+    e_long = lattice.elastic_constants(u, u.cutoff(1e-4)).young
+    for eta in (0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5):
+        for tag, (n, m) in (("12-6", (12.0, 6.0)), ("11.3-5.7", (11.3, 5.7))):
+            mat = _material(n, m, eta_c=eta)
+            d = work / f"eta_{tag}_{eta:g}"
+            d.mkdir(parents=True, exist_ok=True)
+            tb = write_tables(mat, d, native=False)
+            with _sim(mat, tb, "material", d, cells, 10) as sim:
+                sim.run(20)
+                e0 = sim.thermo("etotal")
+                t0 = time.perf_counter()
+                sim.run(steps)
+                tps = (time.perf_counter() - t0) / steps
+                drift = abs(sim.thermo("etotal") - e0) / 0.1
+            meas = elasticity.measure_moduli(mat, d / "strain", cells=5)
+            # at fixed eps (reduced units), how far the truncated solid's modulus is from the long-cutoff one
+            e_red = meas.young / mat.scales.pressure
+            u_nm = LJnm(1.0, 1.0, n, m)
+            e_ref = lattice.elastic_constants(u_nm, u_nm.cutoff(1e-4)).young if tag != "12-6" else e_long
+            rows.append(dict(pot=tag, eta_c=eta, rc_over_r0=mat.extras["rc_over_r0"],
+                             neighbours=mat.extras["neighbours"], table=f"{tb.table_style} {tb.N}",
+                             ms_per_step=1e3 * tps, drift_kT_per_particle=drift,
+                             young_measured_vs_target=meas.young / mat.young - 1,
+                             young_vs_long_cutoff=e_red / e_ref - 1))
+            print(rows[-1], flush=True)
+    return rows
+
+
+def dt_sweep(work: Path) -> list[dict]:
+    from ljworkflow import elasticity
+
+    rows = []
+    for tag, (n, m) in (("12-6", (12.0, 6.0)), ("11.3-5.7", (11.3, 5.7))):
+        mat = _material(n, m)
+        for r in elasticity.measure_time_step(mat, work / f"dt_{tag}", factors=(0.05, 0.1, 0.2, 0.3, 0.35, 0.4, 0.5),
+                                              steps=2000, cells=4):
+            rows.append(dict(pot=tag, **r))
+            print(rows[-1], flush=True)
+    return rows
+
+
+def plot(speed_rows, eta_rows, dt_rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 3, figsize=(17, 5.2))
+    for tag, mk in (("12-6", "o"), ("11.3-5.7", "s")):
+        sel = [r for r in speed_rows if r["pot"] == tag]
+        for r in sel:
+            err = max(r["force_error"], 1e-16)
+            ax[0].scatter(err, r["ratio_lj_cut"], marker=mk, color="C0" if r["table_style"] else "C3")
+            ax[0].annotate(f"{r['config']} ({tag})", (err, r["ratio_lj_cut"]), fontsize=6, xytext=(3, 2),
+                           textcoords="offset points")
+    ax[0].axhline(1.2, ls=":", color="k", lw=0.8)
+    ax[0].axvline(1e-5, ls=":", color="k", lw=0.8)
+    ax[0].set(xscale="log", xlabel="max |F - F_exact| / |F_min| (pair_write)", ylabel="time per step / lj/cut",
+              title=f"pair styles, {speed_rows[0]['natoms']} atoms fcc, 1 core")
+    for tag, mk in (("12-6", "o-"), ("11.3-5.7", "s--")):
+        sel = [r for r in eta_rows if r["pot"] == tag]
+        eta = [r["eta_c"] for r in sel]
+        ax[1].plot(eta, [r["ms_per_step"] for r in sel], mk, label=f"ms/step {tag}")
+        ax[1].plot(eta, [100 * abs(r["young_vs_long_cutoff"]) for r in sel], mk, color="C2",
+                   label=f"|E - E(long rc)| % {tag}")
+        ax[1].plot(eta, [r["drift_kT_per_particle"] * 100 for r in sel], mk, color="C3",
+                   label=f"NVE drift x100 kT {tag}")
+    ax[1].set(xscale="log", yscale="log", xlabel="eta_c", title="cutoff tolerance trade-off")
+    ax[1].legend(fontsize=7)
+    for tag, mk in (("12-6", "o-"), ("11.3-5.7", "s--")):
+        sel = [r for r in dt_rows if r["pot"] == tag and r["stable"]]
+        ax[2].plot([r["factor"] for r in sel], [max(r["drift"], 1e-6) for r in sel], mk, label=tag)
+        bad = [r["factor"] for r in dt_rows if r["pot"] == tag and not r["stable"]]
+        if bad:
+            ax[2].axvline(min(bad), color="C3", ls=":", lw=1)
+    ax[2].axvline(0.1, color="k", ls="--", lw=0.8, label="TIME_STEP_FACTOR")
+    ax[2].set(yscale="log", xlabel="C (dt = C / omega_max)", ylabel="|dE| per particle / kT, 2000 steps",
+              title="time step: drift; red: first unstable C")
+    ax[2].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cells", type=int, default=13)
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--skip-sweeps", action="store_true")
+    args = ap.parse_args(argv)
+    work = Path(__file__).resolve().parents[1] / "runs" / "bench-pair-speed"
+    work.mkdir(parents=True, exist_ok=True)
+    srows = speed(args.cells, args.steps, args.repeats, work)
+    write_csv(NAME, srows, dict(cells=args.cells, steps=args.steps, repeats=args.repeats, cores=1))
+    if args.skip_sweeps:
+        return
+    erows = eta_sweep(work, 8, 200)
+    write_csv(f"{NAME}_eta", erows)
+    drows = dt_sweep(work)
+    write_csv(f"{NAME}_dt", drows)
+    plot(srows, erows, drows, RESULTS / f"{NAME}.png")
+    for r in srows:
+        print(f"{r['pot']:9s} {r['config']:32s} {r['ratio_lj_cut']:.3f} x lj/cut  force error {r['force_error']:.1e}")
+
+
+if __name__ == "__main__":
+    main()
