@@ -64,6 +64,7 @@ def frames(run_dir: str | os.PathLike, dump: str = "traj.lammpstrj", scales: Sca
         u = mda.Universe(str(run_dir / dump), format="LAMMPSDUMP", additional_columns=["radius"],
                          lammps_coordinate_convention="unscaled")
     seen = set()
+    warnings.filterwarnings("ignore", message="Reader has no dt information")
     for ts in u.trajectory:
         step = int(ts.data.get("step", ts.frame)) if hasattr(ts, "data") else ts.frame
         if step in seen:
@@ -85,6 +86,13 @@ def size(positions: np.ndarray, radii: np.ndarray) -> float:
     return float(np.max(positions.max(axis=0) - positions.min(axis=0)) + 2 * radii.max())
 
 
+def aspect_ratio(positions: np.ndarray) -> float:
+    """sqrt(smallest / largest eigenvalue) of the gyration tensor of (n, 3) positions: 1 for a ball."""
+    x = positions - positions.mean(axis=0)
+    ev = np.linalg.eigvalsh(x.T @ x / len(x))
+    return float(np.sqrt(ev[0] / ev[-1]))
+
+
 def volume(positions: np.ndarray, radii: np.ndarray, method: str = "implicit") -> float:
     """Volume, m^3, inside the dilated surface of the particles (ljworkflow.surface, §5.2).
 
@@ -100,6 +108,35 @@ def volume(positions: np.ndarray, radii: np.ndarray, method: str = "implicit") -
     if method == "triples" and not mesh.watertight:
         return math.nan
     return mesh.volume
+
+
+def largest_cluster(positions: np.ndarray, radii: np.ndarray, reach: float = 1.5) -> np.ndarray:
+    """Indices (k,) int of the largest connected piece (particles closer than ``reach (r_i + r_j)``)."""
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    pairs = cKDTree(positions).query_pairs(reach * 2 * float(radii.max()), output_type="ndarray")
+    from scipy.sparse import coo_matrix
+
+    n = len(positions)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    return np.flatnonzero(labels == np.bincount(labels).argmax())
+
+
+def regime(reference: np.ndarray, final: np.ndarray, radii: np.ndarray, elastic_rmsd: float = 0.05,
+           intact: float = 0.95) -> dict:
+    """Elastic / plastic / fragmentation of an object after a load, from reference and final positions (n, 3).
+
+    fragmentation: the largest piece holds less than ``intact`` of the particles; elastic:
+    RMSD after rigid alignment below ``elastic_rmsd`` of the size; plastic otherwise.
+    """
+    keep = largest_cluster(final, radii)
+    frac = len(keep) / len(final)
+    sz = size(reference, radii)
+    rmsd = aligned_rmsd(final[keep], reference[keep]) / sz
+    kind = "fragmentation" if frac < intact else ("elastic" if rmsd < elastic_rmsd else "plastic")
+    return {"regime": kind, "rmsd_ratio": rmsd, "intact_fraction": frac}
 
 
 def free_fall(t: np.ndarray, z: np.ndarray) -> dict:
@@ -120,13 +157,17 @@ def langevin_fall(t: np.ndarray, z0: float, v0: float, g: float, damp: float) ->
     return z0 - g * damp * t + (v0 + g * damp) * damp * (1.0 - np.exp(-t / damp))
 
 
-def compression(th: dict, area: float, scales: Scales, strain_window=(0.25, 1.0)) -> dict:
+def compression(th: dict, area: float, scales: Scales, atom_volume: float | None = None,
+                strain_window=(0.25, 1.0)) -> dict:
     """Young modulus and Poisson ratio from a plate compression (``thermo.csv`` of a compress scene).
 
     Axial strain from the distance ``h`` between the centres of mass of the end slabs (the
     plate contacts' own compliance does not enter); stress = top plate force / ``area``
     (reduced); lateral strain from the width of the middle slab.  Linear fits over the
-    window (fractions of the largest strain).
+    window (fractions of the largest strain).  With ``atom_volume`` (reduced volume per
+    particle) also the interior modulus: virial stress of the central columns against
+    their own strain, free of the surface layers a small block has (reported as
+    ``young_modulus_interior`` and used as ``young_modulus``).
     """
     h, wx, wy = th["h"], th["wx"], th["wy"]
     strain = 1.0 - h / h[0]
@@ -138,7 +179,16 @@ def compression(th: dict, area: float, scales: Scales, strain_window=(0.25, 1.0)
         raise InvalidInput("compression", int(sel.sum()), "too few thermo rows in the fit window: lower thermo_every")
     E = np.polyfit(strain[sel], stress[sel], 1)[0]
     nu = np.polyfit(strain[sel], lat[sel], 1)[0]
-    return {"young_modulus": float(E * scales.pressure), "poisson": float(nu), "max_strain": float(strain.max())}
+    out = {"young_modulus_plates": float(E * scales.pressure), "poisson": float(nu), "max_strain": float(strain.max())}
+    if "szz_core" in th and atom_volume:
+        # interior: virial stress of the central columns over their volume, strain of the same columns
+        s_core = -th["szz_core"] / (th["n_core"] * atom_volume)
+        e_core = 1.0 - th["h_core"] / th["h_core"][0]
+        s_core = s_core - s_core[0]
+        selc = (e_core >= strain_window[0] * e_core.max()) & (e_core <= strain_window[1] * e_core.max())
+        out["young_modulus_interior"] = float(np.polyfit(e_core[selc], s_core[selc], 1)[0] * scales.pressure)
+    out["young_modulus"] = out.get("young_modulus_interior", out["young_modulus_plates"])
+    return out
 
 
 def _series_csv(path: Path, header: str, rows) -> None:
@@ -163,11 +213,13 @@ def measure(run_dir: str | os.PathLike) -> dict:
         return out
     if kind == "compress":
         area = _compress_area(ref, derived)
-        out.update(compression(th, area / S.length**2, S))
+        omega = (derived["layer_spacing"] * math.sqrt(2.0)) ** 3 / math.sqrt(2.0) / S.length**3
+        out.update(compression(th, area / S.length**2, S, atom_volume=omega))
         from .lattice import elastic_constants
 
         out["reference"] = _reference_moduli(man, elastic_constants)
         out["young_error"] = out["young_modulus"] / out["reference"]["young_100"] - 1.0
+        out["young_plates_error"] = out["young_modulus_plates"] / out["reference"]["young_100"] - 1.0
         out["poisson_error"] = out["poisson"] - out["reference"]["poisson_100"]
         return out
     # volume series from the dumps (drop, volume, relax)
@@ -175,7 +227,9 @@ def measure(run_dir: str | os.PathLike) -> dict:
     up = -np.asarray(deck["gravity"]["vector"]) if deck.get("gravity") else np.array([0.0, 0.0, 1.0])
     rows, last = [], None
     for step, pos, rad in frames(run_dir, scales=S):
-        v = volume(pos, rad)
+        keep = largest_cluster(pos, rad)
+        # a fragmented frame has no single volume: that of its largest piece is reported
+        v = volume(pos[keep], rad[keep]) if len(keep) > 1 else math.nan
         lowest = float((pos @ up).min()) / S.length
         rows.append((step, step * deck["dt"] * S.time, v, v / v0 - 1.0, lowest))
         last = (pos, rad)
@@ -183,7 +237,7 @@ def measure(run_dir: str | os.PathLike) -> dict:
     _series_csv(run_dir / "volume.csv", "step,time_s,volume_m3,relative_change,lowest_reduced", rows)
     out.update(volume_method="implicit (ljworkflow.surface, marching cubes)", volume_initial=v0,
                volume_initial_triples=volume(ref.positions, ref.radii, "triples"),
-               volume_final_triples=volume(*last, "triples"))
+               volume_final_triples=volume(*last, "triples") if len(largest_cluster(*last)) == len(last[0]) else math.nan)
     if kind == "drop":
         floor = deck["floor"]
         level = float(np.dot(floor["point"], floor["normal"]))
@@ -200,12 +254,11 @@ def measure(run_dir: str | os.PathLike) -> dict:
         out["volume_change_max"] = float(np.abs(rows[:, 3]).max())
         pos, rad = last
         sz = size(ref.positions, ref.radii)
+        out.update(regime(ref.positions, pos, ref.radii))
         out["recovery_rmsd"] = aligned_rmsd(pos, ref.positions)
         out["recovery_rmsd_ratio"] = out["recovery_rmsd"] / sz
         out["size"] = sz
-        hz0 = np.ptp(ref.positions @ up)
-        hz1 = np.ptp(pos @ up)
-        out["height_ratio"] = float(hz1 / hz0)
+        out["aspect_ratio_change"] = aspect_ratio(pos) / aspect_ratio(ref.positions)
     elif kind == "volume":
         settle_end = deck["phases"][0]["end"]
         before = rows[rows[:, 0] <= settle_end][-1]

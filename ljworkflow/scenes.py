@@ -36,7 +36,7 @@ import numpy as np
 from . import engine
 from .errors import InvalidInput, LammpsError, LostAtoms, RunInterrupted, UnstableSimulation
 from .particles import ParticleModel, write_data
-from .rundir import RunDirectory, read_manifest
+from .rundir import RunDirectory, now
 from .units import Scales
 
 KINDS = ("drop", "fall", "compress", "volume", "relax")
@@ -201,13 +201,14 @@ def load_scene(path: str | os.PathLike) -> Scene:
 
 
 #: Built-in scenes.  Drop defaults come from the regime map (benchmarks/regime_map.py):
-#: elastic at rho g H / E = 0.002 and impact energy 0.05 eps per particle, plastic (very
-#: deformable) at rho g H / E = 0.3 and 1.5 eps per particle.
+#: elastic at rho g H / E = 0.002 and impact energy 0.05 eps per particle (RMSD 0.2 % of the
+#: size after release), plastic (very deformable) at rho g H / E = 0.1 and 0.3 eps per
+#: particle (RMSD 24 %, intact); rho g H / E = 0.1 at 3 eps fragments.
 BUILTIN: dict[str, Scene] = {
     "drop-elastic": Scene(kind="drop", name="drop-elastic", object=ObjectSpec(load_ratio=0.002),
                           impact_ratio=0.05, damping=Damping("friction", periods=10.0)),
-    "drop-plastic": Scene(kind="drop", name="drop-plastic", object=ObjectSpec(load_ratio=0.3),
-                          impact_ratio=1.5, damping=Damping("friction", periods=10.0)),
+    "drop-plastic": Scene(kind="drop", name="drop-plastic", object=ObjectSpec(load_ratio=0.1),
+                          impact_ratio=0.3, damping=Damping("friction", periods=10.0)),
     "compress": Scene(kind="compress", name="compress", object=ObjectSpec(shape="cube", size=8), gravity=(0, 0, 0),
                       strain=0.01, damping=Damping("friction", periods=5.0)),
     "volume-change": Scene(kind="volume", name="volume-change", gravity=(0, 0, 0), volume_ratio=1.2,
@@ -471,7 +472,10 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
         ctx_extra.update(plates=dict(style=scene.floor.style, eps=wall[0], sigma=wall[1], cutoff=wall[2],
                                      bottom=lo - wall[2], top=hi + wall[2], speed=speed,
                                      cut_lo=lo + 1.5 * r0_min, cut_hi=hi - 1.5 * r0_min,
-                                     mid_lo=0.5 * (lo + hi) - 0.6 * r0_min, mid_hi=0.5 * (lo + hi) + 0.6 * r0_min))
+                                     mid_lo=0.5 * (lo + hi) - 0.6 * r0_min, mid_hi=0.5 * (lo + hi) + 0.6 * r0_min,
+                                     core_half=0.25 * length + 0.1 * r0_min,
+                                     core_a=(lo + 0.25 * length - 0.6 * r0_min, lo + 0.25 * length + 0.6 * r0_min),
+                                     core_b=(hi - 0.25 * length - 0.6 * r0_min, hi - 0.25 * length + 0.6 * r0_min)))
         phases.append(dict(name="compress", steps=nsteps(duration), begin=[]))
     elif scene.kind == "volume":
         s = scene.volume_ratio ** (1.0 / model.dimension)
@@ -522,7 +526,8 @@ def render_deck(ctx: dict, restart: str | None = None, restart_step: int = 0) ->
 # prepare / run / resume
 
 
-def _resolve(scene_or_name, **changes) -> Scene:
+def resolve(scene_or_name, **changes) -> Scene:
+    """A Scene from a Scene, a TOML file path or a built-in name."""
     if isinstance(scene_or_name, Scene):
         return replace(scene_or_name, **changes) if changes else scene_or_name
     p = Path(str(scene_or_name))
@@ -669,7 +674,7 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, np: int = 1, mpirun:
             atomic_write_text(rd.file(RESUME_DECK), render_deck(man["deck"], restart=rs[0], restart_step=rs[1]))
             deck = RESUME_DECK
     else:
-        scene = _resolve(scene_or_dir)
+        scene = resolve(scene_or_dir)
         if out is None:
             out = Path("runs") / scene.name
         rd = prepare(scene, out, model=model, material=material, overwrite=overwrite)
@@ -711,7 +716,7 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, np: int = 1, mpirun:
         from . import analysis
 
         figures = analysis.measure(rd.path)
-    return rd.set_status("complete", timing=timing, figures=figures, finished=__import__("ljworkflow.rundir").rundir.now())
+    return rd.set_status("complete", timing=timing, figures=figures, finished=now())
 
 
 def drop(model_or_fill=None, material=None, kind: str = "elastic", out: str | os.PathLike = "runs/drop", np: int = 1,

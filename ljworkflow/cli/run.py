@@ -1,0 +1,61 @@
+"""``ljw run``: run a deformation scene (TOML file or built-in name) into a run directory."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+NAME = "run"
+HELP = "run a scene (SCENE.toml or a built-in: drop-elastic, drop-plastic, compress, volume-change, relax, free-fall)"
+
+
+def add_arguments(p):
+    p.add_argument("scene", nargs="?", help="scene file (.toml) or built-in scene name; optional with --resume")
+    p.add_argument("--out", required=True, help="run directory")
+    p.add_argument("--object", dest="object", metavar="FILL_DIR", help="fill run directory of the object "
+                   "(default: the scene's object, or a small built-in fcc ball)")
+    p.add_argument("--np", type=int, default=1, help="MPI ranks (> 1 runs mpirun -np N lmp -in in.lmp)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run from its newest restart file")
+    p.add_argument("--overwrite", action="store_true", help="replace a complete run in --out")
+    p.add_argument("--deck-only", action="store_true", help="write in.lmp, its files, submit.sh and the manifest "
+                   "(status prepared) without running")
+    p.add_argument("--nodes", type=int, default=1, help="batch script: nodes (--deck-only)")
+    p.add_argument("--time", default="01:00:00", help="batch script: wall time HH:MM:SS (--deck-only)")
+    p.add_argument("--partition", default=None, help="batch script: partition (--deck-only)")
+    p.add_argument("--account", default=None, help="batch script: account (--deck-only)")
+    p.add_argument("--json", action="store_true", help="print the manifest's status and figures as JSON")
+
+
+def run(args) -> int:
+    from .. import scenes
+    from ..errors import InvalidInput
+
+    if args.resume:
+        man = scenes.run(None, args.out, np=args.np, resume=True)
+    else:
+        if not args.scene:
+            raise InvalidInput("SCENE", None, "give a scene file or a built-in name "
+                               f"({', '.join(sorted(scenes.BUILTIN))}), or --resume")
+        scene = scenes.resolve(args.scene)
+        if args.object:
+            from pathlib import Path
+
+            scene = replace(scene, object=replace(scene.object, fill=str(Path(args.object).absolute())))
+        if args.deck_only:
+            rd = scenes.prepare(scene, args.out, overwrite=args.overwrite)
+            from ..cluster import write_submit
+
+            write_submit(rd.path, ntasks=args.np, nodes=args.nodes, time=args.time, partition=args.partition,
+                         account=args.account)
+            man = rd.update(status="prepared")
+        else:
+            man = scenes.run(scene, args.out, np=args.np, overwrite=args.overwrite)
+    summary = {"status": man.get("status"), "path": str(args.out), "figures": man.get("figures", {})}
+    if args.json:
+        print(json.dumps(summary, indent=2, default=str))
+    else:
+        print(f"{summary['status']}: {args.out}")
+        for k, v in summary["figures"].items():
+            if not isinstance(v, dict):
+                print(f"  {k:32s} {v}")
+    return 0

@@ -1,0 +1,189 @@
+"""Scenes with real LAMMPS: damping, drops, compression, volume change, guard, resume, decks."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ljworkflow import analysis, scenes
+from ljworkflow.errors import InvalidInput, UnstableSimulation
+from ljworkflow.particles import read_data
+from ljworkflow.rundir import read_status
+from ljworkflow.units import Scales
+
+SMALL = scenes.ObjectSpec(size=3.0)  # ~120 particles
+
+
+def _fall(tmp_path, damping, name):
+    sc = scenes.Scene(kind="fall", name=name, object=SMALL, damping=damping, minimize=False,
+                      duration=0.02, outputs=scenes.Outputs(thermo_every=20))
+    man = scenes.run(sc, tmp_path / name, overwrite=True)
+    th = analysis.read_thermo(tmp_path / name)
+    S = Scales.from_dict(man["scales"])
+    return man, th["time"] * S.time, th["zcm"] * S.length
+
+
+def test_free_fall_friction_keeps_g_langevin_drags_it(tmp_path):
+    # pairwise friction conserves momentum: the centre of mass falls exactly at g
+    man, t, z = _fall(tmp_path, scenes.Damping("friction", time=1e-4), "friction")
+    assert man["status"] == "complete"
+    assert abs(man["figures"]["g_error"]) < 1e-3
+    # zero-temperature langevin is a drag -m v / damp on every particle: the fall follows
+    # z(t) = z0 - g damp t + g damp^2 (1 - exp(-t/damp)), terminal velocity g damp
+    damp = 0.01
+    man, t, z = _fall(tmp_path, scenes.Damping("langevin", time=damp), "langevin")
+    g = 9.81
+    z_ref = analysis.langevin_fall(t, z[0], 0.0, g, damp)
+    drop = z[0] - z
+    assert np.max(np.abs((z - z_ref))) < 2e-3 * drop.max()  # the analytic drag formula, within 0.2 % of the fall
+    # the apparent g of a parabola fit falls short of g by the analytic amount: ~ 1 - 2/3 T/damp... here 46 %
+    fit_ref = analysis.free_fall(t, z_ref)["acceleration"]
+    g_meas = man["figures"]["g_measured"]
+    assert g_meas < 0.9 * g  # langevin drags the fall (by > 10 %)
+    assert abs(g_meas / -fit_ref - 1) < 5e-3
+    print(f"langevin damp {damp} s over {t[-1]:.3g} s: apparent g {g_meas:.4g} m/s^2 = {g_meas / g:.3f} g")
+
+
+@pytest.fixture(scope="module")
+def drops(tmp_path_factory):
+    base = tmp_path_factory.mktemp("drops")
+    obj = {k: replace(scenes.BUILTIN[f"drop-{k}"].object, size=4.0) for k in ("elastic", "plastic")}
+    return {k: scenes.drop(None, kind=k, out=base / k, object=obj[k]) for k in ("elastic", "plastic")}
+
+
+def test_drop_elastic_recovers_and_keeps_volume(drops):
+    f = drops["elastic"]["figures"]
+    assert drops["elastic"]["status"] == "complete"
+    assert f["recovery_rmsd_ratio"] < 0.05  # shape recovered after contact removal (rigid alignment)
+    assert f["volume_change_max_after_settle"] <= 0.02  # |dV|/V after the first contact settles
+    assert abs(f["aspect_ratio_change"] - 1) < 0.05
+
+
+def test_drop_plastic_keeps_a_permanent_deformation(drops):
+    f = drops["plastic"]["figures"]
+    assert drops["plastic"]["status"] == "complete"
+    assert f["recovery_rmsd_ratio"] > 0.05
+    assert f["aspect_ratio_change"] < 0.85  # flattened for good (gyration tensor: rotation-invariant)
+    assert f["intact_fraction"] > 0.95 and f["regime"] == "plastic"
+
+
+def test_compression_measures_young_and_poisson(tmp_path):
+    man = scenes.run("compress", tmp_path / "c")
+    f = man["figures"]
+    # a [100]-aligned fcc cube: compare with E[100] from the lattice sums of the same pair
+    assert abs(f["young_error"]) < 0.05
+    assert abs(f["poisson"] - f["reference"]["poisson_100"]) < 0.05
+
+
+def test_volume_change_reaches_the_target_ratio(tmp_path):
+    man = scenes.run(scenes.builtin("volume-change", volume_ratio=1.3, object=scenes.ObjectSpec(size=4.0)),
+                     tmp_path / "v")
+    assert abs(man["figures"]["volume_ratio_error"]) < 0.02
+
+
+def test_guard_stops_too_large_a_time_step(tmp_path):
+    sc = scenes.builtin("drop-elastic", dt_factor=25.0, object=replace(scenes.BUILTIN["drop-elastic"].object, size=3.0))
+    with pytest.raises(UnstableSimulation) as info:
+        scenes.run(sc, tmp_path / "u")
+    err = info.value
+    assert err.step is not None and err.step > 0
+    man = json.loads((tmp_path / "u" / "manifest.json").read_text())
+    assert err.suggested_dt < man["derived"]["dt"]
+    assert err.suggested_dt <= man["derived"]["dt_recommended"] * 1.0000001
+    assert "reduce the time step" in str(err)
+    assert read_status(tmp_path / "u")["status"] == "failed"
+
+
+def test_inprocess_and_mpirun_give_the_same_trajectory(tmp_path):
+    sc = scenes.builtin("drop-elastic", object=replace(scenes.BUILTIN["drop-elastic"].object, size=3.0),
+                        duration=0.004, release=0.0)
+    scenes.run(sc, tmp_path / "a", measure_figures=False)
+    scenes.run(sc, tmp_path / "b", mpirun=True, np=1, measure_figures=False)
+    scenes.run(sc, tmp_path / "c", np=2, measure_figures=False)
+    a, b, c = (read_data(tmp_path / k / "final.data") for k in "abc")
+    assert np.array_equal(a.positions, b.positions)  # same binary, same deck: bit for bit
+    # 2 ranks sum forces in another order: round-off only (relative to the spacing)
+    assert np.max(np.abs(a.positions - c.positions)) < 1e-8
+
+
+def _ljw(*args, **kw):
+    env = dict(os.environ)
+    return subprocess.Popen([sys.executable, "-m", "ljworkflow.cli", *args], env=env, **kw)
+
+
+def test_sigint_interrupts_and_resume_matches_the_uninterrupted_run(tmp_path):
+    toml = tmp_path / "drop.toml"
+    toml.write_text('kind = "drop"\nimpact_ratio = 0.05\nduration = 0.012\nrelease = 0.0\n'
+                    '[object]\nsize = 3.0\nload_ratio = 0.002\n[outputs]\nrestart_every = 200\ndump_every = 100\n')
+    full = tmp_path / "full"
+    assert _ljw("run", str(toml), "--out", str(full)).wait() == 0
+    part = tmp_path / "part"
+    p = _ljw("run", str(toml), "--out", str(part))
+    deadline = time.time() + 60
+    while not (part / "restart.400").exists() and time.time() < deadline:
+        time.sleep(0.05)
+    p.send_signal(signal.SIGINT)
+    assert p.wait(60) != 0
+    assert read_status(part)["status"] == "interrupted"
+    assert not (part / "final.data").exists()
+    assert _ljw("run", "--resume", "--out", str(part)).wait() == 0
+    assert read_status(part)["status"] == "complete"
+    a, b = read_data(full / "final.data"), read_data(part / "final.data")
+    # the restart rebuilds neighbour lists (another force summation order): round-off of
+    # 1e-16 that the impact amplifies over ~10^3 steps; measured 3e-8 of a spacing, allowed 1e-6
+    assert np.max(np.abs(a.positions - b.positions)) / (2 * a.radii[0]) < 1e-6
+    fa, fb = (json.loads((d / "manifest.json").read_text())["figures"] for d in (full, part))
+    for k in ("recovery_rmsd", "volume_change_max"):
+        assert fb[k] == pytest.approx(fa[k], rel=1e-5)
+    ta, tb = analysis.read_thermo(full), analysis.read_thermo(part)
+    assert np.array_equal(ta["step"], tb["step"])
+    steps_a = [s for s, *_ in analysis.frames(full)]
+    steps_b = [s for s, *_ in analysis.frames(part)]
+    assert steps_a == steps_b
+
+
+def test_deck_only_is_standalone(tmp_path):
+    out = tmp_path / "deck"
+    p = _ljw("run", "drop-elastic", "--out", str(out), "--deck-only", "--np", "2", "--time", "00:10:00")
+    assert p.wait() == 0
+    assert read_status(out)["status"] == "prepared"
+    assert (out / "submit.sh").exists()
+    deck = (out / "in.lmp").read_text()
+    for line in deck.splitlines():
+        if line.startswith(("read_data", "read_restart")):
+            assert (out / line.split()[1].strip('"')).exists()
+    assert "dpd/tstat" in deck and "comm_modify     vel yes" in deck
+    # the deck runs without Python, with bare lmp, from a copy elsewhere
+    import shutil
+
+    from ljworkflow import engine
+
+    moved = tmp_path / "moved"
+    shutil.copytree(out, moved)
+    man = json.loads((moved / "manifest.json").read_text())
+    assert man["derived"]["steps"] > 0
+    engine.run_mpirun(moved, np=1)
+    assert read_data(moved / "final.data", Scales.from_dict(man["scales"])).positions.shape[0] == man["derived"]["natoms"]
+
+
+def test_scene_files_and_bad_input(tmp_path):
+    for f in sorted((Path(__file__).parent.parent / "examples" / "scenes").glob("*.toml")):
+        assert isinstance(scenes.load_scene(f), scenes.Scene)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('kind = "drop"\nheigth = 1.0\n')
+    with pytest.raises(InvalidInput, match="heigth"):
+        scenes.load_scene(bad)
+    bad.write_text('kind = "drop"\n[floor]\nstyle = "spring"\n')
+    with pytest.raises(InvalidInput, match="wall/region"):
+        scenes.load_scene(bad)
+    with pytest.raises(InvalidInput, match="built-in"):
+        scenes.resolve("no-such-scene")
