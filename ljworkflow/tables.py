@@ -318,3 +318,19 @@ def read_table_file(path) -> dict:
     if key is not None:
         out[key] = tuple(np.array(rows, dtype=float).T[1:4])
     return out
+
+
+def friction_overlay(tables: PairTables, k_d: float, contact: float = 1.0, cutoff: float = 1.25,
+                     seed: int = 4928) -> dict:
+    """Context for ``_pair.j2``'s ``pair_section_friction``: eq. 8 friction on every pair, reduced units.
+
+    k_d : friction coefficient in reduced units (mass / time); ``contact`` and ``cutoff`` in
+    units of each pair's r0: the dpd/tstat weight ``(1 - r/rc)^2`` gives exactly ``k_d`` at
+    ``contact * r0`` (:meth:`PairwiseFriction.dpd_gamma`) and vanishes at ``cutoff * r0``.
+    """
+    from .potentials import PairwiseFriction
+
+    fr = PairwiseFriction(k_d)
+    pairs = [dict(i=s.i, j=s.j, gamma=fr.dpd_gamma(contact * s.r0, cutoff * s.r0), rc=cutoff * s.r0)
+             for s in tables.sections]
+    return dict(rc=max(q["rc"] for q in pairs), seed=int(seed), pairs=pairs)

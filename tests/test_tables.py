@@ -93,3 +93,28 @@ def test_pair_below_inner_limit_is_reported(tmp_path):
     with pytest.raises(LammpsError, match="inner"):
         with engine.Simulation(tmp_path) as sim:
             sim.file("in.lmp")
+
+
+def test_pairwise_friction_in_lammps_is_eq8(tmp_path):
+    """dpd/tstat at T = 0 from friction_overlay: force on the pair = PairwiseFriction.force + conservative."""
+    from ljworkflow.potentials import PairwiseFriction
+
+    for n, m in ((12.0, 6.0), (11.3, 5.7)):  # lj/cut/opt and table under hybrid/overlay
+        mat = derive(1e-3, young=2e5, n=n, m=m)
+        tb = tables.write_tables(mat, tmp_path)
+        assert tb.style == ("lj/cut/opt" if n == 12 else "table")
+        kd, gap, v = 3.0, 1.05, (-0.4, 0.7)
+        fr = tables.friction_overlay(tb, kd, contact=gap, cutoff=1.25)
+        deck = engine.render("pair_friction.lmp.j2", scales=mat.scales, tables=tb, friction=fr, gap=gap, vx=v[0],
+                             vy=v[1])
+        (tmp_path / "in.lmp").write_text(deck)
+        with engine.Simulation(tmp_path) as sim:
+            sim.file("in.lmp")
+            f = sim.gather("f")
+        pot = mat.pair(1, 1).potential.scaled(mat.scales.length, mat.scales.energy)
+        # on particle 2 at +x: conservative F(r) along +x (repulsive > 0) plus friction on the relative motion
+        expect = PairwiseFriction(kd).force(np.array([[gap, 0, 0]]), np.array([[v[0], v[1], 0]]))[0]
+        expect[0] += pot.force(gap)
+        assert np.allclose(f[1], expect, rtol=1e-4, atol=1e-9)
+        assert np.allclose(f[0], -f[1], atol=1e-12)  # momentum conserved
+        assert abs(f[1][1]) < 1e-12  # no tangential friction (eq. 8 acts along the line of centres)
