@@ -228,7 +228,9 @@ def derive(radii, *, young: float | None = None, eta_c: float = DEFAULT_ETA_C, n
         face, ``"bulk"`` from the interior); sets epsilon when young is not given
     rc : m, cutoff range of the (1, 1) pair: with fixed exponents it replaces eta_c; with solved
         exponents it is a third target (n and m then both free)
-    density : kg/m^3 (kg/m^2 in 2D)
+    density : kg/m^3 (kg/m^2 in 2D); type i gets ``density * Omega(a_ii)``, the volume per particle
+        of an fcc (3D) or hexagonal (2D) packing at its zero-pressure spacing ``a_ii``, so a filled
+        object weighs density x volume (``Material.masses``, kg)
     """
     r = np.atleast_1d(np.asarray(radii, dtype=float))
     if r.ndim != 1 or not len(r) or not np.all(np.isfinite(r)) or np.any(r <= 0):

@@ -97,3 +97,14 @@ def test_cli_json_and_table_contract(tmp_path, capsys):
     # infeasible targets exit 2 with the target to move
     assert main(["targets", "--radius", "1e-3", "--young", "3e5", "--binding-energy", "1e-2"]) == 2
     assert "lower the binding energy" in capsys.readouterr().err
+
+
+def test_binding_energy_young_and_cutoff_range_fix_n_and_m_separately():
+    """Three targets (D, E, rc at eta_c) recover a non-2:1 pair: 14-5."""
+    r, e = 1e-3, 3e5
+    ref = derive(r, young=e, n=14.0, m=5.0)
+    mat = derive(r, young=e, binding_energy=ref.binding_energy, rc=ref.pair(1, 1).rc)
+    p = mat.pair(1, 1)
+    assert (p.n, p.m) == pytest.approx((14.0, 5.0), rel=1e-6)
+    assert p.rc == pytest.approx(ref.pair(1, 1).rc, rel=1e-9) and p.eta_c == pytest.approx(0.02, rel=1e-6)
+    assert lattice.extraction_energy(p.potential, p.rc, "fcc", "surface") == pytest.approx(ref.binding_energy, rel=1e-6)
