@@ -53,3 +53,26 @@ def test_calibration_on_relaxed_disordered_sample(tmp_path, dim):
     check = elasticity.measure_moduli(cal, tmp_path / "b", seed=7, **kw)
     assert check.young == pytest.approx(target, rel=0.02)
     assert check.poisson == pytest.approx(meas.poisson, rel=0.02)
+
+
+def test_measurement_from_a_data_file_sample(tmp_path):
+    """A filled-interior stand-in: perturbed fcc written by particles.write_data, relaxed, strained."""
+    import math
+
+    import numpy as np
+
+    from ljworkflow.particles import ParticleModel, write_data
+
+    mat = derive([1e-3, 1.5e-3], young=3e5, n=11.3, m=5.7)
+    p = mat.pair(1, 1)
+    a = mat.extras["spacing_over_r0"] * p.r0 * math.sqrt(2)  # cube edge, m
+    cells = 5
+    base = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
+    grid = np.array([[i, j, k] for i in range(cells) for j in range(cells) for k in range(cells)], float)
+    pos = ((grid[:, None, :] + base[None, :, :]).reshape(-1, 3) + 0.25) * a
+    pos += np.random.default_rng(3).normal(0, 0.02 * p.r0, pos.shape)
+    model = ParticleModel(pos, 1e-3, 1, mat.masses[0], box=np.array([[0, 0, 0], [cells * a] * 3]))
+    write_data(model, tmp_path / "sample.data", mat.scales, ntypes=mat.ntypes)
+    meas = elasticity.measure_moduli(mat, tmp_path, data_file="sample.data", relax=True, relax_box=True)
+    assert meas.natoms == 500
+    assert meas.young == pytest.approx(3e5, rel=0.01)  # relaxes back to the lattice the sums describe
