@@ -1,0 +1,205 @@
+"""Shapes: exact depths, LAMMPS regions equal to the Python inside test, mesh checks and repairs,
+polygons, under-resolved regions, description files."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from ljworkflow import shapes as S
+from ljworkflow.errors import InvalidInput, MeshDefect
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "shapes"
+rng = np.random.default_rng(0)
+
+
+def test_cube_with_holes_volume_exact():
+    # cube 2a minus three orthogonal bores of radius r: inclusion-exclusion with Steinmetz solids
+    a, r = 1.0, 0.3
+    shape = S.cube_with_holes(2 * a, r)
+    bores = 3 * math.pi * r**2 * 2 * a - 3 * (16 / 3) * r**3 + 8 * (2 - math.sqrt(2)) * r**3
+    assert shape.volume == pytest.approx(8 * a**3 - bores, rel=2e-3)
+
+
+@pytest.mark.parametrize("shape", [
+    S.Sphere((0.1, 0.2, 0.3), 1.0), S.Block((0, 0, 0), (1, 2, 3)),
+    S.Cylinder("y", (0.0, 0.5), 0.7, -1.0, 1.0), S.Cone("z", (0.0, 0.0), 1.0, 0.4, -1.0, 1.0),
+    S.Prism((0, 0, 0), (2, 1, 1), (0.3, 0.2, 0.1))])
+def test_inward_offsets_are_exact(shape):
+    """offset(d).depth == depth - d for points deeper than d (convex primitives)."""
+    lo, hi = shape.bounds
+    p = lo + rng.random((20000, 3)) * (hi - lo)
+    d = shape.depth(p)
+    dd = 0.15
+    inside = d > dd
+    assert inside.sum() > 1000
+    np.testing.assert_allclose(shape.offset(dd).depth(p[inside]), d[inside] - dd, atol=1e-9)
+
+
+def test_depth_is_a_distance():
+    """|depth| equals the distance to densely sampled surface points (cone, exact formula)."""
+    cone = S.Cone("x", (0.0, 0.0), 1.0, 0.2, 0.0, 2.0)
+    surf = S.surface_samples(cone, 200000, seed=1)
+    np.testing.assert_allclose(cone.depth(surf), 0.0, atol=2e-6)
+    p = np.array([[1.0, 0.0, 0.0], [-0.5, 0.3, 0.0], [1.0, 2.0, 0.0], [2.5, 0.1, 0.0]])
+    from scipy.spatial import cKDTree
+
+    nearest, _ = cKDTree(surf).query(p)
+    np.testing.assert_allclose(np.abs(cone.depth(p)), nearest, atol=0.01)
+
+
+def test_lammps_regions_match_python_inside_test(tmp_path):
+    """The rendered region commands select in LAMMPS exactly the points Python calls inside."""
+    from ljworkflow.engine import Simulation, render
+
+    shape = S.Union((S.cube_with_holes(2.0, 0.4),
+                     S.Intersect((S.Sphere((1.5, 0, 0), 0.6), S.Complement(S.Ellipsoid((1.5, 0, 0), (0.3, 0.4, 0.5))))),
+                     S.Cone("z", (-1.5, 0.0), 0.5, 0.0, -1.0, 1.0),
+                     S.Prism((-0.5, 1.2, -0.5), (0.5, 1.8, 0.5), (0.2, 0.1, -0.1))))
+    cmds = shape.region_commands("t")
+    lo, hi = shape.bounds
+    p = lo + rng.random((4000, 3)) * (hi - lo)
+    depth = shape.depth(p)
+    p = p[np.abs(depth) > 1e-6]
+    text = render("fill_grow.lmp.j2", title="region test", scales=__import__("ljworkflow.units").units.Scales(),
+                  dimension=3, boundary="f f f", box=np.array([lo - 1, hi + 1]), ntypes=1, groups=[],
+                  tables=_dummy_tables(), walls=None, separations=None, neighbor_skin=0.3, region_cmds=cmds,
+                  thermo_every=1)
+    with Simulation(tmp_path, log=None) as sim:
+        sim.commands(text)
+        sim.create_atoms(np.ones(len(p), int), p, np.full(len(p), 0.01), np.ones(len(p)))
+        sim.command(f"group inside region {cmds[-1].id}")
+        sim.command("variable n equal count(inside)")
+        n = int(sim.lmp.extract_variable("n"))
+    assert n == int(np.sum(shape.contains(p)))
+
+
+def _dummy_tables():
+    from ljworkflow.tables import PairTables, TableSection
+
+    return PairTables("none", "lj/cut", "linear", 0, (TableSection(1, 1, "P", 0.5, 0.1, 0.0, 0.1, 12, 6),), 0, 0)
+
+
+def test_mesh_depth_matches_analytic_box_everywhere():
+    """Pseudonormal signs are right next to faces, edges and corners of a 12-triangle box."""
+    mesh = S.check_mesh(trimesh.creation.box((2, 2, 2)))
+    block = S.Block((-1, -1, -1), (1, 1, 1))
+    p = rng.uniform(-1.5, 1.5, (20000, 3))
+    corners = np.array([[1, 1, 1], [-1, 1, 1], [1, -1, 1]]) * (1 + rng.uniform(-0.02, 0.02, (3, 1)))
+    p = np.vstack([p, corners])
+    np.testing.assert_allclose(mesh.depth(p), block.depth(p), atol=1e-9)
+
+
+def test_mesh_depth_sphere_and_volume():
+    mesh = S.check_mesh(trimesh.creation.icosphere(4, radius=3.0))
+    p = rng.uniform(-4, 4, (5000, 3))
+    err = mesh.depth(p) - (3.0 - np.linalg.norm(p, axis=1))
+    assert np.abs(err).max() < 0.005  # faceting of a 5120-face icosphere
+    assert mesh.volume == pytest.approx(4 / 3 * math.pi * 27, rel=0.003)
+
+
+def test_mesh_repairs_are_reported():
+    box = trimesh.creation.box((1, 1, 1))
+    inv = box.copy()
+    inv.invert()
+    assert any("inverted" in r for r in S.check_mesh(inv).repairs)
+    soup = trimesh.Trimesh(box.triangles.reshape(-1, 3), np.arange(36).reshape(-1, 3), process=False)
+    rep = S.check_mesh(soup).repairs
+    assert any("duplicate vertices" in r for r in rep)
+    flipped = box.copy()
+    flipped.faces[0] = flipped.faces[0][::-1]
+    fixed = S.check_mesh(flipped)
+    assert any("winding" in r for r in fixed.repairs) and fixed.volume == pytest.approx(1.0)
+    # a gap of 1e-9 between two copies of a vertex: closed by the gap tolerance
+    gap = trimesh.Trimesh(soup.vertices + rng.uniform(-1e-9, 1e-9, soup.vertices.shape), soup.faces, process=False)
+    closed = S.check_mesh(gap, gap_tolerance=1e-7)
+    assert closed.volume == pytest.approx(1.0, rel=1e-6)
+
+
+def test_mesh_defects_raise_with_where(tmp_path):
+    box = trimesh.creation.box((1, 1, 1))
+    open_box = trimesh.Trimesh(box.vertices, box.faces[1:], process=False)
+    with pytest.raises(MeshDefect, match="open surface: 3 boundary edges"):
+        S.check_mesh(open_box)
+    two = trimesh.util.concatenate([box, box.copy().apply_translation((0.5, 0, 0))])
+    with pytest.raises(MeshDefect, match="self-intersecting"):
+        S.check_mesh(two)
+    bad = box.copy()
+    bad.vertices[3] = np.nan
+    with pytest.raises(MeshDefect, match="non-finite"):
+        S.check_mesh(bad)
+    empty = tmp_path / "empty.stl"
+    empty.write_text("")
+    with pytest.raises((MeshDefect, InvalidInput)):
+        S.load_mesh(empty)
+
+
+def test_two_separate_bodies_accepted_and_counted():
+    box = trimesh.creation.box((1, 1, 1))
+    two = trimesh.util.concatenate([box, box.copy().apply_translation((3, 0, 0))])
+    m = S.check_mesh(two)
+    assert m.bodies == 2 and m.volume == pytest.approx(2.0)
+
+
+def test_polygon_with_hole():
+    pg = S.Polygon([[0, 0], [0, 4], [4, 4], [4, 0]], ([[1, 1], [2, 1], [2, 2], [1, 2]],))
+    assert "outer ring made counter-clockwise" in pg.repairs
+    assert pg.volume == pytest.approx(15.0)
+    d = pg.depth(np.array([[0.5, 0.5, 0], [1.5, 1.5, 0], [3, 3, 0], [5, 5, 0], [1.5, 0.5, 0]]))
+    np.testing.assert_allclose(d, [0.5, -0.5, 1.0, -math.sqrt(2), 0.5])
+    with pytest.raises(InvalidInput, match="cross"):
+        S.Polygon([[0, 0], [1, 1], [1, 0], [0, 1]])
+
+
+def test_under_resolved_thin_wall_and_slit():
+    r = 0.1
+    plate = S.Union((S.Block((0, 0, 0), (1, 1, 1)), S.Block((1, 0, 0), (2.5, 1, 0.12))))
+    found = S.under_resolved(plate, r)
+    thin = [f for f in found if f.kind == "thin material"]
+    assert len(thin) == 1 and thin[0].thickness == pytest.approx(0.12, abs=0.03)
+    assert thin[0].center[0] > 1.0  # on the fin, not the cube
+    slit = S.Block((0, 0, 0), (2, 1, 1)) - S.Block((0.95, -1, 0.3), (1.05, 2, 2))
+    gaps = [f for f in S.under_resolved(slit, r) if f.kind == "narrow gap"]
+    assert gaps and gaps[0].thickness == pytest.approx(0.1, abs=0.03)
+    assert S.under_resolved(S.Sphere((0, 0, 0), 1.0), r) == []
+
+
+def test_thin_keeps_min_distance_and_is_maximal():
+    p = rng.random((3000, 3))
+    keep = S.thin(p, 0.05)
+    from scipy.spatial import cKDTree
+
+    kept = p[keep]
+    assert len(cKDTree(kept).query_pairs(0.05)) == 0
+    dist, _ = cKDTree(kept).query(np.delete(p, keep, axis=0))
+    assert dist.max() < 0.05  # every dropped point has a kept neighbour: maximal
+
+
+def test_boundary_points_cover_the_surface():
+    sphere = S.Sphere((0, 0, 0), 2.0)
+    pts = S.boundary_points(sphere, 0.2)
+    np.testing.assert_allclose(sphere.depth(pts), 0, atol=1e-6)
+    from scipy.spatial import cKDTree
+
+    gap, _ = cKDTree(pts).query(S.surface_samples(sphere, 5000))
+    assert gap.max() < 0.2
+
+
+@pytest.mark.parametrize("name", ["cube_with_holes.toml", "plate_with_holes.json", "fin.toml"])
+def test_example_description_files(name):
+    shape = S.read_shape(EXAMPLES / name)
+    assert shape.volume > 0
+
+
+def test_bad_description_file(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text('[shape]\nsphere = {center = [0, 0, 0]}\n')
+    with pytest.raises(InvalidInput, match="radius"):
+        S.read_shape(f)
+    f.write_text('[shape]\ntorus = {r = 1}\n')
+    with pytest.raises(InvalidInput, match="one of"):
+        S.read_shape(f)
