@@ -46,7 +46,7 @@ INNER_BARRIER = 50.0
 #: relative error there, normalised by |F_min|, is dominated by the steep repulsion).
 ERROR_FROM = 0.85
 DEFAULT_FORCE_TOLERANCE = 1e-5
-N_MIN, N_MAX = 128, 2**20
+N_MIN, N_MAX = 128, 2**18  # beyond ~1e5 points a table is slower than the analytic styles
 #: The chosen table meets SAFETY * tolerance in the emulation (which agrees with LAMMPS's
 #: pair_write to < 1%, tests/test_tables.py): a margin for the sampling between our points.
 SAFETY = 0.9

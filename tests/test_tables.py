@@ -5,7 +5,7 @@ import pytest
 
 from ljworkflow import engine, tables
 from ljworkflow.errors import InvalidInput, LammpsError
-from ljworkflow.potentials import LJnm, Morse
+from ljworkflow.potentials import LJnm, Morse, Murrell
 from ljworkflow.targets import derive
 
 
@@ -72,6 +72,9 @@ def test_table_forces_match_nm_cut_on_a_thermal_solid(tmp_path):
 
 
 def test_any_potential_tabulated_and_edges(tmp_path):
+    mu = Murrell(1.0, 1.0, 4.0, a2=3.0, a3=5.0)
+    tb = tables.write_table_file(tmp_path / "mu.table", [(1, 1, mu, mu.cutoff(0.02))], 1e-5)
+    assert tb.force_error <= 1e-5 and tb.inner < 1.0
     mo = Morse(1.0, 1.0, 5.0)
     tb = tables.write_table_file(tmp_path / "m.table", [(1, 1, mo, mo.cutoff(0.02))], 1e-5)
     assert tb.style == "table" and tb.force_error <= 1e-5
