@@ -91,6 +91,13 @@ class Material:
     pairs : ((i, j, PairParams), ...) for every 1 <= i <= j <= K
     scales : reduced units: length = r0 of (1,1), energy = its epsilon, mass = type-1 mass
     dt : s, recommended time step (:func:`time_step`)
+    eta_c : F(rc)/F_min of every pair; young : Pa (N/m in 2D), the packing's modulus (target, or
+        the one the binding-energy target implies); density : kg/m^3 (kg/m^2 in 2D)
+    binding_energy : J, unrelaxed extraction energy of a type-1 particle at ``binding`` site
+    extras : lattice facts of the reduced (eps = r0 = 1) pair: ``spacing_over_r0`` (zero-pressure
+        nearest-neighbour distance / r0), ``rc_over_r0``, ``neighbours`` (per particle inside rc),
+        ``young_reduced`` (E r0^D / eps), ``poisson``, ``binding_reduced`` (D / eps), ``modulus``,
+        ``packing``; after :func:`ljworkflow.elasticity.calibrate` also ``calibrated_from`` (Pa)
     """
 
     radii: tuple
