@@ -229,64 +229,21 @@ def builtin(name: str, **changes) -> Scene:
 # material and object
 
 
-@dataclass(frozen=True)
-class PairLJ:
-    """One type pair of the fallback material (SI): LJ n-m depth, r0, exponents, cutoff."""
+def builtin_material(spec: ObjectSpec, rc_factor: float = 1.6):
+    """LJ 12-6 material (:func:`ljworkflow.targets.derive`) of the built-in object: radius,
+    Young modulus and density of ``spec``; cutoff ``rc_factor`` r0 (two neighbour shells:
+    the shortest the elastic response needs, ~2.4x fewer pairs than eta_c = 0.02)."""
+    from .targets import derive
 
-    epsilon: float
-    r0: float
-    n: float
-    m: float
-    rc: float
-
-    @property
-    def potential(self):
-        from .potentials import LJnm
-
-        return LJnm(self.epsilon, self.r0, self.n, self.m)
+    return derive(spec.particle_radius, young=spec.young_modulus, density=spec.density,
+                  rc=rc_factor * 2.0 * spec.particle_radius)
 
 
-@dataclass(frozen=True)
-class SimpleMaterial:
-    """One-type LJ n-m material, ``epsilon`` set from a Young modulus by the fcc lattice sum.
-
-    Stands in for :class:`ljworkflow.targets.Material` for built-in objects (same attribute names).
-    """
-
-    radii: tuple[float, ...]
-    masses: tuple[float, ...]
-    pairs: tuple[PairLJ, ...]
-    scales: Scales
-    dt: float
-    dimension: int = 3
-
-    @property
-    def ntypes(self) -> int:
-        return len(self.radii)
-
-    def pair(self, i: int, j: int) -> PairLJ:
-        return self.pairs[0]
-
-    def to_dict(self) -> dict:
-        return {"radii": list(self.radii), "masses": list(self.masses), "pairs": [asdict(p) for p in self.pairs],
-                "scales": self.scales.to_dict(), "dt": self.dt, "dimension": self.dimension}
-
-
-def builtin_material(spec: ObjectSpec, n: float = 12.0, m: float = 6.0, rc_factor: float = 1.6) -> SimpleMaterial:
-    """LJ n-m particles of radius ``spec.particle_radius`` with E = ``spec.young_modulus`` on fcc."""
-    from .lattice import elastic_constants, equilibrium_spacing
-    from .potentials import LJnm
-
-    r0 = 2.0 * spec.particle_radius
-    unit = LJnm(1.0, 1.0, n, m)
-    young1 = elastic_constants(unit, rc_factor).young  # E at eps = 1, r0 = 1 (scales as eps / r0^3)
-    eps = spec.young_modulus * r0**3 / young1
-    a = equilibrium_spacing(unit, rc_factor) * r0
-    mass = spec.density * a**3 / math.sqrt(2.0)  # fcc: a^3/sqrt(2) per particle
-    scales = Scales(length=r0, energy=eps, mass=mass)
-    omega = math.sqrt(unit.stiffness * eps / r0**2 / (mass / 2))
-    return SimpleMaterial(radii=(spec.particle_radius,), masses=(mass,), pairs=(PairLJ(eps, r0, n, m, rc_factor * r0),),
-                          scales=scales, dt=0.05 / omega)
+def scaled_material(material, stiffness: float = 1.0, length: float = 1.0):
+    """``material`` with every epsilon times ``stiffness`` and every r0, rc times ``length``."""
+    pairs = tuple((i, j, replace(p, epsilon=p.epsilon * stiffness, r0=p.r0 * length, rc=p.rc * length))
+                  for i, j, p in material.pairs)
+    return replace(material, pairs=pairs)
 
 
 def builtin_object(spec: ObjectSpec, material) -> ParticleModel:
@@ -408,7 +365,6 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
             pairs.append(dict(i=i, j=j, epsilon=p.epsilon * stiffness / S.energy, r0=p.r0 / S.length, n=p.n, m=p.m,
                               rc=p.rc / S.length))
     rc_max = max(q["rc"] for q in pairs)
-    pair_style = "lj/cut" if all(q["n"] == 12.0 and q["m"] == 6.0 for q in pairs) else "nm/cut"
     r_skin = float(material.radii[0]) / S.length
     r0_min = min(q["r0"] for q in pairs)
 
@@ -482,7 +438,6 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
         settle = scene.duration if scene.duration is not None else 20 * t_wave
         phases.append(dict(name="settle", steps=nsteps(0.25 * settle), begin=[]))
         phases.append(dict(name="grow", steps=nsteps(settle), begin=["r0"]))
-        ctx_extra["scaled_pairs"] = [dict(q, r0=q["r0"] * s, rc=q["rc"] * s) for q in pairs]
         ctx_extra["scaled_radii"] = [float(r) / S.length * s for r in material.radii]
         ctx_extra["length_scale"] = s
         if d.kind == "friction":
@@ -498,7 +453,7 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
     box_pad = rc_max + 2.0
     ctx = dict(
         title=f"ljworkflow scene {scene.name} ({scene.kind})", scales=S.to_dict(), dimension=model.dimension,
-        boundary="m m m", pairs=pairs, pair_style=pair_style, rc_max=rc_max, damping=damping, gravity=dict(magnitude=float(np.linalg.norm(g_red)),
+        boundary="m m m", pairs=pairs, rc_max=rc_max, damping=damping, gravity=dict(magnitude=float(np.linalg.norm(g_red)),
         vector=down.tolist()) if gnorm > 0 else None, velocity=vel.tolist(), dt=dt / S.time, phases=phases,
         minimize=bool(scene.minimize), dump_every=int(o.dump_every), thermo_every=int(o.thermo_every),
         restart_every=int(o.restart_every), guard_every=int(scene.guard_every), neighbor_skin=0.3 * r0_min,
@@ -514,7 +469,10 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
         figures["impact_ratio"] = float(model.masses.mean()) * gnorm * ctx_extra["height"] / eps1
     if d.kind == "friction":
         figures["k_d"] = damping["k_d"]
-    return {"deck": ctx, "derived": figures, "positions": pos}
+    run_material = scaled_material(material, stiffness)
+    return {"deck": ctx, "derived": figures, "positions": pos, "material": run_material,
+            "scaled_material": scaled_material(run_material, 1.0, ctx_extra["length_scale"])
+            if "length_scale" in ctx_extra else None}
 
 
 def render_deck(ctx: dict, restart: str | None = None, restart_step: int = 0) -> str:
@@ -557,10 +515,21 @@ def prepare(scene: Scene, out: str | os.PathLike, model: ParticleModel | None = 
                      box=None)
     write_data(placed, rd.file("object.data"), S, ntypes=material.ntypes, title=f"scene {scene.name}")
     from .rundir import atomic_write_text
+    from .tables import write_tables
 
+    files = [DECK, "object.data"]
+    for key, mat, name in (("tables", c["material"], "pair.table"), ("scaled_tables", c["scaled_material"],
+                                                                      "pair_scaled.table")):
+        if mat is not None:
+            t = write_tables(mat, rd.path, name)
+            c["deck"][key] = {**t.to_dict(), "cut": t.global_cut}
+            if t.style == "table":
+                files.append(name)
+            else:  # lj/cut/opt: the deck does not read the file
+                rd.file(name).unlink()
     atomic_write_text(rd.file(DECK), render_deck(c["deck"]))
     rd.update(status="prepared", kind="scene", scene=scene.to_dict(), material=material.to_dict(),
-              scales=S.to_dict(), deck=c["deck"], derived=c["derived"], files=[DECK, "object.data"])
+              scales=S.to_dict(), deck=c["deck"], derived=c["derived"], files=files)
     return rd
 
 
@@ -592,6 +561,9 @@ def _truncate_outputs(out: Path, step: int):
 
 
 _HALT = re.compile(r"Fix halt condition for fix-id (\w+) met on step (\d+)")
+#: LAMMPS messages of a system that blew up: the guard's halt; shrink-wrapped boxes grown huge
+_EXPLODED = re.compile(r"Fix halt condition for fix-id ljw_|Too many neighbor bins|Neighbor list overflow|"
+                       r"Particle outside surface of region", re.I)
 
 
 def _unstable(exc: LammpsError, rd: RunDirectory) -> UnstableSimulation:
@@ -602,10 +574,17 @@ def _unstable(exc: LammpsError, rd: RunDirectory) -> UnstableSimulation:
     suggested = None if dt is None else min(0.5 * dt, dt_rec or dt)
     m = _HALT.search(exc.lammps_message or "")
     step = int(m.group(2)) if m else getattr(exc, "step", None)
+    if step is None:  # not the guard: the last step the thermo output reached
+        from .analysis import read_thermo
+
+        try:
+            step = int(read_thermo(rd.path)["step"][-1])
+        except (InvalidInput, IndexError, StopIteration):
+            step = 0
     what = {"ljw_guard": "non-finite energy", "ljw_jumps": "a per-step displacement (from speed or force) above "
             f"{deck.get('dx_max', 0):.3g} reduced lengths"}.get(m.group(1) if m else "", None)
     if what is None:
-        what = "lost atoms" if isinstance(exc, LostAtoms) else exc.lammps_message
+        what = "lost atoms" if isinstance(exc, LostAtoms) else f"the particles flew apart ({exc.lammps_message})"
     sugg = f"{suggested:.4g} s" if suggested else "a smaller one"
     return UnstableSimulation(f"unstable simulation at step {step}: {what}", exc.log_path,
                               f"reduce the time step (dt = {dt:.4g} s; try dt = {sugg})" if dt else "reduce the time step",
@@ -701,7 +680,7 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, np: int = 1, mpirun:
         raise RunInterrupted(f"run in {rd.path} interrupted; resume with `ljw run --resume --out {rd.path}`") from exc
     except LammpsError as exc:
         err = exc if isinstance(exc, UnstableSimulation) and exc.suggested_dt else exc
-        if isinstance(exc, (UnstableSimulation, LostAtoms)) or _HALT.search(exc.lammps_message or ""):
+        if isinstance(exc, (UnstableSimulation, LostAtoms)) or _EXPLODED.search(exc.lammps_message or ""):
             err = _unstable(exc, rd)
         rd.set_status("failed", error=str(err), failed_step=getattr(err, "step", None),
                       suggested_dt=getattr(err, "suggested_dt", None))

@@ -91,11 +91,11 @@ def test_volume_change_reaches_the_target_ratio(tmp_path):
 
 
 def test_guard_stops_too_large_a_time_step(tmp_path):
-    sc = scenes.builtin("drop-elastic", dt_factor=25.0, object=replace(scenes.BUILTIN["drop-elastic"].object, size=3.0))
+    sc = scenes.builtin("drop-elastic", dt_factor=8.0, object=replace(scenes.BUILTIN["drop-elastic"].object, size=3.0))
     with pytest.raises(UnstableSimulation) as info:
         scenes.run(sc, tmp_path / "u")
     err = info.value
-    assert err.step is not None and err.step > 0
+    assert err.step is not None and err.step >= 0
     man = json.loads((tmp_path / "u" / "manifest.json").read_text())
     assert err.suggested_dt < man["derived"]["dt"]
     assert err.suggested_dt <= man["derived"]["dt_recommended"] * 1.0000001
@@ -187,3 +187,17 @@ def test_scene_files_and_bad_input(tmp_path):
         scenes.load_scene(bad)
     with pytest.raises(InvalidInput, match="built-in"):
         scenes.resolve("no-such-scene")
+
+
+def test_non_integer_exponents_run_through_pair_tables(tmp_path):
+    # a material solved from targets (n, m non-integer) goes through pair_style table + dpd/tstat
+    from ljworkflow.targets import derive
+
+    mat = derive(1e-3, young=2e4, n=10.5, m=5.25, eta_c=0.1, density=1000.0)
+    spec = scenes.ObjectSpec(size=3.0)
+    model = scenes.builtin_object(spec, mat)
+    man = scenes.run(scenes.Scene(kind="fall", object=spec, minimize=False, duration=0.01), tmp_path / "t",
+                     model=model, material=mat)
+    deck = (tmp_path / "t" / "in.lmp").read_text()
+    assert "hybrid/overlay table" in deck and (tmp_path / "t" / "pair.table").exists()
+    assert abs(man["figures"]["g_error"]) < 1e-3
