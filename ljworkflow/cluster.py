@@ -190,6 +190,12 @@ def write_submit(run_dir, ntasks: int = 1, nodes: int = 1, time: str = "01:00:00
     fields = {"submit": {**options, "wall_time_s": secs, "script": SUBMIT, "resumable": _resumable(rd.path)}}
     if not (rd.path / MANIFEST).exists():
         fields.update(status="prepared", kind="deck")
+    elif not rd.file("log.lammps").exists() and not restart_steps(rd.path):
+        # a freshly (re)prepared deck: earlier jobs' records are history, kept aside, not read as its state
+        old = rd.file(JOBS_LOG)
+        if old.exists():
+            old.rename(rd.path / f"{JOBS_LOG}.{_time.strftime('%Y%m%dT%H%M%S')}")
+        fields["jobs"] = []
     rd.update(**fields)
     return script
 

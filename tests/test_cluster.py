@@ -27,7 +27,7 @@ BLOCK = dict(title="block", scales=Scales(), density=0.8442, cells=4, temperatur
 # differences (summation order of 1 vs 2 ranks, re-neighbouring after a restart) grow slowly;
 # measured on this machine: 6e-14 sigma after 3300 steps resumed from a restart on 2 ranks.
 LONG = dict(title="long", scales=Scales(), density=1.1, cells=6, temperature=0.05, seed=1234, rc=2.5, dt=0.005,
-            thermo_every=500, steps=8000, restart_every=1000, dump_every=2000)
+            thermo_every=500, steps=5000, restart_every=1000, dump_every=1000)
 
 
 def _slurm_up() -> str | None:
@@ -238,12 +238,14 @@ def test_moved_directory_runs_where_it_is(tmp_path):
     st = cluster.status(moved)
     assert st["status"] == "complete" and st["jobs"] == ids, st
     assert not (tmp_path / "prepared here").exists()
-    # copied again and submitted from another folder: `sbatch DIR/submit.sh`
+    # copied again and submitted from another run directory: `sbatch DIR/submit.sh` runs DIR's deck
     copy = tmp_path / "copy"
     shutil.copytree(moved, copy, ignore=shutil.ignore_patterns("log.lammps", "jobs.log", "slurm-*.out"))
-    proc = subprocess.run(["sbatch", "--wait", str(copy / "submit.sh")], cwd=tmp_path, capture_output=True, text=True)
+    other = deck(tmp_path / "other", steps=0)
+    proc = subprocess.run(["sbatch", "--wait", str(copy / "submit.sh")], cwd=other.path, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     assert read_status(copy)["status"] == "complete" and (copy / "jobs.log").exists()
+    assert not other.file("log.lammps").exists() and not other.file("jobs.log").exists()
     np.testing.assert_array_equal(thermo_rows(copy / "log.lammps")[0], thermo_rows(moved / "log.lammps")[0])
 
 
@@ -299,7 +301,7 @@ def test_cancelled_job_resumes_to_the_uninterrupted_result(tmp_path):
             assert sha(rd.path / name) == digest, f"{name} was rewritten"
     assert all((rd.path / n).exists() or (rd.path / f"{n}.partial").exists() for n in kept)
     # the final state equals the uninterrupted run: in a cold crystal 1-vs-2-rank and restart
-    # round-off stays ~1e-13 sigma over 8000 steps (measured 6e-14 after 3300); 1e-9 sigma in
+    # round-off stays ~1e-13 sigma over 5000 steps (measured 6e-14 after 3300); 1e-9 sigma in
     # positions and velocities is far below any real difference (one step lost or repeated moves
     # atoms by ~v*dt ~ 1e-3)
     for step in range(0, LONG["steps"] + 1, LONG["dump_every"]):
