@@ -39,7 +39,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay, cKDTree
 
 from .errors import InvalidInput, MeshDefect
-from .skin import _arrays
+from .skin import _arrays, skin_mask
 
 METHODS = ("triples", "implicit")
 
@@ -151,11 +151,14 @@ def _edge_stats(faces: np.ndarray) -> tuple[int, int]:
     return int(connected_components(g, directed=False)[0]), nonmanifold
 
 
-def triangle_mesh(particles, radii=None, gap: float = DEFAULT_GAP) -> SurfaceMesh:
+def triangle_mesh(particles, radii=None, gap: float = DEFAULT_GAP, skin: np.ndarray | bool | None = None) -> SurfaceMesh:
     """Mesh through the centres of the external particles from adjoining triples (not dilated).
 
     particles : ParticleModel or positions (n, 3) float with ``radii`` (n,) float
     gap : two particles adjoin when their centre distance < (r_i + r_j) * (1 + gap)
+    skin : (n,) bool external particles (default :func:`ljworkflow.skin.skin_mask`): only
+        they and the particles within adjoining reach of them are tetrahedralised (about
+        half the points of a 100k object, twice as fast).  ``False``: every particle.
 
     A Delaunay tetrahedron of the centres is *solid* when its four particles mutually
     adjoin; the outside is flooded from infinity through the tetrahedra that are not solid;
@@ -170,6 +173,15 @@ def triangle_mesh(particles, radii=None, gap: float = DEFAULT_GAP) -> SurfaceMes
         raise InvalidInput("gap", gap, "must be a finite fraction >= 0 (default 0.8)")
     if len(pos) < 4:
         raise InvalidInput("particles", f"{len(pos)} particles", "a closed mesh needs at least 4 particles")
+    everyone = pos
+    shell = np.arange(len(pos))
+    if skin is not False:
+        skin = skin_mask(pos, rad) if skin is None or skin is True else np.asarray(skin, bool)
+        near = cKDTree(pos).query_ball_point(pos[skin], 2.0 * float(rad.max()) * (1.0 + gap), return_sorted=False)
+        shell = np.unique(np.concatenate([np.flatnonzero(skin)] + [np.asarray(k, dtype=np.int64) for k in near]))
+        if len(shell) < 4:
+            raise InvalidInput("skin", f"{len(shell)} particles", "a closed mesh needs at least 4 skin particles")
+        pos, rad = pos[shell], rad[shell]
     try:
         tri = Delaunay(pos)
     except Exception as exc:  # qhull: flat or degenerate set
@@ -208,8 +220,16 @@ def triangle_mesh(particles, radii=None, gap: float = DEFAULT_GAP) -> SurfaceMes
     # a particle is enclosed when some inside (not flooded) tetrahedron has it as a corner
     covered = np.zeros(len(pos), bool)
     covered[T[~outside[:m]].ravel()] = True
-    return SurfaceMesh(vertices=pos[used], faces=faces, method="triples", particles=used, holes=holes,
-                       nonmanifold_edges=nonmanifold, uncovered=int(np.sum(~covered)))
+    uncovered = int(np.sum(~covered))
+    if len(shell) < len(everyone) and (outside[:m] & ~skin[shell][T].any(axis=1)).any():
+        # particles left out of the tetrahedralisation are deep inside, unless the outside
+        # leaked under the skin (a flooded tetrahedron without an external corner: torn
+        # skin); then ask which tetrahedron holds each
+        rest = np.setdiff1d(np.arange(len(everyone)), shell)
+        where = tri.find_simplex(everyone[rest])
+        uncovered += int(np.sum((where < 0) | outside[np.maximum(where, 0)]))
+    return SurfaceMesh(vertices=pos[used], faces=faces, method="triples", particles=shell[used], holes=holes,
+                       nonmanifold_edges=nonmanifold, uncovered=uncovered)
 
 
 def _opposite(T: np.ndarray, tets: np.ndarray, faces: np.ndarray) -> np.ndarray:
