@@ -304,10 +304,8 @@ def iso_level(support: float = SUPPORT) -> float:
     cell = (u[:, None, None] * a1 + u[None, :, None] * a2).reshape(-1, 2)
     z = np.linspace(0.0, support + 0.5, 400)
     probe = np.concatenate([np.repeat(cell, len(z), 0), np.tile(z, len(cell))[:, None]], axis=1)
-    tree = cKDTree(pts)
-    F = np.zeros(len(probe))
-    for i, nbrs in enumerate(tree.query_ball_point(probe, support)):
-        F[i] = _kernel(np.linalg.norm(pts[nbrs] - probe[i], axis=1) / support).sum()
+    pairs = cKDTree(probe).sparse_distance_matrix(cKDTree(pts), support, output_type="coo_matrix")
+    F = np.bincount(pairs.row, weights=_kernel(pairs.data / support), minlength=len(probe))
     F = F.reshape(len(cell), len(z))
 
     def mean_height(c):
@@ -363,7 +361,7 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
         raise InvalidInput("voxel", voxel, "must be a finite length > 0 (default half the smallest radius)")
     F, origin = implicit_field(pos, rad, voxel, support)
     verts, faces, _, _ = marching_cubes(F, level=iso_level(support), spacing=(voxel,) * 3, allow_degenerate=False)
-    mesh = trimesh.Trimesh(verts + origin, faces, process=True)
+    mesh = trimesh.Trimesh(verts + origin, faces, process=False)  # Lewiner's vertices are already shared
     if mesh.volume < 0:
         mesh.invert()
     holes, nonmanifold = _edge_stats(np.asarray(mesh.faces))
