@@ -110,7 +110,7 @@ class Trajectory:
                 files, kind = sorted({f for g in _DATA_GLOBS for f in path.glob(g) if f.is_file()}), "data"
             if not files:
                 raise InvalidInput("source", str(path), "holds no dump (*.lammpstrj) and no data file (*.data)")
-            path = files[-1]  # the last dump written (names sort by stage)
+            path = max(files, key=lambda f: f.stat().st_mtime_ns)  # the latest written; pass a file to choose
         else:
             with open(path) as f:
                 head = f.read(200)

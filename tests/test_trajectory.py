@@ -84,6 +84,9 @@ def test_bad_dumps(tmp_path):
         Trajectory(tmp_path / "c.lammpstrj")[5]
     with pytest.raises(InvalidInput, match="does not exist"):
         Trajectory(tmp_path / "nope")
+    (tmp_path / "e.lammpstrj").write_text(head.format(n=0, cols="id type x y z radius"))
+    with pytest.raises(InvalidInput, match="empty"):
+        Trajectory(tmp_path / "e.lammpstrj")[0]
 
 
 def test_series_csv_and_meshes(run, tmp_path):
