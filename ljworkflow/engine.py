@@ -267,6 +267,10 @@ class Simulation:
             yield
         finally:
             done.set()
+            try:  # wake the watcher now rather than at its 0.1 s select timeout (0.1 s per call)
+                os.write(w, b"\0")
+            except BlockingIOError:
+                pass
             watcher.join()
             signal.set_wakeup_fd(old_fd)
             for s, h in old_handlers.items():
