@@ -6,14 +6,12 @@ classified against the relaxed initial one (ljworkflow.analysis.regime): elastic
 rigid alignment < 5 % of the size), plastic, fragmentation (largest piece < 95 % of the
 particles).  The chart picks the defaults of the built-in drop-elastic / drop-plastic scenes.
 
-    python benchmarks/regime_map.py [--size 4] [--out benchmarks/results]
+    python -m benchmarks.regime_map [--size 4]
 """
 
 from __future__ import annotations
 
 import argparse
-import csv
-import platform
 import sys
 import tempfile
 import time
@@ -22,7 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmarks import RESULTS, meta, write_csv
 from ljworkflow import analysis, scenes
+from ljworkflow.errors import UnstableSimulation
 from ljworkflow.particles import read_data
 from ljworkflow.rundir import read_manifest
 from ljworkflow.units import Scales
@@ -37,32 +37,31 @@ def one(load: float, impact: float, size: float, work: Path) -> dict:
                  outputs=scenes.Outputs(dump_every=10**6, thermo_every=200, restart_every=10**6))
     out = work / f"L{load}_I{impact}"
     t0 = time.perf_counter()
-    scenes.run(sc, out, overwrite=True, measure_figures=False)
+    try:
+        scenes.run(sc, out, overwrite=True, measure_figures=False)
+    except UnstableSimulation:  # what a user would do: the guard's suggestion, half the time step
+        sc = replace(sc, dt_factor=0.5 * sc.dt_factor)
+        scenes.run(sc, out, overwrite=True, measure_figures=False)
     S = Scales.from_dict(read_manifest(out)["scales"])
     ref, fin = read_data(out / "initial.data", S), read_data(out / "final.data", S)
     r = analysis.regime(ref.positions, fin.positions, ref.radii)
-    return {"load_ratio": load, "impact_ratio": impact, **r, "natoms": len(ref), "wall_s": time.perf_counter() - t0}
+    return {"load_ratio": load, "impact_ratio": impact, **r, "natoms": len(ref), "dt_factor": sc.dt_factor,
+            "wall_s": time.perf_counter() - t0}
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=float, default=4.0)
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results"))
     a = ap.parse_args(argv)
-    out = Path(a.out)
-    out.mkdir(parents=True, exist_ok=True)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for load in LOADS:
             for imp in IMPACTS:
                 rows.append(one(load, imp, a.size, Path(tmp)))
                 print(rows[-1], flush=True)
-    stamp = f"{platform.node()} {time.strftime('%Y-%m-%d')} python {platform.python_version()}"
-    with open(out / "regime_map.csv", "w", newline="") as f:
-        f.write(f"# drop regime map, built-in fcc ball size {a.size}, {stamp}\n")
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
-        w.writeheader()
-        w.writerows(rows)
+    write_csv("regime_map", rows, {"object_size_spacings": a.size, "what": __doc__.splitlines()[0]})
+    info = meta()
+    stamp = f"{info['host']} {info['date'][:10]} {info['cpu'][:40]}"
     import matplotlib
 
     matplotlib.use("Agg")
@@ -88,7 +87,7 @@ def main(argv=None):
     ax.legend(loc="upper left", fontsize=8)
     fig.text(0.01, 0.01, stamp, fontsize=6)
     fig.tight_layout()
-    fig.savefig(out / "regime_map.png", dpi=120)
+    fig.savefig(RESULTS / "regime_map.png", dpi=120)
     return 0
 
 

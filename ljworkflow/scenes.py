@@ -145,7 +145,7 @@ class Scene:
     strain_rate: float | None = None
     volume_ratio: float = 1.2
     minimize: bool = True
-    guard_every: int = 10
+    guard_every: int = 5
     guard_displacement: float = 0.05
 
     def __post_init__(self):
@@ -207,8 +207,10 @@ def load_scene(path: str | os.PathLike) -> Scene:
 BUILTIN: dict[str, Scene] = {
     "drop-elastic": Scene(kind="drop", name="drop-elastic", object=ObjectSpec(load_ratio=0.002),
                           impact_ratio=0.05, damping=Damping("friction", periods=10.0)),
+    # the collapse squeezes the bottom layers hard: at the recommended dt the guard stops it
+    # (step ~290, displacement per step > 5 % of r0); half of it runs clean
     "drop-plastic": Scene(kind="drop", name="drop-plastic", object=ObjectSpec(load_ratio=0.1),
-                          impact_ratio=0.3, damping=Damping("friction", periods=10.0)),
+                          impact_ratio=0.3, dt_factor=0.5, damping=Damping("friction", periods=10.0)),
     "compress": Scene(kind="compress", name="compress", object=ObjectSpec(shape="cube", size=8), gravity=(0, 0, 0),
                       strain=0.01, damping=Damping("friction", periods=5.0)),
     "volume-change": Scene(kind="volume", name="volume-change", gravity=(0, 0, 0), volume_ratio=1.2,
@@ -562,8 +564,8 @@ def _truncate_outputs(out: Path, step: int):
 
 _HALT = re.compile(r"Fix halt condition for fix-id (\w+) met on step (\d+)")
 #: LAMMPS messages of a system that blew up: the guard's halt; shrink-wrapped boxes grown huge
-_EXPLODED = re.compile(r"Fix halt condition for fix-id ljw_|Too many neighbor bins|Neighbor list overflow|"
-                       r"Particle outside surface of region", re.I)
+_EXPLODED = re.compile(r"Fix halt condition for fix-id ljw_|neighbor bins|Neighbor list overflow|"
+                       r"Particle outside surface of region|Pair distance < table inner cutoff", re.I)
 
 
 def _unstable(exc: LammpsError, rd: RunDirectory) -> UnstableSimulation:

@@ -122,8 +122,8 @@ def _ljw(*args, **kw):
 
 def test_sigint_interrupts_and_resume_matches_the_uninterrupted_run(tmp_path):
     toml = tmp_path / "drop.toml"
-    toml.write_text('kind = "drop"\nimpact_ratio = 0.05\nduration = 0.012\nrelease = 0.0\n'
-                    '[object]\nsize = 3.0\nload_ratio = 0.002\n[outputs]\nrestart_every = 200\ndump_every = 100\n')
+    toml.write_text('kind = "drop"\nimpact_ratio = 0.05\nduration = 0.05\nrelease = 0.0\n'
+                    '[object]\nsize = 4.0\nload_ratio = 0.002\n[outputs]\nrestart_every = 200\ndump_every = 100\n')
     full = tmp_path / "full"
     assert _ljw("run", str(toml), "--out", str(full)).wait() == 0
     part = tmp_path / "part"
