@@ -4,14 +4,14 @@
    LAMMPS, kT = 0.1 eps), the same cutoff for every style (12-6 at eta_c = 0.02, rc = 2.162 r0):
    ljworkflow tables (auto N and style for 1e-5 and 1e-3, and fixed linear / spline N) vs
    ``lj/cut`` vs ``lj/cut/opt`` vs ``nm/cut`` vs ``mie/cut`` vs ``lepton``, for 12-6 and 11.3-5.7.
-   Time per step: median over ``--repeats`` alternating runs of ``--steps`` steps (after a
-   warm-up); ratio to lj/cut of the same repeat.  Force error: max |F - F_exact| / |F_min|
+   Time per step: CPU time of the in-process run, median over ``--repeats`` alternating runs
+   of ``--steps`` steps (after a warm-up); ratio to lj/cut of the same repeat.  Force error: max |F - F_exact| / |F_min|
    over [0.85 r0, rc) from LAMMPS ``pair_write`` (7777 points, off the table grid).
 2. ``pair_speed_eta.csv``: eta_c vs rc, neighbours, time per step (auto table), NVE energy
    drift, and the measured Young modulus's deviation from the long-cutoff value at fixed eps.
 3. ``pair_speed_dt.csv``: time-step factor C (dt = C / omega_max) vs energy drift and blow-up.
 
-    python -m benchmarks.pair_speed [--cells 13] [--steps 300] [--repeats 3]
+    python -m benchmarks.pair_speed [--cells 13] [--steps 300] [--repeats 5] [--parts speed,eta,dt]
 """
 
 from __future__ import annotations
@@ -90,8 +90,9 @@ def speed(cells: int, steps: int, repeats: int, work: Path) -> list[dict]:
         with _sim(mat, tb, style, d, 2, 100, writes):
             pass
         err = _force_error(mat, d, "pw.txt")
-        prepared.append(dict(pot=tag, config=label, style=style, table_style=tb.table_style if style == "material" else "",
-                             N=tb.N if style == "material" and tb.style == "table" else "", force_error=err,
+        tabled = style == "material" and tb.style == "table"
+        prepared.append(dict(pot=tag, config=label, style=style, table_style=tb.table_style if tabled else "",
+                             N=tb.N if tabled else "", force_error=err,
                              _mat=mat, _tb=tb, _dir=d, times=[]))
         print(f"{tag:9s} {label:32s} force error {err:.2e}", flush=True)
     for rep in range(repeats):
@@ -99,9 +100,11 @@ def speed(cells: int, steps: int, repeats: int, work: Path) -> list[dict]:
         for row in order:
             with _sim(row["_mat"], row["_tb"], row["style"], row["_dir"], cells, steps) as sim:
                 sim.run(20)  # warm-up: neighbour lists, caches
-                t0 = time.perf_counter()
+                # CPU time of this process (LAMMPS runs in it, one thread): insensitive to other
+                # jobs sharing the cores, which swing wall-clock ratios by +-30% on a loaded machine
+                t0 = time.process_time()
                 sim.run(steps)
-                row["times"].append((time.perf_counter() - t0) / steps)
+                row["times"].append((time.process_time() - t0) / steps)
                 natoms = sim.natoms
         print(f"repeat {rep + 1}/{repeats} done", flush=True)
     ref = {rep: next(r for r in prepared if r["config"] == "lj/cut")["times"][rep] for rep in range(repeats)}
@@ -180,7 +183,7 @@ def plot(speed_rows, eta_rows, dt_rows, path):
     ax[0].axhline(1.2, ls=":", color="k", lw=0.8)
     ax[0].axvline(1e-5, ls=":", color="k", lw=0.8)
     ax[0].set(xscale="log", xlabel="max |F - F_exact| / |F_min| (pair_write)", ylabel="time per step / lj/cut",
-              title=f"pair styles, {speed_rows[0]['natoms']} atoms fcc, 1 core")
+              title=f"pair styles, {int(speed_rows[0]['natoms'])} atoms fcc, 1 core (CPU time)")
     for tag, mk in (("12-6", "o-"), ("11.3-5.7", "s--")):
         sel = [r for r in eta_rows if r["pot"] == tag]
         eta = [r["eta_c"] for r in sel]
@@ -205,23 +208,40 @@ def plot(speed_rows, eta_rows, dt_rows, path):
     fig.savefig(path, dpi=120)
 
 
+def _read(name: str) -> list[dict]:
+    import csv
+
+    def conv(v):
+        if v in ("True", "False"):
+            return v == "True"
+        try:
+            return float(v)
+        except ValueError:
+            return v
+
+    with open(RESULTS / f"{name}.csv") as f:
+        return [{k: conv(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cells", type=int, default=13)
     ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--skip-sweeps", action="store_true")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--parts", default="speed,eta,dt", help="comma list of speed, eta, dt (others are read "
+                    "back from results/ for the chart)")
     args = ap.parse_args(argv)
+    parts = set(args.parts.split(","))
     work = Path(__file__).resolve().parents[1] / "runs" / "bench-pair-speed"
     work.mkdir(parents=True, exist_ok=True)
-    srows = speed(args.cells, args.steps, args.repeats, work)
-    write_csv(NAME, srows, dict(cells=args.cells, steps=args.steps, repeats=args.repeats, cores=1))
-    if args.skip_sweeps:
-        return
-    erows = eta_sweep(work, 8, 200)
-    write_csv(f"{NAME}_eta", erows)
-    drows = dt_sweep(work)
-    write_csv(f"{NAME}_dt", drows)
+    if "speed" in parts:
+        write_csv(NAME, speed(args.cells, args.steps, args.repeats, work),
+                  dict(cells=args.cells, steps=args.steps, repeats=args.repeats, cores=1, timer="process CPU time"))
+    if "eta" in parts:
+        write_csv(f"{NAME}_eta", eta_sweep(work, 8, 200))
+    if "dt" in parts:
+        write_csv(f"{NAME}_dt", dt_sweep(work))
+    srows, erows, drows = (_read(f"{NAME}{suffix}") for suffix in ("", "_eta", "_dt"))
     plot(srows, erows, drows, RESULTS / f"{NAME}.png")
     for r in srows:
         print(f"{r['pot']:9s} {r['config']:32s} {r['ratio_lj_cut']:.3f} x lj/cut  force error {r['force_error']:.1e}")

@@ -38,13 +38,15 @@ from .units import Scales
 DEFAULT_ETA_C = 0.02
 #: dt = TIME_STEP_FACTOR / omega_max, omega_max = max_ij sqrt(k_ij / min(m_i, m_j)).
 #: Measured (elasticity.measure_time_step; benchmarks/results/pair_speed_dt.csv): velocity
-#: Verlet on a 256-particle fcc solid at kT = 0.1 eps is lost at C = 0.4 (12-6 and 11.3-5.7),
-#: still bounded at C = 0.3; at C = 0.1 the energy drifts < 0.004 kT per particle in 2000 steps.
-#: C = 0.1 is thus a safety factor ~4 below the blow-up.
+#: Verlet on a 256-particle fcc solid at kT = 0.1 eps loses atoms from C = 0.35 on (12-6 and
+#: 11.3-5.7) and is still bounded at C = 0.3; at C = 0.1 the energy drifts < 0.004 kT per
+#: particle in 2000 steps.  C = 0.1 is a safety factor 3.5 below the blow-up.
 TIME_STEP_FACTOR = 0.1
-#: Largest cutoff tolerance accepted: above it rc is so close to r_fmin that a bond stretched a
-#: few percent beyond rc snaps with a force jump of eta_c |F_min| (energy kicks; see
-#: benchmarks/results/pair_speed_eta.csv for the NVE drift against eta_c).
+#: Largest cutoff tolerance accepted.  A solid near rest does not feel eta_c (its bonds stay
+#: far inside rc: benchmarks/results/pair_speed_eta.csv shows no NVE drift trend up to 0.5), but
+#: a bond stretched to rc snaps with a force jump eta_c |F_min|: as eta_c -> 1, rc -> r_fmin
+#: (1.11 r0 for 12-6), the object breaks at 11% strain with an impulsive kick.  At 0.5 the
+#: jump is half the strongest attraction (rc = 1.33 r0): a design limit, not a measurement.
 MAX_ETA_C = 0.5
 #: Neighbours per particle beyond which the cutoff is called too costly (eta_c too small).
 MAX_NEIGHBOURS = 2000
