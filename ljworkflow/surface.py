@@ -158,7 +158,8 @@ def triangle_mesh(particles, radii=None, gap: float = DEFAULT_GAP, skin: np.ndar
     gap : two particles adjoin when their centre distance < (r_i + r_j) * (1 + gap)
     skin : (n,) bool external particles (default :func:`ljworkflow.skin.skin_mask`): only
         they and the particles within adjoining reach of them are tetrahedralised (about
-        half the points of a 100k object, twice as fast).  ``False``: every particle.
+        half the points of a 100k object, twice as fast); if the outside leaks under the
+        skin, every particle is.  ``False``: every particle from the start.
 
     A Delaunay tetrahedron of the centres is *solid* when its four particles mutually
     adjoin; the outside is flooded from infinity through the tetrahedra that are not solid;
@@ -173,7 +174,7 @@ def triangle_mesh(particles, radii=None, gap: float = DEFAULT_GAP, skin: np.ndar
         raise InvalidInput("gap", gap, "must be a finite fraction >= 0 (default 0.8)")
     if len(pos) < 4:
         raise InvalidInput("particles", f"{len(pos)} particles", "a closed mesh needs at least 4 particles")
-    everyone = pos
+    everyone, radii_all = pos, rad
     shell = np.arange(len(pos))
     if skin is not False:
         skin = skin_mask(pos, rad) if skin is None or skin is True else np.asarray(skin, bool)
@@ -222,12 +223,9 @@ def triangle_mesh(particles, radii=None, gap: float = DEFAULT_GAP, skin: np.ndar
     covered[T[~outside[:m]].ravel()] = True
     uncovered = int(np.sum(~covered))
     if len(shell) < len(everyone) and (outside[:m] & ~skin[shell][T].any(axis=1)).any():
-        # particles left out of the tetrahedralisation are deep inside, unless the outside
-        # leaked under the skin (a flooded tetrahedron without an external corner: torn
-        # skin); then ask which tetrahedron holds each
-        rest = np.setdiff1d(np.arange(len(everyone)), shell)
-        where = tri.find_simplex(everyone[rest])
-        uncovered += int(np.sum((where < 0) | outside[np.maximum(where, 0)]))
+        # the outside leaked under the skin (a flooded tetrahedron without an external
+        # corner): the left-out interior matters, tetrahedralise everything
+        return triangle_mesh(everyone, radii_all, gap=gap, skin=False)
     return SurfaceMesh(vertices=pos[used], faces=faces, method="triples", particles=shell[used], holes=holes,
                        nonmanifold_edges=nonmanifold, uncovered=uncovered)
 
