@@ -1,44 +1,88 @@
-"""Scheduler path vs bare ``mpirun``: the same ~100k-atom deck at 1 and 2 tasks.
+"""Scheduler path vs bare ``mpirun``: the same ~100k-particle deck at 1 and 2 tasks.
 
-Deck: the LJ 12-6 fcc block of ``templates/lj_block.lmp.j2`` with 29^3 cells (97,556 atoms;
-the scenes' 100k drop deck was not available when this was written), rho = 0.8442, T = 1,
-r_c = 2.5, NVE.  For each repeat the four cases run interleaved (bare 1, sbatch 1, bare 2,
-sbatch 2) so machine noise hits them alike; medians are reported.
+Deck (``--deck drop``, the default when the scenes stage is installed): the scenes' drop
+(``ljw run SCENE.toml --deck-only``) of a built-in ball of 95,811 particles (size 25.3
+spacings, LJ 12-6 + pairwise friction, gravity, floor), a short impact phase (~200 steps, no
+minimisation) so each run takes about a minute.  ``--deck block``: the LJ 12-6 fcc block of
+``templates/lj_block.lmp.j2`` with 29^3 cells (97,556 atoms), rho = 0.8442, T = 1, NVE.
+For each repeat the four cases run interleaved (bare 1, sbatch 1, bare 2, sbatch 2; the pair
+order alternates between repeats), each in a fresh copy of the prepared deck, so machine
+noise hits them alike; medians and the sbatch/mpirun ratios of side-by-side pairs reported.
 
 Per run: ``step_ms`` (LAMMPS loop time per step, from the log), ``lammps_s`` (LAMMPS's own
 total wall time), ``wall_s`` (bare: mpirun process; sbatch: job start to end as submit.sh
 recorded them), ``queue_s`` (sbatch only: submission to job start) and ``end_s`` (job end
 to the scheduler reporting it ended).  Parallel efficiency = t(1) / (2 t(2)).
 
-    python -m benchmarks.cluster_speed [--repeats 3] [--steps 200] [--cells 29]
+    python -m benchmarks.cluster_speed [--deck drop|block] [--repeats 3] [--steps 200] [--cells 29]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import os
 import re
+import shutil
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
 from benchmarks import RESULTS, write_csv
 
 NAME = "cluster_speed"
+DROP_TOML = """kind = "drop"
+impact_ratio = 0.05
+duration = {duration!r}
+release = 0.0
+minimize = false
+[object]
+size = 25.3
+load_ratio = 0.002
+[outputs]
+dump_every = 1000000
+thermo_every = 50
+restart_every = 1000000
+"""
 
 
-def _deck(path: Path, cells: int, steps: int):
+def _prepare(master: Path, deck: str, cells: int, steps: int) -> str:
+    """Write the deck once into ``master``; return a description of it."""
+    if master.exists():
+        shutil.rmtree(master)
+    if deck == "drop":
+        master.parent.mkdir(parents=True, exist_ok=True)
+        toml = master.parent / "drop100k.toml"
+        ljw = str(Path(sys.executable).parent / "ljw")
+        duration = 1e-3
+        for _ in range(2):  # the second pass scales the duration to the scene's own time step
+            toml.write_text(DROP_TOML.format(duration=duration))
+            subprocess.run([ljw, "run", str(toml), "--out", str(master), "--deck-only", "--overwrite"], check=True,
+                           capture_output=True)
+            nsteps = int(re.findall(r"^run\s+(\d+)", (master / "in.lmp").read_text(), re.M)[-1])
+            duration *= steps / nsteps
+        natoms = int((master / "object.data").read_text().split(" atoms", 1)[0].split()[-1])
+        return f"scenes drop (ljw run --deck-only), {natoms} particles, {nsteps} steps"
     from ljworkflow import engine
     from ljworkflow.rundir import RunDirectory
     from ljworkflow.units import Scales
 
-    rd = RunDirectory.create(path, overwrite=True)
+    rd = RunDirectory.create(master)
     rd.file("in.lmp").write_text(engine.render("lj_block.lmp.j2", title="cluster benchmark", scales=Scales(),
                                                density=0.8442, cells=cells, temperature=1.0, seed=1234, rc=2.5,
                                                dt=0.005, thermo_every=steps, steps=steps))
-    for p in rd.path.glob("*"):
-        if p.name.startswith(("log.", "slurm-", "jobs.log")):
-            p.unlink()
-    return rd
+    return f"templates/lj_block.lmp.j2, {4 * cells**3} atoms, {steps} steps"
+
+
+def _copy(master: Path, dest: Path):
+    from ljworkflow.rundir import RunDirectory
+
+    if dest.exists():
+        shutil.rmtree(dest)
+    shutil.copytree(master, dest)
+    return RunDirectory(dest)
 
 
 def _log_times(log: Path) -> tuple[float, int, float]:
@@ -82,23 +126,26 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--cells", type=int, default=29)
+    ap.add_argument("--deck", choices=("drop", "block"),
+                    default="drop" if importlib.util.find_spec("ljworkflow.cli.run") else "block")
     args = ap.parse_args(argv)
     from ljworkflow import cluster
 
     cluster.sbatch_path()  # fail early, saying what to install
-    import os
-
     load_before = os.getloadavg()
     work = Path(__file__).resolve().parents[1] / "runs" / "bench-cluster"
+    described = _prepare(work / "master", args.deck, args.cells, args.steps)
+    print(described, flush=True)
     rows = []
     for rep in range(args.repeats):
         for np_ in (1, 2):
-            for kind, fn in (("mpirun", _bare), ("sbatch", _sbatch)):
-                rd = _deck(work / f"{kind}-{np_}", args.cells, args.steps)
-                row = {"repeat": rep, **fn(rd, np_)}
+            pair = (("mpirun", _bare), ("sbatch", _sbatch))
+            for kind, fn in pair if rep % 2 == 0 else pair[::-1]:  # alternate who goes first
+                rd = _copy(work / "master", work / f"{kind}-{np_}")
+                row = {"repeat": rep, "load1": os.getloadavg()[0], **fn(rd, np_)}
                 rows.append(row)
                 print({k: round(v, 3) if isinstance(v, float) else v for k, v in row.items()}, flush=True)
-    natoms = 4 * args.cells**3
+    natoms = int(re.search(r"(\d+) (?:particles|atoms)", described).group(1))
     med = {}
     for kind in ("mpirun", "sbatch"):
         for np_ in (1, 2):
@@ -109,21 +156,34 @@ def main(argv: list[str] | None = None) -> None:
     for kind in ("mpirun", "sbatch"):
         for np_ in (1, 2):
             m = med[kind, np_]
-            summary.append({"path": kind, "ntasks": np_, "natoms": natoms, "steps": args.steps,
+            summary.append({"path": kind, "ntasks": np_, "natoms": natoms,
                             "step_ms_median": m["step_ms"], "wall_s_median": m["wall_s"],
                             "queue_s_median": m.get("queue_s", 0.0), "end_s_median": m.get("end_s", 0.0),
                             "efficiency_step": med[kind, 1]["step_ms"] / (np_ * m["step_ms"]),
                             "efficiency_wall": med[kind, 1]["wall_s"] / (np_ * m["wall_s"]),
-                            "step_ratio_sbatch_over_mpirun": m["step_ms"] / med["mpirun", np_]["step_ms"],
-                            "wall_ratio_sbatch_over_mpirun": m["wall_s"] / med["mpirun", np_]["wall_s"]})
-    info = {"deck": "templates/lj_block.lmp.j2", "cells": args.cells, "natoms": natoms, "steps": args.steps,
-            "repeats": args.repeats, "note": "100k-atom LJ block stands in for the scenes' 100k drop deck",
+                            **_paired(rows, kind, np_)})
+    info = {"deck": described, "repeats": args.repeats,
             "loadavg_before": load_before, "loadavg_after": os.getloadavg()}
     write_csv(f"{NAME}_runs", rows, info)
     write_csv(NAME, summary, info)
     _plot(summary, natoms, args)
     for s in summary:
         print(s, flush=True)
+
+
+def _paired(rows, kind: str, np_: int) -> dict:
+    """sbatch / mpirun ratios of the runs side by side in one repeat: median, min, max."""
+    if kind == "mpirun":
+        return {"step_ratio_sbatch_over_mpirun": 1.0, "wall_ratio_sbatch_over_mpirun": 1.0}
+    out = {}
+    for key in ("step", "wall"):
+        col = "step_ms" if key == "step" else "wall_s"
+        r = [next(x for x in rows if x["repeat"] == rep and x["path"] == "sbatch" and x["ntasks"] == np_)[col]
+             / next(x for x in rows if x["repeat"] == rep and x["path"] == "mpirun" and x["ntasks"] == np_)[col]
+             for rep in sorted({x["repeat"] for x in rows})]
+        out.update({f"{key}_ratio_sbatch_over_mpirun": statistics.median(r), f"{key}_ratio_min": min(r),
+                    f"{key}_ratio_max": max(r)})
+    return out
 
 
 def _plot(summary, natoms, args):
@@ -144,7 +204,7 @@ def _plot(summary, natoms, args):
             for xi, r, qi in zip(x, rows, q):
                 a.annotate(f"+{qi:.1f} s sched.", (xi, r["step_ms_median"]), ha="center", va="bottom", fontsize=8)
     a.set(xlabel="MPI tasks", ylabel="time per step (ms)", xticks=[1, 2],
-          title=f"{natoms} atoms LJ, {args.steps} steps (medians of {args.repeats})")
+          title=f"{args.deck}: {natoms} particles (medians of {args.repeats})")
     b.set(xlabel="MPI tasks", ylabel="parallel efficiency t1/(N tN)", xticks=[1, 2], ylim=(0, 1.1))
     a.legend(fontsize=8)
     b.legend(fontsize=8)

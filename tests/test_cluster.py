@@ -34,7 +34,10 @@ def _slurm_up() -> str | None:
     """None when a SLURM node takes jobs, else why not."""
     if shutil.which("sbatch") is None:
         return "sbatch not installed (Debian: apt-get install slurm-client; CI starts SLURM with .ci/slurm-up.sh)"
-    out = subprocess.run(["sinfo", "-h", "-N", "-o", "%T"], capture_output=True, text=True)
+    try:
+        out = subprocess.run(["sinfo", "-h", "-N", "-o", "%T"], capture_output=True, text=True, timeout=30)
+    except subprocess.TimeoutExpired:
+        return "sinfo did not answer in 30 s (slurmctld down?); run bash .ci/slurm-up.sh as root"
     if out.returncode != 0 or not {"idle", "mixed", "allocated"} & set(out.stdout.split()):
         return f"no SLURM node up (sinfo: {out.stdout.strip() or out.stderr.strip()}); run bash .ci/slurm-up.sh as root"
     return None
