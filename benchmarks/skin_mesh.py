@@ -1,0 +1,213 @@
+"""Skin and mesh speed and accuracy (issue 5), one core, side by side in one run.
+
+* skin of ~1M particles (fcc ball, R = 110 r) at several voxel sizes (target <= 10 s);
+* skin precision / recall vs voxel size on a ~100k relaxed fill of the paper's cube with holes;
+* mesh + dilation of a ~100k-particle cube with holes (target <= 30 s): adjoining triples at
+  several gap tolerances, the implicit marching cubes at several voxel sizes, and
+  pysplashsurf (SPH colour field + marching cubes, single-threaded) at several cube sizes,
+  all measured against the input mesh (volume error, Hausdorff, mean distance).
+
+Writes benchmarks/results/skin_mesh.csv (+ .meta.json: machine, date, versions, load) and
+skin_mesh.png (accuracy vs time).  Run: ``.venv/bin/python -m benchmarks.skin_mesh``
+(``--quick`` for a small smoke run, ``--chart`` to redraw the PNG from the CSV).  Times are
+medians of ``REPEATS`` runs; the machine is shared, so compare methods within one run.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "RAYON_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")  # one core, for every library below
+
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from benchmarks import RESULTS, meta, write_csv
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import reference_fills as rf  # noqa: E402  (the reference shapes and fills of the tests)
+
+REPEATS = 3
+
+
+def _timed(fn, repeats=REPEATS):
+    times, out = [], None
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
+def skin_rows(R: float, voxels) -> list[dict]:
+    from ljworkflow.skin import skin_mask
+
+    shape = rf.sphere(R)
+    p = rf.fcc_points([-R - 1] * 3, [R + 1] * 3, 1.0)
+    p = p[shape.sdf(p) >= 1.0]
+    rows = []
+    for v in voxels:
+        t, m = _timed(lambda: skin_mask(p, 1.0, voxel=v))
+        rows.append({"task": "skin_speed", "method": "voxel", "param": v, "particles": len(p), "seconds": t,
+                     "skin": int(m.sum())})
+        print(f"skin {len(p)} particles, voxel {v} r: {t:.2f} s", flush=True)
+    return rows
+
+
+def skin_accuracy_rows(shape, voxels) -> list[dict]:
+    from ljworkflow.skin import skin_mask
+
+    p = rf.relaxed_fill(shape, 1.0)
+    truth = rf.true_skin(shape, p, 1.0)
+    rows = []
+    for v in voxels:
+        t, m = _timed(lambda: skin_mask(p, 1.0, voxel=v))
+        tp = int(np.sum(m & truth))
+        rows.append({"task": "skin_accuracy", "method": "voxel", "param": v, "particles": len(p), "seconds": t,
+                     "skin": int(m.sum()), "recall": tp / truth.sum(), "precision": tp / m.sum()})
+        print(f"skin accuracy voxel {v}: recall {tp / truth.sum():.4f} precision {tp / m.sum():.4f}", flush=True)
+    return rows
+
+
+def _splashsurf(p, cube):
+    import pysplashsurf
+    import trimesh
+
+    # particle volume = 1 / number density of the packing, (4/3) pi r_eff^3 = 4 sqrt(2) r^3 / ... -> r_eff ~ 1.1 r
+    rec = pysplashsurf.reconstruct_surface(p, particle_radius=1.1, rest_density=1000.0, smoothing_length=2.2,
+                                           cube_size=cube, iso_surface_threshold=0.5, multi_threading=False)
+    return trimesh.Trimesh(np.asarray(rec.mesh.vertices), np.asarray(rec.mesh.triangles))
+
+
+def mesh_rows(shape, gaps, voxels, cubes, samples) -> list[dict]:
+    from ljworkflow.surface import compare, dilated_mesh
+
+    p = rf.dense_fill(shape, 1.0)
+    rows = []
+    runs = [("triples", g, lambda g=g: dilated_mesh(p, 1.0, method="triples", gap=g)) for g in gaps]
+    runs += [("implicit", v, lambda v=v: dilated_mesh(p, 1.0, method="implicit", voxel=v)) for v in voxels]
+    runs += [("pysplashsurf", c, lambda c=c: _splashsurf(p, c)) for c in cubes]
+    for method, param, fn in runs:
+        t, mesh = _timed(fn)
+        acc = compare(mesh, shape.mesh, samples=samples)
+        rows.append({"task": "mesh", "method": method, "param": param, "particles": len(p), "seconds": t,
+                     "volume_error": acc["volume_ratio"] - 1.0, "hausdorff_r": acc["hausdorff"],
+                     "mean_distance_r": acc["mean_distance"], "area_ratio": acc["area_ratio"],
+                     "watertight": acc["watertight"], "euler": acc["euler"], "reference_euler": acc["reference_euler"]})
+        print(f"mesh {method} {param}: {t:.2f} s, volume {100 * (acc['volume_ratio'] - 1):+.2f} %, "
+              f"Hausdorff {acc['hausdorff']:.2f} r, euler {acc['euler']}/{acc['reference_euler']}", flush=True)
+    return rows
+
+
+def chart(rows, info, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(16, 5))
+    marks = {"triples": ("o", "tab:blue", "gap"), "implicit": ("s", "tab:orange", "voxel/r"),
+             "pysplashsurf": ("^", "tab:green", "cube/r")}
+    mesh = [r for r in rows if r["task"] == "mesh"]
+    from matplotlib.ticker import ScalarFormatter
+
+    for ax, key, label in ((axes[0], "volume_error", "|volume error| (%)"), (axes[1], "hausdorff_r", "Hausdorff (r)")):
+        for method, (mk, col, pname) in marks.items():
+            rs = [r for r in mesh if r["method"] == method]
+            if not rs:
+                continue
+            y = [abs(r[key]) * (100 if key == "volume_error" else 1) for r in rs]
+            ax.plot([r["seconds"] for r in rs], y, mk + "-", color=col, label=f"{method} ({pname})")
+            for r, yy in zip(rs, y):
+                ax.annotate(f"{r['param']:g}", (r["seconds"], yy), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        ax.set_xscale("log")
+        if key == "volume_error":
+            ax.set_yscale("log")
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_formatter(ScalarFormatter())
+            axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xlabel("time, 1 core (s)")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].axhline(2.0, color="grey", ls=":", lw=1)
+    axes[1].axhline(2.0, color="grey", ls=":", lw=1)
+    axes[0].legend(fontsize=8)
+    n = int(mesh[0]["particles"]) if mesh else 0
+    axes[0].set_title(f"mesh + dilation, cube with holes, {n} particles")
+    sk = [r for r in rows if r["task"] == "skin_accuracy"]
+    ax = axes[2]
+    if sk:
+        ax.plot([r["seconds"] for r in sk], [100 * r["precision"] for r in sk], "o-", label="precision")
+        ax.plot([r["seconds"] for r in sk], [100 * r["recall"] for r in sk], "s-", label="recall")
+        for r in sk:
+            ax.annotate(f"voxel {r['param']:g} r", (r["seconds"], 100 * r["precision"]), fontsize=7)
+        ax.set_title(f"skin (§5.1), relaxed fill, {int(sk[0]['particles'])} particles")
+    sp = [r for r in rows if r["task"] == "skin_speed"]
+    if sp:
+        ax.set_xlabel("time (s); 1M-particle skin: " + ", ".join(f"{r['param']:g} r {r['seconds']:.1f} s" for r in sp))
+    ax.set_ylabel("%")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.suptitle(f"{info['cpu']} · {info['date']} · load {info.get('load', '?')} · numpy "
+                 f"{info['versions'].get('numpy')} · trimesh {info['versions'].get('trimesh')} · scikit-image "
+                 f"{info['versions'].get('scikit-image')} · pysplashsurf {info.get('pysplashsurf', '?')}", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _info() -> dict:
+    from importlib.metadata import version
+
+    return {"repeats": REPEATS, "threads": 1, "load": " ".join(f"{x:.1f}" for x in os.getloadavg()),
+            "pysplashsurf": version("pysplashsurf")}
+
+
+def _read(name) -> list[dict]:
+    import csv
+
+    def num(v):
+        if v in ("", None):
+            return None
+        if v in ("True", "False"):
+            return v == "True"
+        try:
+            return float(v)
+        except ValueError:
+            return v
+
+    with open(RESULTS / f"{name}.csv") as f:
+        return [{k: num(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def main(argv=None) -> int:
+    argv = argv if argv is not None else sys.argv[1:]
+    quick = "--quick" in argv
+    name = "skin_mesh_quick" if quick else "skin_mesh"
+    if "--chart" in argv:
+        from benchmarks import read_meta
+
+        chart(_read(name), read_meta(name), RESULTS / f"{name}.png")
+        return 0
+    scale = 0.35 if quick else 1.0
+    rows = skin_rows(40.0 if quick else 110.0, (1.0,) if quick else (0.75, 1.0, 1.25))
+    # ~100k particles: the paper's cube with holes, side 93 r, holes of radius 18.6 r
+    side = 93.0 * scale
+    shape = rf.cube_with_holes(side, 0.2 * side)
+    rows += skin_accuracy_rows(shape, (0.75, 1.0, 1.25))
+    rows += mesh_rows(shape, gaps=(0.5, 0.65, 0.8), voxels=(1.0, 0.75, 0.5, 0.35), cubes=(1.0, 0.75, 0.5, 0.35),
+                      samples=10_000 if quick else 40_000)
+    info = _info()
+    write_csv(name, rows, info)
+    chart(rows, {**meta(), **info}, RESULTS / f"{name}.png")
+    print(f"-> {RESULTS / (name + '.csv')}, {RESULTS / (name + '.png')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
