@@ -38,6 +38,8 @@ def run(args) -> int:
     if args.n is not None and args.binding_energy is not None and args.young is not None:
         raise InvalidInput("--binding-energy", args.binding_energy,
                            "use either --n/--m or --binding-energy together with --young")
+    if args.rc is not None and args.eta_c is not None and args.binding_energy is None:
+        raise InvalidInput("--rc", args.rc, "with fixed exponents --rc defines eta_c: give --rc or --eta-c, not both")
     if args.young is None and args.binding_energy is None:
         raise InvalidInput("--young", None, "give --young (Pa) or --binding-energy (J)")
     mat = derive(args.radius, young=args.young, eta_c=DEFAULT_ETA_C if args.eta_c is None else args.eta_c,
