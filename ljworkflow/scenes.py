@@ -90,6 +90,34 @@ class Wall:
 
 
 @dataclass(frozen=True)
+class Obstacle:
+    """A rigid obstacle or tool: a LAMMPS region acting through ``fix wall/region``, moving at a
+    prescribed constant ``velocity`` (m/s; region ``move`` variables).  Positions in m relative to
+    the object's centroid.
+
+    shape : ``sphere`` (center, radius) or ``cylinder`` (axis "x"/"y"/"z", center: the two
+    coordinates across the axis + unused third, radius; infinite along the axis)
+    """
+
+    shape: str = "sphere"
+    center: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    radius: float = 1e-3
+    axis: str = "z"
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    wall: Wall = field(default_factory=Wall)
+
+    def __post_init__(self):
+        if self.shape not in ("sphere", "cylinder"):
+            raise InvalidInput("obstacle shape", self.shape, "sphere or cylinder")
+        if self.axis not in ("x", "y", "z"):
+            raise InvalidInput("obstacle axis", self.axis, "x, y or z")
+        if not self.radius > 0:
+            raise InvalidInput("obstacle radius", self.radius, "m, > 0")
+        if self.wall.style not in WALL_STYLES:
+            raise InvalidInput("obstacle wall style", self.wall.style, f"one of {WALL_STYLES} (fix wall/region styles)")
+
+
+@dataclass(frozen=True)
 class Damping:
     """``none``, ``langevin`` (zero temperature) or ``friction`` (pairwise, paper eq. 8).
 
@@ -134,6 +162,7 @@ class Scene:
     damping: Damping = field(default_factory=Damping)
     outputs: Outputs = field(default_factory=Outputs)
     floor: Wall = field(default_factory=Wall)
+    obstacles: tuple[Obstacle, ...] = ()
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     duration: float | None = None
     dt: float | None = None
@@ -180,10 +209,23 @@ class Scene:
                 if extra:
                     raise InvalidInput(f"[{k}] key", extra[0], f"one of {sorted(sub_known)}")
                 v = subs[k](**{a: tuple(b) if isinstance(b, list) else b for a, b in v.items()})
+            elif k == "obstacles":
+                v = tuple(_obstacle(o) for o in v)
             elif isinstance(v, list):
                 v = tuple(v)
             kw[k] = v
         return cls(**kw)
+
+
+def _obstacle(d: dict) -> Obstacle:
+    known = {f.name for f in fields(Obstacle)}
+    extra = sorted(set(d) - known)
+    if extra:
+        raise InvalidInput("[[obstacles]] key", extra[0], f"one of {sorted(known)}")
+    d = {a: tuple(b) if isinstance(b, list) else b for a, b in d.items()}
+    if isinstance(d.get("wall"), dict):
+        d["wall"] = Wall(**d["wall"])
+    return Obstacle(**d)
 
 
 def load_scene(path: str | os.PathLike) -> Scene:
@@ -328,15 +370,20 @@ def _material_young(material) -> float:
     return float(elastic_constants(p.potential, p.rc).young)
 
 
-def _wall_coeffs(wall: Wall, contact: float, eps: float) -> tuple[float, float, float]:
-    """(epsilon, sigma, cutoff) reduced for ``fix wall/region``, contact at ``contact`` (reduced)."""
+def _wall_coeffs(wall: Wall, contact: float, eps: float, k: float) -> tuple[float, float, float]:
+    """(epsilon, sigma, cutoff) reduced for ``fix wall/region``, contact at ``contact`` (reduced).
+
+    ``eps`` is the pair depth and ``k`` the pair stiffness (reduced): LJ-type walls take the
+    depth, ``harmonic`` (E = K (r - rc)^2) takes K = k / 2, the pair's own contact stiffness.
+    """
     rmin_over_sigma = {"lj93": (2 / 5) ** (1 / 6), "lj126": 2 ** (1 / 6), "lj1043": 1.0, "colloid": 1.0,
                        "harmonic": 1.0}[wall.style]
     sigma = wall.sigma if wall.sigma is not None else contact / rmin_over_sigma
     cutoff = wall.cutoff if wall.cutoff is not None else sigma * rmin_over_sigma
     if wall.style == "harmonic":  # E = K (r - rc)^2: contact at rc, K from eps/sigma^2
         cutoff = contact if wall.cutoff is None else wall.cutoff
-    return (wall.epsilon if wall.epsilon is not None else eps), sigma, cutoff
+    default = 0.5 * k if wall.style == "harmonic" else eps
+    return (wall.epsilon if wall.epsilon is not None else default), sigma, cutoff
 
 
 def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
@@ -383,6 +430,10 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
         damping["rc"] = max(x["rc"] for x in damping["pairs"])
         damping["k_d"] = kd * S.mass / S.time
 
+    # walls: the skin pair's depth and stiffness (reduced)
+    eps_wall = pairs[0]["epsilon"]
+    k_wall = pairs[0]["epsilon"] * pairs[0]["n"] * pairs[0]["m"] / pairs[0]["r0"] ** 2
+
     # geometry (reduced), object centred at its centroid
     pos = model.positions / S.length
     pos = pos - pos.mean(axis=0)
@@ -395,7 +446,7 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
     if scene.kind in ("drop", "fall"):
         h_bottom = float((pos @ up).min())
         if scene.kind == "drop":
-            wall = _wall_coeffs(scene.floor, r_skin, 1.0 * stiffness * material.pair(1, 1).epsilon / S.energy)
+            wall = _wall_coeffs(scene.floor, r_skin, eps_wall, k_wall)
             gap = 0.25 * r0_min  # start just above contact; the rest of the fall is done exactly
             floor_level = h_bottom - wall[2] - gap
             height = scene.height
@@ -420,7 +471,7 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
     elif scene.kind == "compress":
         ez = up
         lo, hi = float((pos @ ez).min()), float((pos @ ez).max())
-        wall = _wall_coeffs(scene.floor, r_skin, stiffness * material.pair(1, 1).epsilon / S.energy)
+        wall = _wall_coeffs(scene.floor, r_skin, eps_wall, k_wall)
         rate = scene.strain_rate if scene.strain_rate is not None else scene.strain / (20 * t_wave)
         length = hi - lo
         duration = scene.duration if scene.duration is not None else scene.strain / rate
@@ -447,6 +498,14 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
     elif scene.kind == "relax":
         duration = scene.duration if scene.duration is not None else 30 * t_wave
         phases.append(dict(name="relax", steps=nsteps(duration), begin=[]))
+    obstacles = []
+    for k, ob in enumerate(scene.obstacles):
+        w = _wall_coeffs(ob.wall, r_skin, eps_wall, k_wall)
+        obstacles.append(dict(id=f"ljw_tool{k}", shape=ob.shape, axis=ob.axis,
+                              center=(np.asarray(ob.center, float) / S.length).tolist(), radius=ob.radius / S.length,
+                              velocity=(np.asarray(ob.velocity, float) / S.velocity).tolist(),
+                              style=ob.wall.style, eps=w[0], sigma=w[1], cutoff=w[2]))
+    ctx_extra["obstacles"] = obstacles
     start = 0
     for ph in phases:
         ph["start"], ph["end"] = start, start + ph["steps"]
@@ -585,6 +644,8 @@ def _unstable(exc: LammpsError, rd: RunDirectory) -> UnstableSimulation:
             step = 0
     what = {"ljw_guard": "non-finite energy", "ljw_jumps": "a per-step displacement (from speed or force) above "
             f"{deck.get('dx_max', 0):.3g} reduced lengths"}.get(m.group(1) if m else "", None)
+    if what is None and "outside surface of region" in (exc.lammps_message or ""):
+        what = "a particle went through a floor, plate or tool (too soft a wall for this impact, or too large a dt)"
     if what is None:
         what = "lost atoms" if isinstance(exc, LostAtoms) else f"the particles flew apart ({exc.lammps_message})"
     sugg = f"{suggested:.4g} s" if suggested else "a smaller one"

@@ -201,3 +201,25 @@ def test_non_integer_exponents_run_through_pair_tables(tmp_path):
     deck = (tmp_path / "t" / "in.lmp").read_text()
     assert "hybrid/overlay table" in deck and (tmp_path / "t" / "pair.table").exists()
     assert abs(man["figures"]["g_error"]) < 1e-3
+
+
+def test_moving_tool_pushes_the_object(tmp_path):
+    # a spherical tool moving at prescribed speed along x hits a free object (no gravity):
+    # momentum flows into the object and no particle ends inside the tool
+    toml = tmp_path / "tool.toml"
+    toml.write_text('kind = "relax"\ngravity = [0.0, 0.0, 0.0]\nduration = 0.15\nminimize = false\n'
+                    '[object]\nsize = 3.0\n[damping]\nkind = "friction"\n'
+                    '[[obstacles]]\nshape = "sphere"\ncenter = [-0.012, 0.0, 0.0]\nradius = 0.004\n'
+                    'velocity = [0.1, 0.0, 0.0]\n[obstacles.wall]\nstyle = "harmonic"\n')
+    sc = scenes.load_scene(toml)
+    assert sc.obstacles[0].wall.style == "harmonic"
+    man = scenes.run(sc, tmp_path / "t", measure_figures=False)
+    S = Scales.from_dict(man["scales"])
+    fin = read_data(tmp_path / "t" / "final.data", S)
+    ref = read_data(tmp_path / "t" / "initial.data", S)
+    assert "sphere" in (tmp_path / "t" / "in.lmp").read_text()
+    vx = fin.velocities[:, 0].mean()
+    assert vx > 0.02  # pushed along +x (the tool moves at 0.1 m/s)
+    t_end = man["derived"]["steps"] * man["derived"]["dt"]
+    centre = np.array([-0.012 + 0.1 * t_end, 0.0, 0.0]) + ref.positions.mean(axis=0)
+    assert np.linalg.norm(fin.positions - centre, axis=1).min() > 0.004  # outside the tool
