@@ -91,3 +91,12 @@ def test_bad_input(pos, msg):
         skin_mask(pos, 1.0)
     with pytest.raises(InvalidInput, match="voxel"):
         skin_mask(np.eye(3), 1.0, voxel=0.0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("R", [20.0, 30.0])
+def test_targets_on_larger_shapes(R):
+    # up to 26k particles: precision grows with size (fewer curved vacancies per area)
+    for shape in (rf.sphere(R), rf.torus(R, 0.43 * R), rf.cube_with_holes(2.1 * R, 0.43 * R)):
+        recall, precision, _, _ = _scores(shape)
+        assert recall >= 0.99 and precision >= 0.95, (shape.name, recall, precision)

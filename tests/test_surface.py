@@ -144,3 +144,12 @@ def test_bad_input():
         triangle_mesh(np.eye(3), 1.0)
     with pytest.raises(InvalidInput, match="finite"):
         dilated_mesh(np.array([[0, 0, 0], [1, 1, np.inf], [0, 1, 0], [1, 0, 0.0]]), 1.0)
+
+
+@pytest.mark.slow
+def test_triples_targets_on_27k_cube_with_holes():
+    shape = rf.cube_with_holes(60.0, 12.0)
+    m = dilated_mesh(rf.dense_fill(shape, 1.0), 1.0)
+    acc = compare(m, shape.mesh, samples=20000)
+    assert m.closed and acc["euler"] == acc["reference_euler"]
+    assert abs(acc["volume_ratio"] - 1) <= 0.02 and acc["hausdorff"] <= 2.0, acc
