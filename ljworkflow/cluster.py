@@ -395,19 +395,27 @@ def _tail(p: Path, n: int = 5) -> str:
         return f"{p.name} not found"
 
 
-def collect(run_dir) -> dict:
+def collect(run_dir, figures: bool = True) -> dict:
     """Write the state :func:`status` finds into the manifest (atomically); return it.
 
     Only an ended state is recorded (``complete``, ``failed`` with its error,
-    ``interrupted`` with its reason); a running job leaves the manifest as it is.
+    ``interrupted`` with its reason); a running job leaves the manifest as it is.  A
+    complete scene also gets the measured figures an in-process run records
+    (:func:`ljworkflow.analysis.measure`; ``figures=False`` skips that), so its manifest
+    reads the same.
     """
     st = status(run_dir)
     if st["status"] in ("complete", "failed", "interrupted"):
         rd = RunDirectory(Path(run_dir).absolute())
         keep = {k: st[k] for k in ("error", "reason", "resumable", "step", "restart_step", "job", "job_state")
                 if st.get(k) is not None}
-        rd.set_status(st["status"], scheduler={"jobs": st["jobs"], **keep},
-                      **({"error": st["error"]} if "error" in st else {}))
+        extra = {"error": st["error"]} if "error" in st else {}
+        man = rd.manifest
+        if figures and st["status"] == "complete" and man.get("kind") == "scene" and not man.get("figures"):
+            from .analysis import measure  # the figures an in-process scene run measures at its end
+
+            extra["figures"] = measure(rd.path)
+        rd.set_status(st["status"], scheduler={"jobs": st["jobs"], **keep}, **extra)
     return st
 
 

@@ -159,7 +159,9 @@ def test_sbatch_wait_matches_inprocess_run(tmp_path, np_=2):
     run_inprocess(ref)
     rd = deck(tmp_path / "slurm")
     cluster.write_submit(rd.path, ntasks=np_, time="00:05:00")
-    cluster.submit(rd.path, wait=True)
+    # the conventional way, exactly as a user types it
+    proc = subprocess.run(["sbatch", "--wait", "submit.sh"], cwd=rd.path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
     st = cluster.status(rd.path)
     assert st["status"] == "complete" and st["step"] == 200 and st["job_state"] == "COMPLETED", st
     events = cluster.job_events(rd.path)[st["job"]]
@@ -176,10 +178,12 @@ def test_sbatch_wait_matches_inprocess_run(tmp_path, np_=2):
     assert read_manifest(rd.path)["status"] == "complete" and read_status(rd.path)["status"] == "complete"
 
 
-@pytest.mark.slurm
-@needs_slurm
-@pytest.mark.skipif(importlib.util.find_spec("ljworkflow.cli.run") is None, reason="ljw run (scenes) not available")
-def test_drop_scene_via_sbatch_matches_inprocess_and_postprocesses_alike(tmp_path):
+_HAS_SCENES = importlib.util.find_spec("ljworkflow.cli.run") is not None
+
+
+def drop_via_sbatch(tmp_path, collect_args=("--collect",)):
+    """The drop scene prepared by `ljw run --deck-only --np 2`, submitted with sbatch, and the
+    same deck run in this process; returns (in-process dir, cluster dir, ljw status JSON)."""
     ljw = str(Path(sys.executable).parent / "ljw")
     out = tmp_path / "drop"
     prep = subprocess.run([ljw, "run", "drop-elastic", "--out", str(out), "--deck-only", "--np", "2", "--time", "00:10:00"],
@@ -189,13 +193,20 @@ def test_drop_scene_via_sbatch_matches_inprocess_and_postprocesses_alike(tmp_pat
     ref = tmp_path / "inproc"
     shutil.copytree(out, ref)
     run_inprocess(RunDirectory(ref))
-    # the conventional way, exactly as a user types it
-    proc = subprocess.run(["sbatch", "--wait", "submit.sh"], cwd=out, capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr
-    st = json.loads(subprocess.run([ljw, "status", str(out), "--json", "--collect"], capture_output=True,
+    # sbatch from the run directory; polled every 0.5 s (sbatch --wait's back-off adds ~20 s here)
+    cluster.submit(out, wait=True)
+    st = json.loads(subprocess.run([ljw, "status", str(out), "--json", *collect_args], capture_output=True,
                                    text=True).stdout)
+    return ref, out, st
+
+
+@pytest.mark.slurm
+@needs_slurm
+@pytest.mark.skipif(not _HAS_SCENES, reason="ljw run (scenes) not available")
+def test_drop_scene_via_sbatch_matches_inprocess_and_postprocesses_alike(tmp_path):
+    ref, out, st = drop_via_sbatch(tmp_path, collect_args=())
     assert st["status"] == "complete" and st["job_state"] == "COMPLETED", st
-    assert read_manifest(out)["status"] == "complete"
+    assert cluster.collect(out, figures=False)["status"] == "complete" and read_manifest(out)["status"] == "complete"
     from ljworkflow.particles import read_data
 
     a, b = read_data(ref / "final.data"), read_data(out / "final.data")
@@ -204,11 +215,28 @@ def test_drop_scene_via_sbatch_matches_inprocess_and_postprocesses_alike(tmp_pat
     # 7537 steps; 1e-8 (as the scenes' own in-process vs mpirun test) is far from any real change
     assert np.max(np.abs(a.positions - b.positions)) < 1e-8
     # post-processing reads the cluster run exactly as the in-process one
+    ljw = str(Path(sys.executable).parent / "ljw")
     for d in (ref, out):
         r = subprocess.run([ljw, "skin", str(d), "--out", str(d / "skin.txt")], capture_output=True, text=True)
         assert r.returncode == 0, r.stderr
     assert (ref / "skin.txt").read_text() == (out / "skin.txt").read_text()
     assert len((out / "skin.txt").read_text().split()) > 0
+
+
+@pytest.mark.slow
+@pytest.mark.slurm
+@needs_slurm
+@pytest.mark.skipif(not _HAS_SCENES, reason="ljw run (scenes) not available")
+def test_collect_gives_a_cluster_scene_the_figures_of_an_inprocess_run(tmp_path):
+    ref, out, st = drop_via_sbatch(tmp_path)  # ljw status --collect measures (~15 s here)
+    assert st["status"] == "complete", st
+    from ljworkflow.analysis import measure
+
+    got, want = read_manifest(out)["figures"], measure(ref)
+    assert got.keys() == want.keys() and got
+    for k, v in want.items():  # same files up to 1e-8 round-off in positions: figures agree to 1e-6
+        if isinstance(v, float):
+            assert got[k] == pytest.approx(v, rel=1e-6, abs=1e-12), k
 
 
 @pytest.mark.slurm
