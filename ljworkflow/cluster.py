@@ -331,8 +331,9 @@ def status(run_dir) -> dict:
     job, ``running`` while SLURM has it queued or running (``job_state``), ``interrupted``
     when it was stopped from outside (its wall time, ``scancel``, node failure: ``reason``)
     -- ``resumable`` when a restart file exists and the deck can continue from one --, and
-    ``failed`` when it ended with a non-zero exit code by itself.  Also: ``job`` (last job
-    id), ``jobs`` (all), ``step`` (last thermo step of the current log), ``restart_step``.
+    ``failed`` when it ended with a non-zero exit code by itself.  Also: ``job`` (the newest
+    job that started, or is still queued), ``jobs`` (all submitted), ``step`` (last thermo
+    step of the current log), ``restart_step``.
     """
     path = Path(run_dir).absolute()
     out = read_status(path)
@@ -346,9 +347,14 @@ def status(run_dir) -> dict:
     out.update(jobs=jobs, step=last_step(text), restart_step=restarts[-1] if restarts else None)
     if not jobs:
         return out
-    job = jobs[-1]
+    # the newest job that started; later links still queued mean "running", later links that
+    # ended without starting (dropped by their dependency) do not speak for the run
+    job, state = jobs[-1], None
+    for j in reversed(jobs):
+        job, state = j, job_state(j)
+        if j in events or state in ACTIVE_STATES:
+            break
     ev = events.get(job, [])
-    state = job_state(job)
     out.update(job=job, job_state=state)
     started = next((e for e in reversed(ev) if e.startswith("start")), "")
     asked = re.search(r"\bntasks=(\d+)", started)
