@@ -241,6 +241,16 @@ def test_collect_gives_a_cluster_scene_the_figures_of_an_inprocess_run(tmp_path)
 
 @pytest.mark.slurm
 @needs_slurm
+def test_job_the_scheduler_refuses_is_a_scheduler_error(tmp_path):
+    rd = deck(tmp_path / "r")
+    cluster.write_submit(rd.path, partition="no_such_partition")
+    with pytest.raises(errors.SchedulerError, match="sbatch refused.*partition"):
+        cluster.submit(rd.path)
+    assert cluster.status(rd.path)["status"] == "prepared" and not read_manifest(rd.path).get("jobs")
+
+
+@pytest.mark.slurm
+@needs_slurm
 def test_srun_launcher_and_serial_copies_detected(tmp_path):
     ok = deck(tmp_path / "pmi2")
     cluster.write_submit(ok.path, ntasks=2, time="00:05:00", launcher="srun", srun_mpi="pmi2")
