@@ -135,9 +135,9 @@ def eta_sweep(work: Path, cells: int, steps: int) -> list[dict]:
             with _sim(mat, tb, "material", d, cells, 10) as sim:
                 sim.run(20)
                 e0 = sim.thermo("etotal")
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 sim.run(steps)
-                tps = (time.perf_counter() - t0) / steps
+                tps = (time.process_time() - t0) / steps
                 drift = abs(sim.thermo("etotal") - e0) / 0.1
             meas = elasticity.measure_moduli(mat, d / "strain", cells=5)
             # at fixed eps (reduced units), how far the truncated solid's modulus is from the long-cutoff one

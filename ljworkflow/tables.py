@@ -50,8 +50,10 @@ N_MIN, N_MAX = 128, 2**18  # beyond ~1e5 points a table is slower than the analy
 #: The chosen table meets SAFETY * tolerance in the emulation (which agrees with LAMMPS's
 #: pair_write to < 1%, tests/test_tables.py): a margin for the sampling between our points.
 SAFETY = 0.9
-#: Time per step relative to lj/cut measured on a 32k fcc solid, 1 core (benchmarks/pair_speed):
-#: (N, ratio) points, interpolated in log N.  Linear tables slow down once they leave the caches.
+#: Time per step relative to lj/cut, (N, ratio) points interpolated in log N: the team's reference
+#: on a quiet machine (32k fcc, 1 core, wall time, 450 steps: linear 1000 1.16, linear 1e5 1.40,
+#: spline 2000 1.22), consistent with benchmarks/results/pair_speed.csv (8.8k fcc, CPU time:
+#: spline ~470 1.09-1.11, linear 1e5 1.28-1.52).  Linear tables slow down once they leave the caches.
 COST = {"linear": ((1000, 1.16), (20000, 1.25), (100000, 1.40), (1_000_000, 1.60)),
         "spline": ((1000, 1.20), (2000, 1.22), (20000, 1.30), (100000, 1.45), (1_000_000, 1.65))}
 
