@@ -18,7 +18,6 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
 
 from benchmarks import RESULTS, meta, write_csv
 from ljworkflow import analysis, scenes

@@ -163,11 +163,11 @@ def compression(th: dict, area: float, scales: Scales, atom_volume: float | None
 
     Axial strain from the distance ``h`` between the centres of mass of the end slabs (the
     plate contacts' own compliance does not enter); stress = top plate force / ``area``
-    (reduced); lateral strain from the width of the middle slab.  Linear fits over the
+    (reduced); lateral strain from the width of the middle slab (``poisson_outer``).  Linear fits over the
     window (fractions of the largest strain).  With ``atom_volume`` (reduced volume per
     particle) also the interior modulus: virial stress of the central columns against
-    their own strain, free of the surface layers a small block has (reported as
-    ``young_modulus_interior`` and used as ``young_modulus``).
+    their own strain and width, free of the surface layers a small block has (reported as
+    ``young_modulus_interior`` / ``poisson_interior`` and used as ``young_modulus`` / ``poisson``).
     """
     h, wx, wy = th["h"], th["wx"], th["wy"]
     strain = 1.0 - h / h[0]
@@ -187,7 +187,13 @@ def compression(th: dict, area: float, scales: Scales, atom_volume: float | None
         s_core = s_core - s_core[0]
         selc = (e_core >= strain_window[0] * e_core.max()) & (e_core <= strain_window[1] * e_core.max())
         out["young_modulus_interior"] = float(np.polyfit(e_core[selc], s_core[selc], 1)[0] * scales.pressure)
+        if "wx_core" in th:
+            lat_c = 0.5 * ((th["wx_core"] - th["wx_core"][0]) / th["wx_core"][0]
+                           + (th["wy_core"] - th["wy_core"][0]) / th["wy_core"][0])
+            out["poisson_interior"] = float(np.polyfit(e_core[selc], lat_c[selc], 1)[0])
     out["young_modulus"] = out.get("young_modulus_interior", out["young_modulus_plates"])
+    out["poisson_outer"] = out["poisson"]
+    out["poisson"] = out.get("poisson_interior", out["poisson_outer"])
     return out
 
 

@@ -74,8 +74,9 @@ def test_compression_fit_recovers_known_moduli():
     th = {"h": h0 * (1 - strain), "f_top_z": -E * strain * area, "wx": w0 * (1 + nu * strain),
           "wy": w0 * (1 + nu * strain), "h_core": 4.0 * (1 - strain),
           "szz_core": -E * strain * n * omega,  # compressive: LAMMPS stress/atom is -P V per atom
-          "n_core": np.full_like(strain, n)}
+          "n_core": np.full_like(strain, n), "wx_core": 3.0 * (1 + nu * strain), "wy_core": 3.0 * (1 + nu * strain)}
     out = analysis.compression(th, area, S, atom_volume=omega)
     assert out["young_modulus_plates"] == pytest.approx(E * S.pressure, rel=1e-9)
     assert out["poisson"] == pytest.approx(nu, rel=1e-9)
     assert out["young_modulus_interior"] == pytest.approx(E * S.pressure, rel=1e-9)
+    assert out["poisson_interior"] == pytest.approx(nu, rel=1e-9)
