@@ -120,3 +120,21 @@ def test_edges_n_to_m_and_eta_limits():
     # eta_c -> 1: rc -> r_fmin; eta_c -> 0: rc ~ eta^(-1/(m+1))
     assert p.cutoff(1 - 1e-9) == pytest.approx(p.r_fmin, rel=1e-3)
     assert p.cutoff(1e-8) / p.cutoff(1e-7) == pytest.approx(10 ** (1 / 7), rel=1e-6)
+
+
+def test_close_exponents_keep_accuracy_down_to_the_gap_limit():
+    """n -> m: eq. 5 cancels; above MIN_EXPONENT_GAP double precision still gives ~1e-9 vs 50-digit mpmath."""
+    import mpmath as mp
+
+    from ljworkflow.potentials import MIN_EXPONENT_GAP
+
+    mp.mp.dps = 50
+    m_ = 6.0
+    for gap in (1e-2, 1e-4, 10 * MIN_EXPONENT_GAP):
+        n_ = m_ * (1 + gap)
+        p = LJnm(1.0, 1.0, n_, m_)
+        for x in (0.9, 1.3, 2.5):
+            exact = mp.mpf(1) / (mp.mpf(n_) - m_) * (m_ * mp.mpf(1 / x) ** mp.mpf(n_) - mp.mpf(n_) * mp.mpf(1 / x) ** m_)
+            fexact = mp.mpf(n_) * m_ / (mp.mpf(n_) - m_) * (mp.mpf(1 / x) ** (n_ + 1) - mp.mpf(1 / x) ** (m_ + 1))
+            assert float(p.energy(x)) == pytest.approx(float(exact), rel=1e-8, abs=1e-12)
+            assert float(p.force(x)) == pytest.approx(float(fexact), rel=1e-8, abs=1e-12)
