@@ -78,10 +78,21 @@ def test_drop_plastic_keeps_a_permanent_deformation(drops):
 
 
 def test_compression_measures_young_and_poisson(tmp_path):
-    man = scenes.run("compress", tmp_path / "c")
+    # material calibrated by the targets stage to E[100] = 30 kPa; a [100]-aligned fcc cube of it
+    from ljworkflow.targets import derive
+
+    mat = derive(1e-3, young=3e4, modulus="100", rc=1.6 * 2e-3, density=1000.0)
+    spec = scenes.ObjectSpec(shape="cube", size=8)
+    sc = scenes.builtin("compress", object=spec)
+    man = scenes.run(sc, tmp_path / "c", model=scenes.builtin_object(spec, mat), material=mat)
     f = man["figures"]
-    # a [100]-aligned fcc cube: compare with E[100] from the lattice sums of the same pair
-    assert abs(f["young_error"]) < 0.05
+    # interior stress / strain: within 5 % of the target (measured +1.2 %)
+    assert f["young_modulus"] == pytest.approx(3e4, rel=0.05)
+    assert abs(f["young_error"]) < 0.05  # same against the lattice sums of the run's pair
+    # the plate force / cross-section includes the weaker surface layers of a small block:
+    # measured -14 % at 8 spacings, -11 % at 11 (converging), so only a loose bound here
+    assert -0.2 < f["young_plates_error"] < 0
+    # Poisson ratio: 0.396 vs 0.361 (lattice) at 8 spacings, 0.380 at 11: within 0.05
     assert abs(f["poisson"] - f["reference"]["poisson_100"]) < 0.05
 
 
