@@ -166,8 +166,12 @@ def calibrate(material: Material, directory, target: float | None = None, modulu
 
 def measure_time_step(material: Material, directory, factors=(0.05, 0.1, 0.2, 0.3, 0.5, 0.8), *,
                       temperature: float = 0.1, steps: int = 2000, cells: int = 4, seed: int = 4242,
-                      force_tolerance: float = 1e-7) -> list[dict]:
-    """NVE runs of a thermal type-1 solid at ``dt = C / omega_max`` for each ``C`` in ``factors``.
+                      force_tolerance: float = 1e-7, data_file: str | None = None) -> list[dict]:
+    """NVE runs of a thermal solid at ``dt = C / omega_max`` for each ``C`` in ``factors``.
+
+    The solid is the type-1 lattice, or ``data_file`` in ``directory`` (every type of the
+    material; box and atoms relaxed to zero pressure first); omega_max and dt are the
+    material's (:func:`ljworkflow.targets.time_step`).
 
     ``temperature`` is kT in units of the (1,1) binding energy.  Returns rows
     ``{factor, dt (s), drift, fluctuation, stable}``: drift = |E_end - E_0| and fluctuation
@@ -176,15 +180,16 @@ def measure_time_step(material: Material, directory, factors=(0.05, 0.1, 0.2, 0.
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    mat1 = _single_type(material)
+    mat1 = material if data_file else _single_type(material)
     tb = write_tables(mat1, directory, force_tolerance=force_tolerance)
     base = time_step(mat1.pairs, mat1.masses, 1.0) / material.scales.time  # 1 / omega_max, reduced
+    extra = {"data_file": data_file} if data_file else {}
     rows = []
     for c in factors:
         every = max(steps // 50, 1)
         deck = engine.render("pair_dt.lmp.j2", scales=material.scales, dimension=material.dimension, tables=tb,
                              cells=cells, lattice_density=_lattice_density(material), temperature=temperature,
-                             seed=seed, dt=c * base, thermo_every=every)
+                             seed=seed, dt=c * base, thermo_every=every, **extra)
         row = dict(factor=float(c), dt=float(c * base * material.scales.time))
         try:
             with engine.Simulation(directory, log=f"log.dt_{c:g}.lammps") as sim:

@@ -76,3 +76,31 @@ def test_measurement_from_a_data_file_sample(tmp_path):
     meas = elasticity.measure_moduli(mat, tmp_path, data_file="sample.data", relax=True, relax_box=True)
     assert meas.natoms == 500
     assert meas.young == pytest.approx(3e5, rel=0.01)  # relaxes back to the lattice the sums describe
+
+
+@pytest.mark.slow
+def test_recommended_time_step_is_stable_on_a_bidisperse_sample(tmp_path):
+    """Two radii (1 : 1.25) mixed on a relaxed random packing: dt from the stiffest pair and lightest mass."""
+    import math
+
+    import numpy as np
+
+    from ljworkflow.particles import ParticleModel, write_data
+
+    mat = derive([1e-3, 1.25e-3], young=3e5, n=11.3, m=5.7)
+    rng = np.random.default_rng(11)
+    r0_mean = mat.pair(1, 2).r0
+    a = mat.extras["spacing_over_r0"] * r0_mean * math.sqrt(2)
+    cells = 5
+    base = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]])
+    grid = np.array([[i, j, k] for i in range(cells) for j in range(cells) for k in range(cells)], float)
+    pos = ((grid[:, None, :] + base[None, :, :]).reshape(-1, 3) + 0.25) * a
+    types = rng.integers(1, 3, len(pos))
+    radii = np.where(types == 1, 1e-3, 1.25e-3)
+    masses = np.where(types == 1, mat.masses[0], mat.masses[1])
+    model = ParticleModel(pos, radii, types, masses, box=np.array([[0, 0, 0], [cells * a] * 3]))
+    write_data(model, tmp_path / "mix.data", mat.scales, ntypes=2)
+    ok, bad = elasticity.measure_time_step(mat, tmp_path, factors=(TIME_STEP_FACTOR, 6 * TIME_STEP_FACTOR),
+                                           steps=2000, data_file="mix.data")
+    assert ok["stable"] and ok["drift"] < 0.02
+    assert not bad["stable"]
