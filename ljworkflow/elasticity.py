@@ -15,14 +15,13 @@ one measurement calibrates epsilon to a target modulus (:func:`calibrate`).
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from . import engine, lattice
-from .errors import InvalidInput, LammpsError, UnstableSimulation
+from .errors import InvalidInput, LammpsError
 from .tables import write_tables
 from .targets import Material, PairParams, time_step
 
@@ -202,7 +201,7 @@ def measure_time_step(material: Material, directory, factors=(0.05, 0.1, 0.2, 0.
                 row.update(drift=float(abs(es[-1] - es[0]) / temperature),
                            fluctuation=float(np.std(es) / temperature))
                 row["stable"] = bool(np.all(np.isfinite(es)) and np.max(np.abs(es - es[0])) < 10 * temperature)
-        except (UnstableSimulation, LammpsError) as exc:
+        except LammpsError as exc:  # UnstableSimulation, LostAtoms, table inner limit, ...
             row.update(drift=math.inf, fluctuation=math.inf, stable=False, error=type(exc).__name__)
         rows.append(row)
     return rows

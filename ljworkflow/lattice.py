@@ -78,11 +78,6 @@ def volume_per_particle(packing: str, spacing: float) -> float:
     return spacing**3 / math.sqrt(2.0) if packing == "fcc" else math.sqrt(3.0) / 2.0 * spacing**2
 
 
-def neighbours_within(packing: str, rc_over_spacing: float) -> int:
-    """Neighbours per particle inside the cutoff: the pair-force cost per particle."""
-    return int(len(neighbour_vectors(packing, rc_over_spacing)))
-
-
 def _distances(packing: str, spacing: float, rc: float) -> np.ndarray:
     d = np.linalg.norm(neighbour_vectors(packing, rc / spacing + 1e-9), axis=1) * spacing
     return d[d < rc]

@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq, minimize_scalar
+from scipy.optimize import brentq
 
 from .errors import InvalidInput
 
@@ -335,5 +335,3 @@ class PairwiseFriction:
         """``k_d`` of a critically damped pair: ``2 sqrt(k mu)``."""
         return 2.0 * math.sqrt(stiffness * reduced_mass)
 
-
-POTENTIALS = {"lj-nm": LJnm, "morse": Morse, "murrell": Murrell}

@@ -218,10 +218,6 @@ class PairTables:
     def inner(self) -> float:
         return min(s.inner for s in self.sections)
 
-    def section(self, i: int, j: int) -> TableSection:
-        i, j = min(i, j), max(i, j)
-        return next(s for s in self.sections if (s.i, s.j) == (i, j))
-
     def lines(self) -> list[str]:
         """The pair_style / pair_coeff / pair_modify lines, exactly as ``_pair.j2`` renders them."""
         from .engine import render
