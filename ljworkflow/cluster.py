@@ -32,6 +32,7 @@ import os
 import re
 import shlex
 import subprocess
+import sys
 import time as _time
 from functools import lru_cache
 from pathlib import Path
@@ -183,7 +184,8 @@ def write_submit(run_dir, ntasks: int = 1, nodes: int = 1, time: str = "01:00:00
         partition=None if partition is None else Markup(",".join(_name("partition", p) for p in str(partition).split(","))),
         account=None if account is None else _name("account", account),
         preamble=[_preamble_line(p) for p in preamble], launcher=launcher, srun_mpi=Markup(srun_mpi), margin=margin,
-        lmp=_runtime.executable("lmp"), mpirun=_runtime.executable("mpirun"), ld_library_path=_venv_ld_library_path())
+        lmp=_runtime.executable("lmp"), mpirun=_runtime.executable("mpirun"), ld_library_path=_venv_ld_library_path(),
+        scene=_is_scene(rd.path), python=Path(sys.executable))
     script = rd.file(SUBMIT)
     atomic_write_text(script, text)
     script.chmod(0o755)
@@ -201,8 +203,29 @@ def write_submit(run_dir, ntasks: int = 1, nodes: int = 1, time: str = "01:00:00
 
 
 def _resumable(path: Path) -> bool:
-    """A deck built on templates/slurm_restart.j2 continues from its restart files."""
-    return "ljw_resume" in (path / "in.lmp").read_text(errors="replace")
+    """A deck built on templates/slurm_restart.j2, or a scene, continues from its restart files."""
+    return "ljw_resume" in (path / "in.lmp").read_text(errors="replace") or _is_scene(path)
+
+
+def _is_scene(path: Path) -> bool:
+    return (path / MANIFEST).exists() and read_manifest(path).get("kind") == "scene"
+
+
+def scene_resume_deck(run_dir) -> str:
+    """Write a scene's resume deck from its newest restart file (the scenes stage's own
+    ``in.resume.lmp``: read_restart, finished phases skipped, outputs cut back to the restart
+    step and appended) and return its name; ``in.lmp`` when there is no restart yet.
+    Called by ``submit.sh`` inside the job, so a scene runs as a chain of jobs too."""
+    from . import scenes
+
+    rd = RunDirectory(Path(run_dir).absolute())
+    rs = scenes.latest_restart(rd.path)
+    if rs is None:
+        return "in.lmp"
+    scenes._truncate_outputs(rd.path, rs[1])  # as scenes.run(resume=True) does before its resume deck
+    atomic_write_text(rd.file(scenes.RESUME_DECK), scenes.render_deck(rd.manifest["deck"], restart=rs[0],
+                                                                       restart_step=rs[1]))
+    return scenes.RESUME_DECK
 
 
 # --------------------------------------------------------------------------------------

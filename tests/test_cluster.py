@@ -385,3 +385,46 @@ def test_run_longer_than_wall_time_continues_as_a_job_chain(tmp_path):
     a, b = frame(ref.file(f"dump.{steps}.lammpstrj")), frame(rd.file(f"dump.{steps}.lammpstrj"))
     # cold crystal: 2 resumes over 30000 steps measured 1e-11 sigma here; 1e-9 is far below one lost step
     np.testing.assert_allclose(b[:, 2:8], a[:, 2:8], rtol=0, atol=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.slurm
+@needs_slurm
+@pytest.mark.skipif(not _HAS_SCENES, reason="ljw run (scenes) not available")
+def test_cancelled_scene_resumes_through_its_restart_files(tmp_path):
+    """The drop scene cancelled mid-run and submitted again continues from its newest restart
+    (the scenes stage's resume deck), and ends where the uninterrupted run ends."""
+    ljw = str(Path(sys.executable).parent / "ljw")
+    out = tmp_path / "drop"
+    subprocess.run([ljw, "run", "drop-elastic", "--out", str(out), "--deck-only", "--np", "2"], check=True,
+                   capture_output=True)
+    ref = tmp_path / "inproc"
+    shutil.copytree(out, ref)
+    run_inprocess(RunDirectory(ref))
+    (first,) = cluster.submit(out)
+    t0 = time.monotonic()
+    while not (out / "restart.2000").exists():
+        assert time.monotonic() - t0 < 300 and cluster.job_state(first) in cluster.ACTIVE_STATES
+        time.sleep(0.05)
+    cluster.cancel(first)
+    cluster.wait_for([first], timeout=60)
+    st = cluster.status(out)
+    assert st["status"] == "interrupted" and st["resumable"], st
+    (second,) = cluster.submit(out, wait=True)
+    st = cluster.collect(out, figures=False)
+    assert st["status"] == "complete", st
+    start = cluster.job_events(out)[second][0]
+    assert "deck=in.resume.lmp" in start and "resume=-1" not in start, start
+    from ljworkflow.particles import read_data
+
+    a, b = read_data(ref / "final.data"), read_data(out / "final.data")
+    # 1 vs 2 ranks plus a restart (neighbour lists rebuilt: another summation order): round-off
+    # that the impact amplifies over ~10^3 steps; measured 1.4e-7 units = 1e-7 of a spacing here,
+    # allowed 1e-6 of a spacing as in the scenes' own resume test; a lost or repeated step is >1e-3
+    assert np.max(np.abs(a.positions - b.positions)) / (2 * a.radii[0]) < 1e-6
+    # the outputs continue without a gap or a repeated frame (thermo read as the scenes stage reads it)
+    from ljworkflow import analysis
+
+    assert np.array_equal(analysis.read_thermo(out)["step"], analysis.read_thermo(ref)["step"])
+    assert (out / "traj.lammpstrj").read_text().count("ITEM: TIMESTEP") == \
+        (ref / "traj.lammpstrj").read_text().count("ITEM: TIMESTEP")
