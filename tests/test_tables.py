@@ -12,7 +12,8 @@ from ljworkflow.targets import derive
 def pair_write(directory, mat, tb, reference="table", points=4001):
     out = directory / "pw.txt"
     out.unlink(missing_ok=True)
-    writes = [dict(i=s.i, j=s.j, points=points, lo=tables.ERROR_FROM * s.r0, hi=s.rc * (1 - 1e-9), file="pw.txt",
+    writes = [dict(i=s.i, j=s.j, points=points, lo=max(tables.ERROR_FROM * s.r0, s.inner * (1 + 1e-9)),
+                   hi=s.rc * (1 - 1e-9), file="pw.txt",
                    keyword=s.keyword) for s in tb.sections]
     deck = engine.render("pair_write.lmp.j2", scales=mat.scales, tables=tb, writes=writes, box=3 * tb.global_cut,
                          ntypes=mat.ntypes, reference=reference)
@@ -22,9 +23,9 @@ def pair_write(directory, mat, tb, reference="table", points=4001):
     return tables.read_table_file(out)
 
 
-@pytest.mark.parametrize("tol", [1e-3, 1e-5])
-def test_pair_write_matches_analytic_within_tolerance(tmp_path, tol):
-    mat = derive([1e-3, 1.7e-3], young=2e5, n=11.3, m=5.7)
+@pytest.mark.parametrize("tol,n,m", [(1e-3, 11.3, 5.7), (1e-5, 11.3, 5.7), (1e-5, 60.0, 30.0)])
+def test_pair_write_matches_analytic_within_tolerance(tmp_path, tol, n, m):
+    mat = derive([1e-3, 1.7e-3], young=2e5, n=n, m=m)
     tb = tables.write_tables(mat, tmp_path, force_tolerance=tol)
     assert tb.style == "table" and tb.spacing == "RSQ"
     written = pair_write(tmp_path, mat, tb)
