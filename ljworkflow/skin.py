@@ -7,7 +7,9 @@
    otherwise a voxel finer than the gaps between spheres would see the whole interior as
    surface.  Larger enclosed pockets are real cavities and keep their inner skin;
    second pass: remove marked voxels whose 26 neighbours (8 in 2D) are all marked;
-3. the skin is the particles intersecting the remaining (boundary) voxels.
+3. the skin is the particles intersecting the remaining (boundary) voxels -- among those
+   touching a voxel, the ones reaching (nearly) deepest into it, so a graze from a hollow
+   of the outer layer does not count.
 
 Everything is vectorised over particles: a particle of radius r touches voxels within
 ``ceil(r / voxel)`` of its own, so the passes loop over that small stencil of offsets only.
@@ -23,6 +25,14 @@ from scipy import ndimage
 
 from .errors import InvalidInput
 from .particles import ParticleModel
+
+#: step 3: a remaining voxel names the particles reaching into it within a quarter voxel of
+#: the deepest one.  Any contact (the literal wording) also names second-layer particles
+#: grazing it from the hollows of the outer layer: on two fills of ljworkflow.fill (lattice
+#: and growth, sphere of 14 r) precision rises from 0.90-0.91 (any contact) to 0.99, on the
+#: reference fills from 0.93-0.99 to 0.95-0.99; recall stays 1.000.  A fixed minimum overlap
+#: instead loses face particles where a flat face meets the grid in a thin voxel layer.
+DEFAULT_SHARE = 0.25
 
 #: default voxel side as a fraction of the smallest radius.  Measured on relaxed reference
 #: fills (tests/test_skin.py, benchmarks/skin_mesh.py): recall 1.000 from 0.5 to 1.5;
@@ -76,16 +86,19 @@ class _Grid:
         u = (pos - self.origin) / self.h
         self.cell = np.floor(u).astype(np.int64)
         self.frac = u - self.cell
-        self.rr = (rad / self.h) ** 2
+        self.rh = rad / self.h
         self.reach = np.ceil(rad / self.h).astype(np.int64)
         self.strides = np.array([math.prod(self.shape[k + 1:]) for k in range(len(self.shape))], dtype=np.int64)
 
     def touches(self):
-        """Yield (particle indices, flat voxel indices) for every particle-voxel intersection."""
+        """Yield (particle indices, flat voxel indices, depths) for every particle-voxel
+        intersection; depth: how far (voxel sides) the sphere reaches into the voxel."""
         D = self.cell.shape[1]
         for k in np.unique(self.reach):
             sel = np.flatnonzero(self.reach == k)
-            f, rr, base = self.frac[sel], self.rr[sel], self.cell[sel] @ self.strides
+            rh = self.rh[sel]
+            rr = rh**2
+            f, base = self.frac[sel], self.cell[sel] @ self.strides
             offs = np.arange(-k, k + 1)
             # squared distance, along each axis, from the centre to the voxel at offset o
             axis = [np.maximum(0.0, np.maximum(offs[:, None] - f[:, a], f[:, a] - offs[:, None] - 1.0)) ** 2
@@ -97,7 +110,7 @@ class _Grid:
                 hit = np.flatnonzero(d2 < rr)
                 if len(hit):
                     shift = int(np.dot(offs[list(o)], self.strides))
-                    yield sel[hit], base[hit] + shift
+                    yield sel[hit], base[hit] + shift, rh[hit] - np.sqrt(d2[hit])
 
 
 def default_voxel(radii: np.ndarray) -> float:
@@ -114,7 +127,7 @@ def boundary_voxels(particles, radii=None, voxel: float | None = None, max_cavit
         raise InvalidInput("voxel", voxel, "must be a finite length > 0 (default: the smallest radius)")
     grid = _Grid(pos, rad, voxel)
     marked = np.zeros(math.prod(grid.shape), dtype=bool)
-    for _, vox in grid.touches():
+    for _, vox, _ in grid.touches():
         marked[vox] = True
     marked = marked.reshape(grid.shape)
     # unmarked pockets not connected to the outside (background connectivity: faces only)
@@ -134,7 +147,7 @@ def boundary_voxels(particles, radii=None, voxel: float | None = None, max_cavit
 
 
 def skin_mask(particles, radii=None, voxel: float | None = None, max_cavity: float | None = None,
-              dimension: int | None = None) -> np.ndarray:
+              dimension: int | None = None, share: float = DEFAULT_SHARE) -> np.ndarray:
     """External particles (paper §5.1).
 
     particles : ParticleModel, or positions (n, 3) / (n, 2) float with ``radii``
@@ -142,16 +155,26 @@ def skin_mask(particles, radii=None, voxel: float | None = None, max_cavity: flo
     voxel : voxel side, same length unit; default the smallest radius
     max_cavity : enclosed empty pockets up to this volume (length^D) count as packing voids;
         default the volume of the largest particle
+    share : step 3 counts, in each remaining voxel, the particles reaching within ``share``
+        voxel sides as deep into it as the deepest one (``inf``: every particle touching it,
+        the paper's literal wording)
     Returns (n,) bool, True for skin particles.
     """
+    if not (share >= 0.0):
+        raise InvalidInput("share", share, "must be >= 0 voxel sides (inf: any contact)")
     grid, _, boundary = boundary_voxels(particles, radii, voxel, max_cavity, dimension)
     flat = boundary.ravel()
+    hits = [(idx[keep], vox[keep], depth[keep]) for idx, vox, depth in grid.touches()
+            for keep in [flat[vox]] if keep.any()]
+    idx, vox, depth = (np.concatenate(a) for a in zip(*hits))
+    deepest = np.full(flat.size, -np.inf)
+    np.maximum.at(deepest, vox, depth)
     mask = np.zeros(len(grid.cell), dtype=bool)
-    for idx, vox in grid.touches():
-        mask[idx[flat[vox]]] = True
+    mask[idx[depth >= deepest[vox] - share]] = True
     return mask
 
 
-def skin_ids(model: ParticleModel, voxel: float | None = None, max_cavity: float | None = None) -> np.ndarray:
+def skin_ids(model: ParticleModel, voxel: float | None = None, max_cavity: float | None = None,
+             share: float = DEFAULT_SHARE) -> np.ndarray:
     """LAMMPS ids (k,) int of the external particles of ``model``, sorted."""
-    return np.sort(model.ids[skin_mask(model, voxel=voxel, max_cavity=max_cavity)])
+    return np.sort(model.ids[skin_mask(model, voxel=voxel, max_cavity=max_cavity, share=share)])

@@ -347,8 +347,15 @@ def implicit_field(pos: np.ndarray, rad: np.ndarray, voxel: float, support: floa
     return field_, origin
 
 
-def implicit_mesh(particles, radii=None, voxel: float | None = None, support: float = SUPPORT) -> SurfaceMesh:
-    """Marching cubes (scikit-image) of the summed-kernel field at :func:`iso_level`; already dilated."""
+def implicit_mesh(particles, radii=None, voxel: float | None = None, support: float = SUPPORT,
+                  max_cavity: float | None = None) -> SurfaceMesh:
+    """Marching cubes (scikit-image) of the summed-kernel field at :func:`iso_level`; already dilated.
+
+    max_cavity : enclosed pockets of low field up to this volume are packing voids and are
+        filled (a real fill has some: without this they come out as inner bubbles, wrong
+        Euler characteristic); default 8 volumes of the largest particle
+    """
+    from scipy import ndimage
     from skimage.measure import marching_cubes
 
     pos, rad, _, dim = _arrays(particles, radii)
@@ -358,7 +365,17 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
     if not (math.isfinite(voxel) and voxel > 0):
         raise InvalidInput("voxel", voxel, "must be a finite length > 0 (default half the smallest radius)")
     F, origin = implicit_field(pos, rad, voxel, support)
-    verts, faces, _, _ = marching_cubes(F, level=iso_level(support), spacing=(voxel,) * 3, allow_degenerate=False)
+    level = iso_level(support)
+    labels, count = ndimage.label(F < level)
+    if count > 1:
+        if max_cavity is None:
+            max_cavity = 8.0 * (4.0 / 3.0) * math.pi * float(rad.max()) ** 3
+        sizes = np.bincount(labels.ravel()) * voxel**3
+        pocket = sizes <= max_cavity
+        pocket[0] = False
+        pocket[np.unique(np.concatenate([np.unique(np.take(labels, [0, -1], axis=a)) for a in range(3)]))] = False
+        F[pocket[labels]] = 2.0 * level
+    verts, faces, _, _ = marching_cubes(F, level=level, spacing=(voxel,) * 3, allow_degenerate=False)
     mesh = trimesh.Trimesh(verts + origin, faces, process=False)  # Lewiner's vertices are already shared
     if mesh.volume < 0:
         mesh.invert()

@@ -153,3 +153,24 @@ def test_triples_targets_on_27k_cube_with_holes():
     acc = compare(m, shape.mesh, samples=20000)
     assert m.closed and acc["euler"] == acc["reference_euler"]
     assert abs(acc["volume_ratio"] - 1) <= 0.02 and acc["hausdorff"] <= 2.0, acc
+
+
+def test_real_fill_meets_targets(tmp_path):
+    # a fill by ljworkflow.fill (lattice then relaxation in LAMMPS): the issue's own reference
+    from ljworkflow.fill import fill as make_fill
+    from ljworkflow.shapes import Sphere
+    from ljworkflow.skin import skin_mask
+
+    R, r = 14e-3, 1e-3
+    model = make_fill(Sphere(center=(0.0, 0.0, 0.0), radius=R), radius=r, layers=1, method="lattice",
+                      progress=False, out=tmp_path / "fill").model
+    shape = rf.sphere(R / r)
+    p, rad = model.positions / r, model.radii / r
+    truth, got = rf.true_skin(shape, p, rad), skin_mask(model)
+    tp = np.sum(truth & got)
+    assert tp / truth.sum() >= 0.99 and tp / got.sum() >= 0.95  # measured 1.000 / 0.99
+    for method in ("triples", "implicit"):
+        m = dilated_mesh(model, method=method)  # SI
+        acc = compare(m.trimesh.apply_scale(1 / r), shape.mesh, samples=8000)
+        assert m.closed and acc["euler"] == 2, (method, acc)
+        assert abs(acc["volume_ratio"] - 1) <= 0.02 and acc["hausdorff"] <= 2.0, (method, acc)
