@@ -156,6 +156,9 @@ _PATTERNS: list[tuple[type[LammpsError], re.Pattern, str | None]] = [
      "decks read files beside them: check the run directory holds every file the deck names"),
     (LostAtoms, re.compile(r"Lost atoms|Out of range atoms|Too many atoms", re.I),
      "atoms flew out: reduce the time step or check the initial overlaps and the box"),
+    (UnstableSimulation, re.compile(r"table inner cutoff", re.I),
+     "two particles were pushed inside the table's inner limit: reduce the time step or the impact speed "
+     "(tables.INNER_BARRIER sets the limit)"),
     (UnstableSimulation, re.compile(r"Non-numeric|nan|inf\b|unstable", re.I), "reduce the time step"),
     (LammpsSyntaxError, re.compile(r"Unknown command|Illegal|Unrecognized|Expected|Invalid|Incorrect", re.I),
      "the deck has a command LAMMPS does not accept; see the log line above the error"),

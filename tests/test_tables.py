@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from ljworkflow import engine, tables
-from ljworkflow.errors import InvalidInput, LammpsError
+from ljworkflow.errors import InvalidInput, UnstableSimulation
 from ljworkflow.potentials import LJnm, Morse, Murrell
 from ljworkflow.targets import derive
 
@@ -94,9 +94,10 @@ def test_pair_below_inner_limit_is_reported(tmp_path):
     deck = engine.render("pair_force.lmp.j2", scales=mat.scales, tables=tb, reference="table", lattice_a=1.0,
                          cells=3, seed=1, displacement=0.0, dump="forces.txt", extra_gap=0.9 * tb.inner)
     (tmp_path / "in.lmp").write_text(deck)
-    with pytest.raises(LammpsError, match="inner"):
+    with pytest.raises(UnstableSimulation, match="inner") as info:
         with engine.Simulation(tmp_path) as sim:
             sim.file("in.lmp")
+    assert "time step" in info.value.fix
 
 
 def test_pairwise_friction_in_lammps_is_eq8(tmp_path):
