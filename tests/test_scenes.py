@@ -235,3 +235,12 @@ def test_moving_tool_pushes_the_object(tmp_path):
     t_end = man["derived"]["steps"] * man["derived"]["dt"]
     centre = np.array([-0.012 + 0.1 * t_end, 0.0, 0.0]) + ref.positions.mean(axis=0)
     assert np.linalg.norm(fin.positions - centre, axis=1).min() > 0.004  # outside the tool
+
+
+@pytest.mark.slow
+def test_builtin_drops_at_default_size(tmp_path):
+    # the scenes `ljw run drop-elastic|drop-plastic --out DIR` runs (767-particle ball)
+    el = scenes.drop(None, kind="elastic", out=tmp_path / "e")["figures"]
+    assert el["volume_change_max_after_settle"] <= 0.02 and el["recovery_rmsd_ratio"] < 0.05  # 0.24 %, 0.30 %
+    pl = scenes.drop(None, kind="plastic", out=tmp_path / "p")["figures"]
+    assert pl["regime"] == "plastic" and pl["aspect_ratio_change"] < 0.5  # 0.34: a pancake
