@@ -20,6 +20,7 @@ import pytest
 from ljworkflow import _runtime, cluster, engine, errors
 from ljworkflow.rundir import RunDirectory, read_manifest, read_status
 from ljworkflow.units import Scales
+from test_engine import thermo_rows
 
 BLOCK = dict(title="block", scales=Scales(), density=0.8442, cells=4, temperature=1.0, seed=1234, rc=2.5,
              dt=0.005, thermo_every=50, steps=200)
@@ -53,26 +54,13 @@ def run_inprocess(rd: RunDirectory) -> None:
         sim.file("in.lmp")
 
 
-def deck(path, template="lj_block.lmp.j2", **kw) -> RunDirectory:
+def deck(path, long: bool = False, **kw) -> RunDirectory:
+    """The lj_block deck: short (BLOCK) or long and resumable across jobs (LONG)."""
     rd = RunDirectory.create(path)
-    params = {**(LONG if template == "slurm_lj_block.lmp.j2" else BLOCK), **kw}
-    rd.file("in.lmp").write_text(engine.render(template, **params))
+    params = {**(LONG if long else BLOCK), **kw}
+    rd.file("in.lmp").write_text(engine.render("lj_block.lmp.j2", **params))
     rd.update(status="prepared", kind="deck", inputs={k: v for k, v in params.items() if k != "scales"})
     return rd
-
-
-def thermo_rows(log: Path) -> np.ndarray:
-    rows, on = [], False
-    for line in log.read_text().splitlines():
-        w = line.split()
-        if w[:1] == ["Step"]:
-            on = True
-        elif on:
-            try:
-                rows.append([float(x) for x in w])
-            except ValueError:
-                on = False
-    return np.array(rows)
 
 
 def frame(path: Path) -> np.ndarray:
@@ -310,9 +298,9 @@ def test_job_failing_inside_lammps_is_failed_with_its_message(tmp_path):
 @pytest.mark.slurm
 @needs_slurm
 def test_cancelled_job_resumes_to_the_uninterrupted_result(tmp_path):
-    ref = deck(tmp_path / "ref", "slurm_lj_block.lmp.j2")
+    ref = deck(tmp_path / "ref", long=True)
     run_inprocess(ref)  # uninterrupted
-    rd = deck(tmp_path / "job", "slurm_lj_block.lmp.j2")
+    rd = deck(tmp_path / "job", long=True)
     cluster.write_submit(rd.path, ntasks=2, time="00:05:00")
     (first,) = cluster.submit(rd.path)
     t0 = time.monotonic()
@@ -363,7 +351,7 @@ def test_run_longer_than_wall_time_continues_as_a_job_chain(tmp_path):
     the links after the one that finishes are dropped by SLURM.  1-3 minutes."""
     steps = 30000
     kw = dict(steps=steps, restart_every=5000, dump_every=steps, thermo_every=1000)
-    rd = deck(tmp_path / "chain", "slurm_lj_block.lmp.j2", **kw)
+    rd = deck(tmp_path / "chain", long=True, **kw)
     cluster.write_submit(rd.path, ntasks=2, time="1", margin=48)
     ids = cluster.submit(rd.path, chain=12, wait=True)
     st = cluster.collect(rd.path)
@@ -380,7 +368,7 @@ def test_run_longer_than_wall_time_continues_as_a_job_chain(tmp_path):
             assert any(e.startswith("end rc=3") for e in ev[job]), ev[job]
             stop = int(re.search(r"LJW-TIMEOUT at step (\d+)", log.read_text()).group(1))
             assert f"resume={stop} " in ev[ran[k + 1]][0] and rd.file(f"restart.{stop}").exists()
-    ref = deck(tmp_path / "ref", "slurm_lj_block.lmp.j2", **kw)
+    ref = deck(tmp_path / "ref", long=True, **kw)
     engine.run_mpirun(ref.path, 2)  # the uninterrupted run, same ranks
     a, b = frame(ref.file(f"dump.{steps}.lammpstrj")), frame(rd.file(f"dump.{steps}.lammpstrj"))
     # cold crystal: 2 resumes over 30000 steps measured 1e-11 sigma here; 1e-9 is far below one lost step
