@@ -34,11 +34,11 @@ from .particles import ParticleModel
 #: instead loses face particles where a flat face meets the grid in a thin voxel layer.
 DEFAULT_SHARE = 0.25
 
-#: default voxel side as a fraction of the smallest radius.  Measured on relaxed reference
-#: fills (tests/test_skin.py, benchmarks/skin_mesh.py): recall 1.000 from 0.5 to 1.5;
-#: precision 0.56 at 0.5 (voxels fall through the vacancies of the outer layer and touch the
-#: second one), 0.92-0.99 at 1.0, falling again above 1.3 (a voxel then reaches a second
-#: layer itself).  1.0 also keeps the stencil at 3^3 voxels: 1M particles in ~3 s.
+#: default voxel side as a fraction of the smallest radius.  Measured (benchmarks/skin_mesh.py,
+#: relaxed fill of the cube with holes, 90k particles): recall 1.000 at 0.75, 1.0 and 1.25;
+#: precision 0.900, 0.996, 0.999 -- finer voxels fall through the vacancies of the outer
+#: layer and reach the second one; much coarser (>= 1.5) a voxel spans two layers itself.
+#: 1.0 keeps the stencil at 3^3 voxels: 1M particles in 2.4 s on one core.
 DEFAULT_VOXEL_FRACTION = 1.0
 
 
