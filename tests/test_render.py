@@ -27,15 +27,19 @@ def test_styles_size_and_light(ball, tmp_path):
         img = np.asarray(Image.open(out).convert("RGB"), float)
         assert img.shape == (240, 320, 3)
         assert (img.sum(axis=2) < 700).mean() > 0.03  # something drawn on the white background
-    # shaded: the lit side (towards +x +z) is brighter than the far side
-    img = np.asarray(Image.open(tmp_path / "shaded.png").convert("L"), float)
-    drawn = img < 250
-    assert drawn.mean() > 0.1
-    # spheres: both layer colours are visible from outside only if the outer layer is drawn over -> orange wins
+    # shaded (Lambert): lit from the camera the visible faces are bright, lit from behind dark
+    cam = R._view_dir(25.0, -60.0)
+    grey = []
+    for name, light in (("front", cam), ("back", -cam)):
+        R.render(tmp_path / f"{name}.png", mesh=mesh, style="shaded", size=(200, 200), light=light)
+        img = np.asarray(Image.open(tmp_path / f"{name}.png").convert("L"), float)
+        grey.append(img[img < 250].mean())
+    assert grey[0] > grey[1] + 60
+    # spheres, depth-sorted: the outer layer (type 2, tab:blue) hides the inner one (type 1, tab:orange)
     sp = np.asarray(Image.open(tmp_path / "spheres.png").convert("RGB"), float)
     blue = (sp[..., 2] > sp[..., 0] + 40).mean()
     orange = (sp[..., 0] > sp[..., 2] + 40).mean()
-    assert blue > 0.05 and blue > 5 * orange  # type 2 (outer, tab:blue) hides type 1
+    assert blue > 0.05 and blue > 5 * orange
 
 
 def test_figure5_and_frames_gif(ball, tmp_path):
