@@ -95,7 +95,7 @@ class Trajectory:
 
     scales : length/energy/mass of one reduced unit; default the run's manifest, else SI as is
     radii : per-type radius fallback in metres (list by type - 1, mapping, or one number)
-    dt : LAMMPS time step in reduced units, for frame times (default manifest ``dt``; else time is NaN)
+    dt : LAMMPS time step in reduced units, for frame times (default manifest ``dt`` or ``deck.dt``; else NaN)
     """
 
     def __init__(self, source: str | os.PathLike, scales: Scales | None = None, radii=None, dt: float | None = None):
@@ -119,7 +119,9 @@ class Trajectory:
         if scales is None:
             scales = Scales.from_dict(manifest["scales"]) if "scales" in manifest else Scales()
         self.scales = scales
-        self.dt = float(dt if dt is not None else manifest.get("dt", np.nan))
+        # scene run directories record the deck's reduced time step under "deck"
+        dt = dt if dt is not None else manifest.get("dt", manifest.get("deck", {}).get("dt", np.nan))
+        self.dt = float(dt)
         self.radii = _type_radii(radii if radii is not None else manifest.get("material", {}).get("radii"))
         self._universe = None
         if kind == "dump":
