@@ -13,6 +13,7 @@ def main(argv: list[str]) -> int:
     for name in names:
         t0 = time.perf_counter()
         print(f"== benchmarks.{name}", flush=True)
+        sys.argv = [f"benchmarks.{name}"]  # each benchmark parses its own options: defaults here
         importlib.import_module(f"benchmarks.{name}").main()
         print(f"== benchmarks.{name} done in {time.perf_counter() - t0:.0f} s", flush=True)
     return 0
