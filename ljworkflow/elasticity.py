@@ -20,8 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
+from scipy.spatial import cKDTree
+
 from . import engine, lattice
-from .errors import InvalidInput, LammpsError
+from .errors import InvalidInput, LammpsError, UnderResolved, UnstableSimulation
+from .particles import ParticleModel, write_data
+from . import tables
 from .tables import write_tables
 from .targets import Material, PairParams, time_step
 
@@ -133,6 +137,172 @@ def measure_moduli(material: Material, directory, *, cells: int = 5, strain: flo
         natoms = sim.natoms
     C = 0.5 * (C + C.T) * material.scales.pressure
     return Measurement(C, natoms, strain, float(np.max(np.abs(p0))) * material.scales.pressure)
+
+
+@dataclass(frozen=True, eq=False)
+class InteriorSample:
+    """A periodic sample carved out of a filled object's interior, relaxed to zero stress.
+
+    directory / data_file : the relaxed sample (reduced units of the material's scales), for
+    ``measure_moduli(material, directory, data_file=...)``;  natoms;  type : the packing's
+    particle type;  edge : (D,) float, relaxed box edges, m;  fraction : packing fraction of
+    the type's spheres (discs in 2D);  density_ratio : particles per volume / fcc's (hex's) at
+    the zero-pressure spacing;  residual_stress : max |p_IJ| after relaxation, Pa (N/m in 2D);
+    min_distance : closest pair / r0;  removed : particles deleted at the periodic seams;
+    box_strain : (D,) float, relaxed / carved edge - 1 (tilts not included).
+    """
+
+    directory: Path
+    data_file: str
+    natoms: int
+    type: int
+    edge: np.ndarray
+    fraction: float
+    density_ratio: float
+    residual_stress: float
+    min_distance: float
+    removed: int
+    box_strain: np.ndarray
+
+
+#: Deepest probe point of an interior cube with no particle centre within this many spacings
+#: (fcc's deepest hole: 0.71 spacing); a point outside the object is farther than that.
+HOLE = 1.0
+#: Seam pairs closer than this (in r0) are resolved by deleting one particle before relaxing.
+SEAM_OVERLAP = 0.8
+
+
+def _interior(pts: np.ndarray, others: np.ndarray, center, half: float, margin: float, a: float, dim: int) -> bool:
+    """Is the cube ``center +- (half + margin)`` filled with ``pts`` and free of ``others``?"""
+    h = half + margin
+    if len(others) and np.any(np.all(np.abs(others[:, :dim] - center) <= h, axis=1)):
+        return False
+    ax = np.arange(-h, h + 1e-12, 0.5 * a)
+    probe = np.stack(np.meshgrid(*[ax] * dim, indexing="ij"), -1).reshape(-1, dim) + center
+    d, _ = cKDTree(pts[:, :dim]).query(probe, distance_upper_bound=HOLE * a)
+    return bool(np.all(np.isfinite(d)))
+
+
+def _seam_mismatch(x: np.ndarray, lo: np.ndarray, L: np.ndarray, ax: int, a: float) -> float:
+    """|mean distance to the 6 nearest| of the particles within a spacing of the ``ax`` faces,
+    made periodic, minus the same mean in the bulk of the sample: > 0 a gap, < 0 an overlap."""
+    inside = np.all((x >= lo) & (x < lo + L), axis=1)
+    y = x[inside] - lo
+    if len(y) < 8:
+        return math.inf
+    d = cKDTree(y, boxsize=L).query(y, k=7)[0][:, 1:].mean(axis=1)
+    seam = (y[:, ax] < a) | (y[:, ax] > L[ax] - a)
+    return abs(float(d[seam].mean() - d[~seam].mean())) if seam.any() and (~seam).any() else math.inf
+
+
+def interior_sample(model: ParticleModel, material: Material, directory, *, edge: float | None = None,
+                    center=None, type: int | None = None, margin: float | None = None,
+                    stress_tolerance: float = 1e-4, relax_iterations: int = 20000,
+                    data_file: str = "interior.data") -> InteriorSample:
+    """Carve a periodic cube (square in 2D) out of a filled object's interior and relax it.
+
+    model : a filled object (``ljworkflow.fill.load_fill(dir).model``, SI);  material : its
+    material;  type : the particle type sampled (default: the kernel, the largest type);
+    center : (D,) m (default: centroid of that type);  edge : cube edge, m (default: the
+    largest cube whose ``margin``-thick shell — default one cutoff — still holds only that
+    type and no hole deeper than ``HOLE`` spacings, i.e. no surface or other layer nearby).
+
+    Matching the periodic images: each edge is chosen, within +- half a spacing, as the one
+    whose seam particles see their 6 nearest neighbours (images included) as far as the bulk
+    particles do (no gap, no overlap at the seams); seam pairs still closer than ``SEAM_OVERLAP`` r0 lose one particle; then atoms
+    and box (edges and tilts) are relaxed together (``fix box/relax tri 0``, written by LAMMPS).  The
+    sample is accepted only if every stress component is below ``stress_tolerance`` times the
+    material's Young modulus and no pair is below the table's inner limit; otherwise
+    :class:`~ljworkflow.errors.UnstableSimulation` says which.
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    dim, sc = material.dimension, material.scales
+    k = int(model.types.max()) if type is None else int(type)
+    p = material.pair(k, k)
+    pot, rc = p.potential.scaled(sc.length, sc.energy), p.rc / sc.length  # reduced units from here
+    a = material.extras["spacing_over_r0"] * pot.r0
+    x_all = model.positions[:, :dim] / sc.length
+    mine = model.types == k
+    if mine.sum() < 2:
+        raise InvalidInput("type", k, f"holds {int(mine.sum())} particles; the model has types "
+                           f"{sorted(set(model.types.tolist()))}")
+    x, others = x_all[mine], x_all[~mine]
+    c = x.mean(axis=0) if center is None else np.asarray(center, float)[:dim] / sc.length
+    margin = rc if margin is None else margin / sc.length
+    if edge is None:  # bisection on the half edge: interior-ness is monotone in it
+        lo_h, hi_h = 0.0, 0.5 * float(np.ptp(x, axis=0).max())
+        if not _interior(x, others, c, lo_h, margin, a, dim):
+            raise UnderResolved(f"no interior of type {k} around {np.round(c * sc.length, 6).tolist()} m: the "
+                                f"surface or another layer is within the margin {margin * sc.length:.3g} m. "
+                                "Fix: a bigger object, fewer layers, or a smaller margin / another center")
+        for _ in range(30):
+            mid = 0.5 * (lo_h + hi_h)
+            lo_h, hi_h = (mid, hi_h) if _interior(x, others, c, mid, margin, a, dim) else (lo_h, mid)
+        half = lo_h
+    else:
+        half = 0.5 * edge / sc.length
+        if not _interior(x, others, c, half, margin, a, dim):
+            raise UnderResolved(f"the cube of edge {edge:.4g} m around {np.round(c * sc.length, 6).tolist()} m "
+                                f"plus a margin of {margin * sc.length:.3g} m leaves the type-{k} interior. "
+                                "Fix: a smaller edge (default: the largest that fits) or another center")
+    if 2 * half < 2 * rc:
+        raise UnderResolved(f"the interior cube is only {2 * half * sc.length:.3g} m wide, less than two cutoffs "
+                            f"({2 * rc * sc.length:.3g} m): the sample would interact with its own images. "
+                            "Fix: a bigger object or smaller particles")
+    lo = c - half
+    L = np.full(dim, 2 * half)
+    for _ in range(2):  # coordinate descent over the edges
+        for ax in range(dim):
+            trial = L[ax] + np.linspace(-0.5 * a, 0.5 * a, 21)
+            es = [_seam_mismatch(x, lo, np.where(np.arange(dim) == ax, t, L), ax, a) for t in trial]
+            L[ax] = trial[int(np.argmin(es))]
+    carved = L.copy()
+    y = x[np.all((x >= lo) & (x < lo + L), axis=1)] - lo
+    tree = cKDTree(y, boxsize=L)
+    keep = np.ones(len(y), bool)
+    for i, j in sorted(tree.query_pairs(SEAM_OVERLAP * pot.r0)):
+        if keep[i] and keep[j]:
+            keep[j] = False
+    removed = int((~keep).sum())
+    y = y[keep]
+    radius, mass = material.radii[k - 1], material.masses[k - 1]
+    pos = np.zeros((len(y), 3))
+    pos[:, :dim] = y * sc.length
+    box = np.zeros((2, 3))
+    box[1, :dim] = L * sc.length
+    if dim == 2:
+        box[:, 2] = (-0.5 * sc.length, 0.5 * sc.length)
+    write_data(ParticleModel(pos, radius, k, mass, box=box, dimension=dim), directory / "carved.data", sc,
+               ntypes=material.ntypes)
+    tb = write_tables(material, directory)
+    comps = _VOIGT[dim]
+    with engine.Simulation(directory, log="log.interior.lammps") as sim:
+        sim.commands(engine.render("strain.lmp.j2", title="interior sample relaxation", scales=sc, dimension=dim,
+                                   tables=tb, cells=1, lattice_density=1.0, perturb=0.0, seed=1, relax_box=True,
+                                   relax_iterations=relax_iterations, data_file="carved.data", write_file=data_file))
+        stress = max(abs(sim.thermo(f"p{c_}")) for c_ in comps) * sc.pressure
+        dmin = float(sim.lmp.extract_compute("ljw_dmin", 0, 0))
+        box1 = _box(sim)
+        natoms = sim.natoms
+    Lr = np.array([box1[f"{ax}hi"] - box1[f"{ax}lo"] for ax in "xyz"[:dim]])
+    vol = float(np.prod(Lr))
+    inner = next(s.inner for s in tb.sections if (s.i, s.j) == (k, k)) if tb.style == "table" else \
+        tables.inner_limit(pot)
+    young = material.young if material.young else material.extras["young_reduced"] * sc.pressure
+    if not stress <= stress_tolerance * young:
+        raise UnstableSimulation(f"the relaxed interior sample keeps a stress of {stress:.3g} Pa "
+                                 f"(> {stress_tolerance:g} x E = {stress_tolerance * young:.3g} Pa): the periodic "
+                                 "seams did not heal", fix="a larger edge, more relax_iterations, or a larger "
+                                 "stress_tolerance")
+    if not dmin > inner:
+        raise UnstableSimulation(f"a pair of the relaxed interior sample is {dmin / pot.r0:.3g} r0 apart, below the "
+                                 f"table's inner limit {inner / pot.r0:.3g} r0", fix="a larger edge or another center")
+    packing = lattice.default_packing(dim)
+    v_lat = lattice.volume_per_particle(packing, a)
+    sphere = 4.0 / 3.0 * math.pi * (radius / sc.length) ** 3 if dim == 3 else math.pi * (radius / sc.length) ** 2
+    return InteriorSample(directory, data_file, natoms, k, Lr * sc.length, natoms * sphere / vol,
+                          natoms * v_lat / vol, stress, dmin / pot.r0, removed, Lr / carved - 1.0)
 
 
 def scale_epsilon(material: Material, factor: float) -> Material:

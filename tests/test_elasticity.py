@@ -104,3 +104,42 @@ def test_recommended_time_step_is_stable_on_a_bidisperse_sample(tmp_path):
                                            steps=2000, data_file="mix.data")
     assert ok["stable"] and ok["drift"] < 0.02
     assert not bad["stable"]
+
+
+@pytest.fixture(scope="module")
+def growth_fill(tmp_path_factory):
+    """A one-layer growth fill of a sphere, 15 particle radii (~2250 particles)."""
+    from ljworkflow import fill, shapes
+
+    return fill.fill(shapes.Sphere(center=(0, 0, 0), radius=15e-3), radius=1e-3, layers=1, method="growth",
+                     out=tmp_path_factory.mktemp("fill") / "sphere", progress=False)
+
+
+def test_interior_sample_of_a_growth_fill_is_periodic_relaxed_and_calibrates(growth_fill, tmp_path):
+    """Carved well inside (one cutoff from the surface), made periodic, relaxed; E measured, epsilon calibrated."""
+    mat = growth_fill.material
+    p = mat.pair(1, 1)
+    s = elasticity.interior_sample(growth_fill.model, mat, tmp_path / "s")
+    assert s.natoms > 100 and s.removed < 0.25 * s.natoms
+    assert s.residual_stress < 1e-4 * mat.young  # accepted only relaxed to zero stress
+    assert s.min_distance > 0.85  # no pair near the table's inner limit (0.72 r0 for 12-6)
+    assert 0.85 < s.density_ratio < 1.01  # a dense packing, not denser than fcc
+    assert min(s.edge) > 1.5 * p.rc  # carved >= 2 rc; relaxation shrinks the edges by the seam deletions
+    meas = elasticity.measure_moduli(mat, s.directory, data_file=s.data_file, relax=True, strain=1e-4)
+    assert meas.natoms == s.natoms
+    fcc = lattice.elastic_constants(p.potential, p.rc, "fcc").moduli()
+    assert 0.2 < meas.young / fcc["young"] < 1.0  # the disordered packing is softer than the lattice
+    assert fcc["poisson"] < meas.poisson < 0.5  # above the Cauchy value of a central-force lattice
+    target = 2e5
+    cal, first = elasticity.calibrate(mat, s.directory, target=target, data_file=s.data_file, relax=True,
+                                      strain=1e-4)
+    assert first.young == pytest.approx(meas.young, rel=1e-6)
+    check = elasticity.measure_moduli(cal, s.directory, data_file=s.data_file, relax=True, strain=1e-4)
+    assert check.young == pytest.approx(target, rel=0.02)
+
+
+def test_interior_sample_refuses_a_cube_reaching_the_surface(growth_fill, tmp_path):
+    from ljworkflow.errors import UnderResolved
+
+    with pytest.raises(UnderResolved, match="leaves the type-1 interior"):
+        elasticity.interior_sample(growth_fill.model, growth_fill.material, tmp_path, edge=25e-3)
