@@ -1264,6 +1264,12 @@ def thin(points: np.ndarray, min_distance: float, seed: int = 0, priority: np.nd
 # under-resolved regions
 
 
+def probe_spacing(shape: Shape, radius: float) -> float:
+    """Grid spacing for resolution checks: r/4 .. r/2, coarser only above 1e6 points (3e5 for meshes)."""
+    cap = _grid_spacing(shape, max_points=3e5 if isinstance(shape, Mesh) else 1e6)
+    return max(min(radius / 2, max(radius / 4, _grid_spacing(shape))), cap)
+
+
 @dataclass(frozen=True)
 class UnderResolvedRegion:
     """A part of the shape particles of ``radius`` cannot resolve.
@@ -1303,7 +1309,7 @@ def under_resolved(shape: Shape, radius: float, spacing: float | None = None,
     """
     from scipy import ndimage
 
-    f = field_ or DepthField(shape, spacing or min(radius / 2, max(radius / 4, _grid_spacing(shape))), pad=3 * radius)
+    f = field_ or DepthField(shape, spacing or probe_spacing(shape, radius), pad=3 * radius)
     h = f.spacing
     out = []
     for kind, vals in (("thin material", f.values), ("narrow gap", -f.values)):
@@ -1323,12 +1329,12 @@ def under_resolved(shape: Shape, radius: float, spacing: float | None = None,
         far = ndimage.maximum(reach_dist, labels, idx)
         thick = 2 * np.asarray(ndimage.maximum(vals, labels, idx))
         sizes = ndimage.sum(np.ones_like(vals), labels, idx)
+        boxes = ndimage.find_objects(labels)
         for k, (fa, th, sz) in enumerate(zip(far, thick, sizes)):
             if fa <= radius or (kind == "narrow gap" and th <= 0):
                 continue
-            where = np.argwhere(labels == k + 1)
-            lo = np.array([f.axes[a][where[:, a].min()] for a in range(len(f.axes))])
-            hi = np.array([f.axes[a][where[:, a].max()] for a in range(len(f.axes))])
+            lo = np.array([f.axes[a][sl.start] for a, sl in enumerate(boxes[k])])
+            hi = np.array([f.axes[a][sl.stop - 1] for a, sl in enumerate(boxes[k])])
             pad = np.zeros(3 - len(lo))
             out.append(UnderResolvedRegion(kind, tuple(np.r_[(lo + hi) / 2, pad]), tuple(np.r_[lo, pad]),
                                            tuple(np.r_[hi, pad]), float(th), float(sz * h ** len(f.axes))))

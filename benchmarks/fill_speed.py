@@ -1,0 +1,93 @@
+"""Fill speed vs accuracy (issue 4): growth from seeds and lattice fill of a sphere and of the
+paper's cube with holes at several resolutions, side by side in one run, one core.
+
+For each fill: wall time, time inside LAMMPS, particle count, and the accuracy figures of
+``ljworkflow.fill.accuracy`` (deep hole, surface coverage p99, outer-layer gap, packing
+fraction).  Writes benchmarks/results/fill_speed.csv (+ .meta.json) and fill_speed.png
+(accuracy vs time).  Run: ``.venv/bin/python -m benchmarks.fill_speed`` (``--quick``: the two
+smallest sizes only; ``--big``: adds a ~20k-particle sphere; ``--chart``: redraw from the CSV).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import sys
+import tempfile
+import time
+
+from benchmarks import RESULTS, write_csv
+
+SPHERE_RADII = (8.0, 12.0, 18.0)  # sphere radius in skin radii
+CUBE_SIDES = (24.0, 32.0)          # cube side in skin radii (holes 1/4 of the side in radius)
+R = 0.001
+
+
+def rows(quick=False, big=False):
+    from ljworkflow import fill as F
+    from ljworkflow import shapes as S
+
+    cases = [("sphere", k, S.Sphere((0, 0, 0), k * R)) for k in SPHERE_RADII[: 2 if quick else None]]
+    cases += [("cube_with_holes", k, S.cube_with_holes(k * R, k * R / 4)) for k in CUBE_SIDES[: 1 if quick else None]]
+    if big:
+        cases.append(("sphere", 30.0, S.Sphere((0, 0, 0), 30 * R)))
+    out = []
+    for name, size, shape in cases:
+        for method in F.METHODS:
+            with tempfile.TemporaryDirectory() as d:
+                t = time.perf_counter()
+                res = F.fill(shape, R, 1, method, out=d + "/f", progress=False, samples=10000)
+                wall = time.perf_counter() - t
+            a = res.accuracy
+            row = dict(shape=name, size_over_r=size, method=method, particles=len(res.model), wall_s=round(wall, 2),
+                       lammps_s=round(res.timings["lammps_s"], 2),
+                       lammps_fraction_of_fill=round(res.timings["lammps_s"] / (res.timings["total_s"]
+                                                                                  - res.timings["accuracy_s"]), 3),
+                       packing_fraction=round(a["packing_fraction"], 4), deep_hole_max=round(a["deep_hole"]["max"], 3),
+                       coverage_p99=round(a["coverage"]["p99"], 3), outer_gap_max=round(a["outer_gap"]["max"], 3),
+                       centres_outside=a["centres_outside"], misses="; ".join(a["misses"]))
+            print(row, flush=True)
+            out.append(row)
+    return out
+
+
+def chart(rows_):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    for ax, key, target, label in zip(axes, ("deep_hole_max", "coverage_p99", "outer_gap_max"), (2.2, 0.75, 0.25),
+                                      ("deepest hole / r", "surface coverage p99 / r", "outer layer gap / skin d")):
+        for method, mk in (("growth", "o"), ("lattice", "s")):
+            for shape, c in (("sphere", "C0"), ("cube_with_holes", "C1")):
+                pts = [r for r in rows_ if r["method"] == method and r["shape"] == shape]
+                ax.plot([float(r["wall_s"]) for r in pts], [float(r[key]) for r in pts], mk + "-", color=c,
+                        label=f"{method}, {shape}")
+        ax.axhline(target, color="k", ls="--", lw=0.8)
+        ax.set_xlabel("fill wall time (s, 1 core)")
+        ax.set_ylabel(label)
+        ax.set_xscale("log")
+    axes[0].legend(fontsize=7)
+    fig.suptitle("ljw fill: accuracy vs time (dashed: issue targets)")
+    fig.tight_layout()
+    fig.savefig(RESULTS / "fill_speed.png", dpi=120)
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if "--chart" in argv:
+        import csv
+
+        chart(list(csv.DictReader(open(RESULTS / "fill_speed.csv"))))
+        return
+    r = rows(quick="--quick" in argv, big="--big" in argv)
+    write_csv("fill_speed", r, {"skin_radius_m": R, "note": "one core, machine shared: compare within one run"})
+    chart(r)
+
+
+if __name__ == "__main__":
+    main()

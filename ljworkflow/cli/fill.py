@@ -1,0 +1,43 @@
+"""``ljw fill SHAPE --radius R [--layers K] [--method growth|lattice] --out DIR``."""
+
+from __future__ import annotations
+
+NAME = "fill"
+HELP = ("fill a mesh (STL/PLY/OBJ/OFF) or a CSG/polygon description (.toml/.json) with a multi-layer "
+        "particle model through LAMMPS (paper §4)")
+
+
+def add_arguments(p):
+    p.add_argument("shape", metavar="SHAPE", help="mesh file or CSG/polygon description file (see ljworkflow.shapes)")
+    p.add_argument("--radius", type=float, required=True, help="skin particle radius, m")
+    p.add_argument("--layers", type=int, default=1, help="number of layers, kernel included (default 1)")
+    p.add_argument("--method", choices=("growth", "lattice"), default="growth",
+                   help="growth from seeds (paper §4, default) or fcc/hexagonal lattice then gap filling")
+    p.add_argument("--out", required=True, help="run directory to write")
+    p.add_argument("--mesh-scale", type=float, default=1.0, help="metres per mesh file unit (0.001 for mm)")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--max-particles", type=int, default=None, help="refuse fills estimated above this count")
+    p.add_argument("--force", action="store_true", help="fill even above --max-particles")
+    p.add_argument("--overwrite", action="store_true", help="replace a complete run directory")
+    p.add_argument("--quiet", action="store_true", help="no estimate, warnings or progress bar")
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from .. import fill as F
+    from .. import shapes as S
+
+    path = Path(args.shape)
+    shape = S.read_shape(path) if path.suffix.lower() in (".toml", ".json") else S.load_mesh(path, args.mesh_scale)
+    res = F.fill(shape, args.radius, args.layers, args.method, out=args.out, seed=args.seed,
+                 max_particles=args.max_particles or F.MAX_PARTICLES, force=args.force, overwrite=args.overwrite,
+                 progress=not args.quiet)
+    a = res.accuracy
+    if not args.quiet:
+        print(f"{len(res.model)} particles {a['per_layer']} in {res.run_dir}: packing {a['packing_fraction']:.3f}, "
+              f"centres outside {a['centres_outside']}, deep hole {a['deep_hole']['max']:.2f} r, "
+              f"coverage p99 {a['coverage']['p99']:.2f} r, outer layer {a['outer_gap']['max']:.3f} d")
+        for m in a["misses"]:
+            print(f"ljw fill: below target: {m}")
+    return 0

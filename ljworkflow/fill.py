@@ -1,0 +1,874 @@
+"""Fill a shape with a multi-layer particle system through LAMMPS (paper §4).
+
+Layers.  A :class:`LayerPlan` puts a kernel of big particles inside and layers of smaller
+ones towards the surface; layer ``k`` (type ``k + 1``; type 1 = skin) holds the centres
+whose depth lies in ``[b_k, b_k+1)``, ``b_0 = 0``.  The virtual separations at ``b_k`` are
+exact offsets for CSG shapes (``region`` commands), iso-surfaces of the signed distance
+for meshes and polygons.  Default: radii double inwards, each layer two of its own
+particle diameters thick, so a user gives only the skin radius and the number of layers.
+
+Growth from seeds (the paper's algorithm), one layer at a time, kernel first::
+
+    seeds in the layer (random points >= 6 spacings apart)
+    repeat
+        candidates: M random directions at the equilibrium spacing a around the front
+                    (the particles created last; all particles in a final sweep)
+        accept:     inside the layer's depth band, >= 0.95 a from every particle and from
+                    each other (KD-tree, vectorised maximal independent set)
+        create:     Simulation.create_atoms, one batch
+        relax:      damped integration in LAMMPS (nve/limit + viscous) with the
+                    boundaries: fix wall/region (CSG) or wall particles (meshes)
+    until a sweep accepts nothing
+
+Lattice fill: the seeds are an fcc (hexagonal in 2D) lattice at the equilibrium spacing,
+randomly oriented, clipped to the band; the same loop then fills the gaps the clipped
+lattice leaves along the curved boundaries (a lattice merely clipped leaves ~1.5 r at the
+surface).  Both end with ``in.lmp``: separations removed, every layer relaxed together
+with the cross-layer pairs (``r0 = r_i + r_j``) against the input surface, ``object.data``
+written.  The deck is standalone (``mpirun -np N lmp -in in.lmp`` redoes it).
+
+Boundaries.  The input surface attracts like two bonds (``WALL_EPSILON`` times the layer's
+pair ``epsilon``) with the minimum one particle radius from it, so the outer particles
+settle touching it: a purely repulsive wall leaves them wherever the growth put them.
+Virtual separations only repel (zero force beyond one radius): an attractive one would
+hold the inner layer in tension, which snaps into the outer layer once it is removed.
+Each layer grows inside its separation onto the inner layers grown before it, with the
+cross-layer pairs on (the inner layers frozen), so the seam is already relaxed.  Meshes and polygons get immobile
+wall particles on the surface (``walls.data``, spacing 0.8 r) whose lj/cut pair with the
+layer's type sums to a smooth wall (its minimum and depth from :func:`_wall_integral`);
+wall-wall pairs are excluded from the neighbour lists.
+
+Accuracy (:func:`accuracy`, in the manifest): particles per layer, packing fraction,
+centres outside, deep holes, surface coverage, outer-layer distance to the surface,
+sphere crossing of the surface, coordination histogram; :func:`acceptance` checks the
+issue's figures.  Under-resolved regions (thin walls, narrow gaps, sharp edges, a mesh
+at the wrong scale) are measured before filling: a shape that cannot hold one skin
+particle raises :class:`~ljworkflow.errors.UnderResolved`; local regions go into the
+manifest as warnings (the fill is still useful, and the user sees where and how thin).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from . import shapes as S
+from .errors import InvalidInput, UnderResolved
+from .particles import ParticleModel, read_data, write_data
+from .units import Scales
+
+METHODS = ("growth", "lattice")
+#: Refuse fills estimated above this many particles unless ``force=True``.
+MAX_PARTICLES = 1_000_000
+#: LAMMPS memory per particle (positions, neighbour lists at ~55 neighbours, ghosts), measured
+#: roughly from ``Per MPI rank memory`` of 30k-particle fills; Python side ~ the same again.
+BYTES_PER_PARTICLE = 2000
+#: Creation threshold: candidates keep this fraction of the equilibrium spacing from every particle
+#: (close to 1: a layer packed tighter is compressed against its walls and, once a separation
+#: is removed, pushes into its neighbour).
+MIN_GAP = 0.95
+#: Creation threshold on the contact surfaces (the sheet touching a wall), fraction of the spacing.
+SHEET_GAP = 0.7
+#: Candidate directions per front particle (final sweeps use twice as many).
+DIRECTIONS = {2: 12, 3: 24}
+#: Candidates closer than SNAP radii to a wall are moved onto its contact surface (depth r).
+SNAP = 1.7
+#: A sweep over all particles first relaxes the layer this many rounds' worth of steps.
+SWEEP_RELAX = 8
+#: Lattice points are kept this many radii away from the walls (the growth fills the rest).
+LATTICE_CLEARANCE = 2.5
+#: Wall attraction in units of the layer's pair epsilon.
+WALL_EPSILON = 2.0
+#: Wall particles on mesh / polygon surfaces: spacing and lj/cut range (in sigma) of their pairs.
+#: At 0.8 r spacing the corrugation of the summed wall is ~1e-4 of its depth.
+WALL_SPACING = 0.8
+WALL_CUT = 1.8
+#: Fill time step as a multiple of the material's (damped, displacement-limited runs stay stable).
+DT_FACTOR = 3.0
+#: Acceptance figures of the issue (r = local particle radius).
+TARGETS = dict(centres_outside=0, deep_hole=2.2, coverage_p99=0.75, outer_gap=0.25)
+
+
+# --------------------------------------------------------------------------------------
+# layers
+
+
+@dataclass(frozen=True)
+class LayerPlan:
+    """Radii and separation depths of a multi-layer model, SI metres.
+
+    radii : (K,) layer 0 = skin (type 1, smallest) ... layer K-1 = kernel (type K)
+    depths : (K-1,) depths of the virtual separations b_1 < ... < b_{K-1}
+    """
+
+    radii: tuple
+    depths: tuple = ()
+    dimension: int = 3
+
+    def __post_init__(self):
+        r = tuple(float(x) for x in self.radii)
+        d = tuple(float(x) for x in self.depths)
+        if not r or any(not (math.isfinite(x) and x > 0) for x in r):
+            raise InvalidInput("radii", self.radii, "one or more finite radii > 0 (m)")
+        if any(b >= a for a, b in zip(r[1:], r)):
+            raise InvalidInput("radii", r, "strictly increasing from the skin (layer 0) to the kernel")
+        if len(d) != len(r) - 1:
+            raise InvalidInput("depths", d, f"{len(r) - 1} separation depths for {len(r)} layers")
+        b = (0.0, *d)
+        for k in range(len(d)):
+            if b[k + 1] - b[k] < 2 * r[k]:
+                raise InvalidInput(f"layer {k} thickness", b[k + 1] - b[k],
+                                   f"at least one particle diameter ({2 * r[k]:.4g} m)")
+        object.__setattr__(self, "radii", r)
+        object.__setattr__(self, "depths", d)
+
+    @classmethod
+    def default(cls, skin_radius: float, layers: int = 1, ratio: float = 2.0, thickness: float = 2.0,
+                dimension: int = 3) -> "LayerPlan":
+        """Radii ``skin_radius * ratio**k``; each layer ``thickness`` of its own diameters deep."""
+        if int(layers) != layers or not 1 <= layers <= 6:
+            raise InvalidInput("layers", layers, "an integer from 1 to 6")
+        if not ratio > 1:
+            raise InvalidInput("ratio", ratio, "> 1: radii grow towards the kernel")
+        if not thickness >= 1:
+            raise InvalidInput("thickness", thickness, ">= 1 particle diameter per layer")
+        r = [float(skin_radius) * ratio**k for k in range(int(layers))]
+        b = np.cumsum([thickness * 2 * x for x in r[:-1]])
+        return cls(tuple(r), tuple(b), dimension)
+
+    @property
+    def layers(self) -> int:
+        return len(self.radii)
+
+    def band(self, k: int) -> tuple[float, float]:
+        """Depth interval [lo, hi) of layer k (hi = inf for the kernel)."""
+        b = (0.0, *self.depths, math.inf)
+        return b[k], b[k + 1]
+
+    def fitted(self, max_depth: float) -> tuple["LayerPlan", list[str]]:
+        """Drop inner layers the shape is too thin to hold (a centre needs depth >= lo + r)."""
+        k = self.layers
+        while k > 1 and self.band(k - 1)[0] + self.radii[k - 1] > max_depth:
+            k -= 1
+        notes = []
+        if k < self.layers:
+            notes.append(f"the shape is {2 * max_depth:.4g} m thick at most: kept {k} of {self.layers} layers")
+        return LayerPlan(self.radii[:k], self.depths[: k - 1], self.dimension), notes
+
+    def scaled(self, f: float) -> "LayerPlan":
+        return LayerPlan(tuple(x * f for x in self.radii), tuple(x * f for x in self.depths), self.dimension)
+
+    def to_dict(self) -> dict:
+        return dict(radii=list(self.radii), depths=list(self.depths), dimension=self.dimension)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "LayerPlan":
+        return cls(tuple(d["radii"]), tuple(d["depths"]), d.get("dimension", 3))
+
+
+
+
+def _band_volumes(shape: S.Shape, plan: LayerPlan, m: int = 15) -> list[float]:
+    from scipy.stats import qmc
+
+    lo, hi = shape.bounds
+    d = shape.dimension
+    u = qmc.Sobol(d, scramble=True, seed=3).random_base2(m)
+    p = np.zeros((len(u), 3))
+    p[:, :d] = lo[:d] + u * (hi[:d] - lo[:d])
+    depth = shape.depth(p)
+    box = float(np.prod(hi[:d] - lo[:d]))
+    return [float(np.mean((depth >= a) & (depth < b))) * box for a, b in (plan.band(k) for k in range(plan.layers))]
+
+
+def _cell_volume(spacing: float, dimension: int) -> float:
+    return spacing**3 / math.sqrt(2) if dimension == 3 else math.sqrt(3) / 2 * spacing**2
+
+
+def estimate(shape: S.Shape, plan: LayerPlan, spacing_over_r0: float = 0.978) -> dict:
+    """Particles per layer (close packing at the equilibrium spacing) and memory, before filling."""
+    vols = _band_volumes(shape, plan)
+    counts = [int(round(v / _cell_volume(2 * r * spacing_over_r0, plan.dimension))) for v, r in zip(vols, plan.radii)]
+    total = sum(counts)
+    return dict(per_layer=counts, total=total, memory_bytes=total * BYTES_PER_PARTICLE, band_volumes=vols)
+
+
+# --------------------------------------------------------------------------------------
+# accuracy
+
+
+def _sphere_measure(r, dimension):
+    return 4.0 / 3.0 * math.pi * r**3 if dimension == 3 else math.pi * r**2
+
+
+def accuracy(shape: S.Shape, model: ParticleModel, plan: LayerPlan, samples: int = 20000, seed: int = 7) -> dict:
+    """Accuracy figures of a fill against its input surface (units of the shape, SI for fills).
+
+    r = local particle radius (the radius of the layer a point's depth falls in):
+
+    * ``per_layer``: particle count per type; ``sphere_volume`` and ``packing_fraction``
+      (sphere volumes over the shape's volume; area in 2D);
+    * ``centres_outside``: centres at depth <= 0; ``max_crossing``: the largest (r - depth)/r,
+      how far a sphere pokes out of the surface (0.0 touching, 1.0 centre on the surface);
+    * ``deep_hole``: points sampled uniformly inside at depth > 2 r, distance to the nearest
+      centre / r: max and 99th percentile (perfect fcc 1.41, one vacancy 2.0);
+    * ``coverage``: points sampled uniformly on the surface, distance to the nearest
+      particle's sphere / r_skin: 99th percentile, max, mean (touching spheres on a flat
+      wall 0.53);
+    * ``outer_gap``: for the outermost particles (nearest sphere of some surface sample),
+      sphere-to-surface distance / skin diameter: max and 99th percentile;
+    * ``coordination``: histogram of neighbours within 1.2 (r_i + r_j).
+    """
+    d = shape.dimension
+    x, r, t = model.positions, model.radii, model.types
+    rskin = plan.radii[0]
+    depth_c = shape.depth(x)
+    vol = float(shape.volume)
+    sv = float(_sphere_measure(r, d).sum())
+    out = dict(n=len(x), per_layer={int(k): int(np.sum(t == k)) for k in np.unique(t)}, shape_volume=vol,
+               sphere_volume=sv, packing_fraction=sv / vol if vol else float("nan"),
+               centres_outside=int(np.sum(depth_c <= 0)),
+               max_crossing=float(np.max((r - depth_c) / r)) if len(x) else float("nan"))
+    tree = cKDTree(x[:, :d])
+    # deep holes
+    from scipy.stats import qmc
+
+    lo, hi = shape.bounds
+    u = qmc.Sobol(d, scramble=True, seed=seed).random_base2(int(math.ceil(math.log2(max(samples, 2) * 4))))
+    p = np.zeros((len(u), 3))
+    p[:, :d] = lo[:d] + u * (hi[:d] - lo[:d])
+    dep = shape.depth(p)
+    bands = np.array([0.0, *plan.depths])
+    local_r = np.asarray(plan.radii)[np.clip(np.searchsorted(bands, dep, side="right") - 1, 0, plan.layers - 1)]
+    deep = dep > 2 * local_r
+    if deep.any():
+        dist, _ = tree.query(p[deep][:, :d])
+        hole = dist / local_r[deep]
+        out["deep_hole"] = dict(max=float(hole.max()), p99=float(np.percentile(hole, 99)), samples=int(deep.sum()))
+    else:
+        out["deep_hole"] = dict(max=float("nan"), p99=float("nan"), samples=0)
+    # surface coverage and the outer layer
+    sp = S.surface_samples(shape, samples, seed=seed)
+    k = min(8, len(x))
+    dist, idx = tree.query(sp[:, :d], k=k)
+    dist, idx = dist.reshape(len(sp), k), idx.reshape(len(sp), k)
+    gap = dist - r[idx]
+    j = gap.argmin(axis=1)
+    cov = gap[np.arange(len(sp)), j] / rskin
+    out["coverage"] = dict(p99=float(np.percentile(cov, 99)), max=float(cov.max()), mean=float(cov.mean()),
+                           samples=len(sp))
+    outer = np.unique(idx[np.arange(len(sp)), j])
+    og = (depth_c[outer] - r[outer]) / (2 * rskin)
+    out["outer_gap"] = dict(max=float(og.max()), p99=float(np.percentile(og, 99)), particles=int(len(outer)))
+    # coordination
+    pairs = tree.query_pairs(1.2 * 2 * float(r.max()), output_type="ndarray")
+    if len(pairs):
+        dd = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1)
+        pairs = pairs[dd < 1.2 * (r[pairs[:, 0]] + r[pairs[:, 1]])]
+    z = np.bincount(pairs.ravel(), minlength=len(x)) if len(pairs) else np.zeros(len(x), int)
+    hist = np.bincount(z)
+    out["coordination"] = {int(i): int(c) for i, c in enumerate(hist) if c}
+    out["mean_coordination"] = float(z.mean()) if len(z) else 0.0
+    return out
+
+
+def acceptance(acc: dict) -> list[str]:
+    """The issue's figures a fill misses (empty list: all met)."""
+    bad = []
+    if acc["centres_outside"] > TARGETS["centres_outside"]:
+        bad.append(f"{acc['centres_outside']} particle centres outside the surface")
+    if acc["deep_hole"]["samples"] and acc["deep_hole"]["max"] > TARGETS["deep_hole"]:
+        bad.append(f"deep hole {acc['deep_hole']['max']:.3f} r > {TARGETS['deep_hole']} r")
+    if acc["coverage"]["p99"] > TARGETS["coverage_p99"]:
+        bad.append(f"surface coverage p99 {acc['coverage']['p99']:.3f} r > {TARGETS['coverage_p99']} r")
+    if acc["outer_gap"]["max"] > TARGETS["outer_gap"]:
+        bad.append(f"outer layer {acc['outer_gap']['max']:.3f} skin diameters from the surface > {TARGETS['outer_gap']}")
+    return bad
+
+
+# --------------------------------------------------------------------------------------
+# the fill record
+
+
+@dataclass(frozen=True, eq=False)
+class Fill:
+    """Result of a fill: the particle model (SI), its material, layers and accuracy figures."""
+
+    model: ParticleModel
+    material: object
+    plan: LayerPlan
+    accuracy: dict
+    method: str
+    run_dir: Path | None = None
+    timings: dict = field(default_factory=dict)
+    warnings: tuple = ()
+
+
+def load_fill(run_dir: str | os.PathLike) -> Fill:
+    """Read a complete fill run directory back (``object.data`` + ``manifest.json``)."""
+    from .rundir import read_manifest
+    from .targets import Material
+
+    run_dir = Path(run_dir)
+    m = read_manifest(run_dir)
+    if m.get("kind") != "fill" or m.get("status") != "complete":
+        raise InvalidInput("fill run directory", str(run_dir),
+                           f"holds a {m.get('kind')} job with status {m.get('status')}; run `ljw fill` first")
+    material = Material.from_dict(m["material"])
+    model = read_data(run_dir / "object.data", Scales.from_dict(m["scales"]))
+    return Fill(model, material, LayerPlan.from_dict(m["plan"]), m["accuracy"], m["inputs"]["method"], run_dir,
+                m.get("timings", {}), tuple(m.get("warnings", ())))
+
+
+# --------------------------------------------------------------------------------------
+# the fill
+
+
+@dataclass
+class _Layer:
+    """Reduced-unit parameters of one layer while it grows."""
+
+    k: int
+    radius: float
+    mass: float
+    spacing: float
+    band: tuple
+    epsilon: float
+    stiffness: float
+    deepest: float = math.inf   # deepest centre: the inner layer's contact plane
+    cross: dict = field(default_factory=dict)  # inner type -> equilibrium spacing to it
+
+
+def _random_directions(n: int, dimension: int, rng) -> np.ndarray:
+    v = rng.normal(size=(n, 3))
+    if dimension == 2:
+        v[:, 2] = 0.0
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def _lattice_points(lo, hi, spacing, dimension, rng) -> np.ndarray:
+    """fcc (hexagonal in 2D) points at nearest-neighbour ``spacing``, random orientation, covering [lo, hi]."""
+    c = (lo + hi) / 2
+    half = 0.5 * float(np.linalg.norm((hi - lo)[:dimension])) + spacing
+    if dimension == 3:
+        a = spacing * math.sqrt(2)
+        basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]]) * a
+        k = np.arange(-math.ceil(half / a), math.ceil(half / a) + 1)
+        g = np.stack(np.meshgrid(k, k, k, indexing="ij"), -1).reshape(-1, 3) * a
+        p = (g[:, None] + basis[None]).reshape(-1, 3)
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        p = p @ q.T
+    else:
+        k = np.arange(-math.ceil(half / spacing) - 1, math.ceil(half / spacing) + 2)
+        i, j = np.meshgrid(k, k, indexing="ij")
+        p = np.column_stack([(i + 0.5 * j).ravel() * spacing, (j * math.sqrt(3) / 2).ravel() * spacing,
+                             np.zeros(i.size)])
+        th = rng.uniform(0, 2 * math.pi)
+        rot = np.array([[math.cos(th), -math.sin(th), 0], [math.sin(th), math.cos(th), 0], [0, 0, 1]])
+        p = p @ rot.T
+    p = p + c + rng.uniform(-0.5, 0.5, 3) * spacing * (np.arange(3) < dimension)
+    return p[np.all((p[:, :dimension] >= lo[:dimension] - spacing) & (p[:, :dimension] <= hi[:dimension] + spacing), axis=1)]
+
+
+class _Grower:
+    """Candidate generation and acceptance for one in-process fill (reduced units)."""
+
+    def __init__(self, sim, shape, plan, layers, dimension, rng, progress, relax_steps, margin=0.8):
+        self.sim, self.shape, self.plan, self.layers = sim, shape, plan, layers
+        self.dim, self.depth, self.rng, self.progress = dimension, shape.depth, rng, progress
+        self.relax_steps, self.margin = relax_steps, margin
+        self.rounds = []
+        self.lammps_time = 0.0
+
+    def _in_band(self, lay, p):
+        """Centres allowed: below the outer wall's contact, above the inner layer's centres."""
+        d = self.depth(p)
+        return (d >= lay.band[0] + self.margin * lay.radius) & (d <= lay.deepest)
+
+    def _mine(self, lay):
+        """Current layer's positions, and the grown inner layers' with their minimum distances."""
+        x, t = self.sim.gather("x"), self.sim.gather("type")
+        others = [(x[t == j], MIN_GAP * a) for j, a in lay.cross.items()]
+        return x[t == lay.k + 1], [(p, g) for p, g in others if len(p)]
+
+    def _create(self, lay, pts):
+        n = len(pts)
+        t0 = time.perf_counter()
+        added = self.sim.create_atoms(np.full(n, lay.k + 1), pts, np.full(n, lay.radius), np.full(n, lay.mass),
+                                      group=f"ljw_layer{lay.k + 1}")
+        self.sim.run(self.relax_steps)
+        self.lammps_time += time.perf_counter() - t0
+        if self.progress is not None:
+            self.progress.update(added)
+        return added
+
+    def _snap(self, lay, cand):
+        """Candidates within SNAP radii of a wall move onto the contact surface (depth = wall + r).
+
+        A random packing otherwise blocks the contact sites with particles half a radius
+        deeper; the outer particles must touch the surface (coverage, outer-layer targets).
+        """
+        lo = lay.band[0]
+        near = self.depth(cand) < lo + SNAP * lay.radius
+        if near.any():
+            cand[near] = S.project(self.shape, cand[near], lo + lay.radius, steps=2)
+        return cand
+
+    def _contact_points(self, lay):
+        """(n, 3) points on the contact surface one radius inside the input surface, ~8 per particle.
+
+        Only the skin layer against the input surface: packing a sheet close compresses it
+        against its wall, which is harmless there (the wall stays) but would push a layer
+        into its neighbour once a virtual separation is removed.
+        """
+        lo, hi = lay.band
+        pts = []
+        for level in (lo + lay.radius,) if lo == 0 else ():
+            target = S.Offset(self.shape, level)
+            m = _surface_measure(target, self.dim)
+            n = int(min(4e5, max(100, 8 * m / lay.spacing ** (self.dim - 1))))
+            pts.append(S.surface_samples(target, n, seed=int(self.rng.integers(1 << 31))))
+        return np.concatenate(pts) if pts else np.zeros((0, 3))
+
+    def _accept(self, lay, cand, mine, others=(), holes=None):
+        """Candidates kept: in the band, >= MIN_GAP a from particles and each other.
+
+        ``holes`` (points on the contact surfaces) are kept down to SHEET_GAP a: the sheet
+        against a wall must be close-packed for the surface coverage, relaxation spreads it.
+        """
+        lo = lay.band[0]
+        out = []
+        for pts, gap in ((holes, SHEET_GAP), (cand, MIN_GAP)):
+            if pts is None or len(pts) == 0:
+                continue
+            ref = mine
+            if gap == MIN_GAP:
+                pts = self._snap(lay, pts)
+            elif len(mine):
+                # a hole in the sheet counts only the sheet: a deeper particle under it is
+                # pushed in by the new one, it does not cover the surface
+                ref = mine[self.depth(mine) < lo + SNAP * lay.radius]
+            tree = cKDTree(ref) if len(ref) else None
+            pts = pts[self._in_band(lay, pts)]
+            for op, og in others:
+                if len(pts):
+                    dist, _ = cKDTree(op).query(pts)
+                    pts = pts[dist >= og]
+            if tree is not None and len(pts):
+                dist, _ = tree.query(pts)
+                pts = pts[dist >= gap * lay.spacing]
+            if out and len(pts):
+                dist, _ = cKDTree(out[0]).query(pts)
+                pts = pts[dist >= gap * lay.spacing]
+            out.append(pts[S.thin(pts, gap * lay.spacing, seed=int(self.rng.integers(1 << 31)))])
+        return np.concatenate(out) if out else np.zeros((0, 3))
+
+    def seeds(self, lay, method):
+        lo, hi = self.shape.bounds
+        if method == "lattice":
+            # clipped away from the walls: the growth builds the sheet against them
+            p = _lattice_points(lo, hi, lay.spacing, self.dim, self.rng)
+            blo, bhi = lay.band
+            d = self.depth(p)
+            return p[(d >= blo + LATTICE_CLEARANCE * lay.radius) & (d <= bhi - LATTICE_CLEARANCE * lay.radius)]
+        vol = float(np.prod((hi - lo)[: self.dim]))
+        n = int(min(2e5, max(1000, 20 * vol / (6 * lay.spacing) ** self.dim)))
+        p = np.zeros((n, 3))
+        p[:, : self.dim] = lo[: self.dim] + self.rng.random((n, self.dim)) * (hi - lo)[: self.dim]
+        p = p[self._in_band(lay, p)]
+        return p[S.thin(p, 6 * lay.spacing, seed=int(self.rng.integers(1 << 31)))]
+
+    def grow(self, lay, method):
+        """Seeds, then rounds of creation around the front; sweeps over all particles at the end."""
+        seeds = self.seeds(lay, method)
+        seeds = seeds[S.thin(seeds, MIN_GAP * lay.spacing)] if len(seeds) else seeds
+        if len(seeds) == 0:
+            return 0
+        self._create(lay, seeds)
+        front = None if method == "lattice" else seeds
+        total, m = len(seeds), DIRECTIONS[self.dim]
+        sweeps, contact = 0, None
+        while True:
+            if front is None:  # sweep: let the layer compact first, so the voids it opens get filled
+                t1 = time.perf_counter()
+                self.sim.run(SWEEP_RELAX * self.relax_steps)
+                self.lammps_time += time.perf_counter() - t1
+            t0 = time.perf_counter()
+            mine, others = self._mine(lay)
+            src = mine if front is None else front
+            mult = m if front is not None else 2 * m
+            cand = np.repeat(src, mult, axis=0) + _random_directions(len(src) * mult, self.dim, self.rng) * lay.spacing
+            if front is None and contact is None:
+                contact = self._contact_points(lay)
+            new = self._accept(lay, cand, mine, others, contact if front is None else None)
+            py = time.perf_counter() - t0
+            self.rounds.append(dict(layer=lay.k, candidates=len(cand), created=len(new), python_s=py,
+                                    sweep=front is None))
+            if len(new) == 0:
+                if front is None:
+                    sweeps += 1
+                    if sweeps >= 2:
+                        break
+                front = None
+                continue
+            sweeps = 0
+            self._create(lay, new)
+            total += len(new)
+            # the new particles moved while relaxing: take their current positions as the front
+            front = self._mine(lay)[0][-len(new):]
+        return total
+
+
+def _material_for(plan: LayerPlan, material):
+    from .targets import default_material
+
+    if material is None:
+        return default_material(plan.radii, plan.dimension)
+    if material.ntypes != plan.layers or not np.allclose(material.radii, plan.radii, rtol=1e-9):
+        raise InvalidInput("material radii", material.radii, f"must equal the layer radii {plan.radii}")
+    return material
+
+
+def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: str = "growth", *,
+         plan: LayerPlan | None = None, material=None, out: str | os.PathLike | None = None,
+         max_particles: int = MAX_PARTICLES, force: bool = False, overwrite: bool = False, seed: int = 0,
+         relax_steps: int = 60, final_steps: int = 1500, progress: bool = True, samples: int = 20000) -> Fill:
+    """Fill ``shape`` (SI metres) with particles; write and return the run directory's record.
+
+    radius : skin particle radius, m (or give ``plan``);  layers : number of layers (kernel
+    included);  method : ``growth`` (seeds, paper §4) or ``lattice`` (fcc / hexagonal, then
+    gap filling);  material : a ``targets.Material`` for the plan's radii (default:
+    ``targets.default_material``);  out : run directory (default: a new temporary one).
+    Prints the estimated particle count and memory first; refuses more than
+    ``max_particles`` unless ``force``.
+    """
+    import tempfile
+
+    from . import tables
+    from .engine import Simulation, render
+    from .rundir import RunDirectory
+
+    if method not in METHODS:
+        raise InvalidInput("method", method, f"one of {', '.join(METHODS)}")
+    t_start = time.perf_counter()
+    dim = shape.dimension
+    if plan is None:
+        if radius is None or not (math.isfinite(radius) and radius > 0):
+            raise InvalidInput("radius", radius, "the skin particle radius in metres, > 0")
+        plan = LayerPlan.default(radius, layers, dimension=dim)
+    if plan.dimension != dim:
+        raise InvalidInput("plan dimension", plan.dimension, f"must match the shape's ({dim})")
+    # under-resolution, plan fitting, estimate
+    rskin = plan.radii[0]
+    probe = S.DepthField(shape, S.probe_spacing(shape, rskin), pad=3 * rskin)
+    max_depth = float(probe.values.max())
+    if max_depth < rskin:
+        lo, hi = shape.bounds
+        raise UnderResolved(f"the shape is at most {2 * max_depth:.4g} m thick (extent {np.round(hi - lo, 6).tolist()} m) "
+                            f"but a skin particle is {2 * rskin:.4g} m wide: nothing fits. Fix: lower --radius below "
+                            f"{max_depth:.3g} m, or check the mesh units (a mesh in mm read as m is 1000x too big, "
+                            "scale = 0.001)")
+    plan, notes = plan.fitted(max_depth)
+    material = _material_for(plan, material)
+    est = estimate(shape, plan, float(material.extras.get("spacing_over_r0", 0.978)))
+    msg = (f"ljw fill: estimated {est['total']} particles ({', '.join(map(str, est['per_layer']))} per layer), "
+           f"~{est['memory_bytes'] / 2**20:.0f} MiB")
+    if progress:
+        print(msg, file=sys.stderr)
+    if est["total"] > max_particles and not force:
+        raise InvalidInput("radius", rskin, f"the fill would need ~{est['total']} particles (> {max_particles}): raise "
+                           "the radius, add layers, or pass force=True (--force) if the memory is there")
+    if probe.spacing <= rskin / 2:
+        weak = S.under_resolved(shape, rskin, field_=probe)
+    else:  # a grid fine enough would not fit in memory: say so rather than report nothing
+        weak = []
+        notes.append(f"under-resolution not checked: the probe grid ({probe.spacing:.3g} m) is coarser than r/2")
+    warnings = [*notes, *(f"under-resolved: {w}" for w in weak)]
+    if progress:
+        for w in warnings:
+            print(f"ljw fill: warning: {w}", file=sys.stderr)
+
+    rd = RunDirectory.create(out if out is not None else tempfile.mkdtemp(prefix="ljw_fill_"), overwrite=overwrite)
+    inputs = dict(radius=rskin, layers=plan.layers, method=method, shape=type(shape).__name__, seed=seed,
+                  relax_steps=relax_steps, final_steps=final_steps)
+    rd.begin("fill", inputs, plan=plan.to_dict(), estimate=est, scales=material.scales.to_dict(),
+             material=material.to_dict(), warnings=warnings,
+             under_resolved=[w.to_dict() for w in weak],
+             repairs=list(getattr(shape, "repairs", ())))
+    try:
+        record = _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress, render,
+                           Simulation, tables)
+        model = read_data(rd.file("object.data"), material.scales)
+        t_acc = time.perf_counter()
+        acc = accuracy(shape, model, plan, samples=samples)
+        acc["misses"] = acceptance(acc)
+        timings = dict(record["timings"], accuracy_s=time.perf_counter() - t_acc,
+                       total_s=time.perf_counter() - t_start)
+        rd.set_status("complete", accuracy=acc, timings=timings, rounds=record["rounds"], natoms=len(model),
+                      boundary=record["boundary"])
+    except BaseException as exc:
+        rd.set_status("interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
+                      error=f"{type(exc).__name__}: {exc}")
+        raise
+    return Fill(model, material, plan, acc, method, rd.path, timings, tuple(warnings))
+
+
+def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress, render, Simulation, tables):
+    """Grow every layer in LAMMPS in-process, write grown.data and in.lmp, run in.lmp."""
+    sc = material.scales
+    L = sc.length
+    dim = shape.dimension
+    K = plan.layers
+    rs = shape.scaled(1.0 / L)
+    pr = plan.scaled(1.0 / L)
+    rng = np.random.default_rng(seed)
+    tab = tables.write_tables(material, rd.path)
+    spacing_ratio = float(material.extras.get("spacing_over_r0", 1.0))
+    lays = []
+    for k in range(K):
+        p = material.pair(k + 1, k + 1)
+        eps = p.epsilon / sc.energy
+        r0 = p.r0 / L
+        deepest = pr.band(k)[1] + pr.radii[k + 1] if k + 1 < K else math.inf
+        cross = {j: spacing_ratio * material.pair(k + 1, j).r0 / L for j in range(k + 2, K + 1)}
+        lays.append(_Layer(k, pr.radii[k], material.masses[k] / sc.mass, spacing_ratio * r0, pr.band(k), eps,
+                           p.potential.stiffness * L**2 / sc.energy, deepest, cross))
+    rmax = max(pr.radii)
+    rc_max = max(p.rc for _, _, p in material.pairs) / L
+    lo, hi = rs.bounds
+    pad = 2 * rmax + rc_max
+    box = np.array([lo - pad, hi + pad])
+    if dim == 2:
+        box[:, 2] = (-0.5, 0.5)
+    boundary = "f f p" if dim == 2 else "f f f"
+    csg = isinstance(rs, S.CSG)
+    t0 = time.perf_counter()
+    # boundaries
+    region_cmds, walls_info, boundary_info = [], None, {}
+    layer_regions = []
+    if csg:
+        outer = rs.region_commands("ljw_s0")
+        region_cmds += outer
+        outer_id = outer[-1].id
+        for k in range(K):
+            # a layer grows inside its own separation, onto the inner layers grown before it
+            if k == 0:
+                layer_regions.append(outer_id)
+                continue
+            sub = rs.offset(pr.band(k)[0]).region_commands(f"ljw_l{k + 1}")
+            region_cmds += sub
+            layer_regions.append(sub[-1].id)
+        boundary_info = dict(kind="fix wall/region", exact_offsets=bool(rs.offset(pr.radii[0]).exact_offset))
+        nwall = 0
+    else:
+        nwall = K  # wall surface s at depth b_s: the outer boundary of layer s while it grows
+    ntypes = K + nwall
+    # meshes: a sampled depth field stands in for the exact (slow) distance while growing
+    fast = S.DepthField(rs, max(pr.radii[0] / 2, S._grid_spacing(rs, max_points=5e5))) if isinstance(rs, S.Mesh) else rs
+    if not csg:
+        field_ = (fast if isinstance(fast, S.DepthField) else S.DepthField(rs, max(pr.radii[0] / 2, S._grid_spacing(
+            rs, max_points=5e5)))) if K > 1 else None
+        surf_pts = []
+        for s in range(nwall):
+            depth_s = 0.0 if s == 0 else pr.depths[s - 1]
+            rlay = lays[s].radius
+            spacing = WALL_SPACING * rlay
+            target = rs if s == 0 else S.Offset(rs, depth_s)
+            pts = S.boundary_points(target, spacing) if (s == 0 or field_ is None) else \
+                _iso_points(field_, rs, depth_s, spacing, dim)
+            surf_pts.append(pts)
+        walls_info = _wall_pairs(lays, surf_pts, rs, pr, dim, ntypes)
+        # walls.data: the input surface (kept by in.lmp); separations.data: the virtual separations
+        write_data(_wall_model(surf_pts[:1], K + 1, box, dim), rd.file("walls.data"), Scales(dimension=dim), ntypes=ntypes)
+        if nwall > 1:
+            write_data(_wall_model(surf_pts[1:], K + 2, box, dim), rd.file("separations.data"),
+                       Scales(dimension=dim), ntypes=ntypes)
+        boundary_info = dict(kind="wall particles", per_surface=[len(p) for p in surf_pts],
+                             spacing_over_radius=WALL_SPACING)
+    t_setup = time.perf_counter() - t0
+    from tqdm import tqdm
+
+    est_total = None
+    bar = tqdm(total=est_total, unit=" particles", desc="ljw fill", disable=not progress, file=sys.stderr)
+    lammps_time = 0.0
+    try:
+        sim = Simulation(rd.path, log="log.fill.lammps")
+        t1 = time.perf_counter()
+        groups = [f"ljw_layer{k + 1}" for k in range(K)]
+        setup = render("fill_grow.lmp.j2", title="ljworkflow fill (in-process growth)", scales=sc, dimension=dim,
+                       boundary=boundary, box=box, ntypes=ntypes, groups=groups, tables=tab,
+                       walls=walls_info, separations="separations.data" if (not csg and nwall > 1) else None,
+                       neighbor_skin=0.3 * rmax, region_cmds=region_cmds, thermo_every=100000)
+        sim.commands(setup)
+        lammps_time += time.perf_counter() - t1
+        grower = _Grower(sim, fast, pr, lays, dim, rng, bar, relax_steps)
+        active: list[str] = []
+        per_layer = {}
+        for lay in reversed(lays):  # kernel first
+            k = lay.k
+            excl = _exclusions(K, nwall, active_layer=k, csg=csg)
+            walls = [_region_wall(f"ljw_wall{k + 1}", groups[k], layer_regions[k], lay, outer=k == 0)] if csg else []
+            omega = math.sqrt(lay.stiffness / lay.mass)
+            text = render("fill_layer.lmp.j2", unfix=active, exclude=excl, walls=walls, group=groups[k],
+                          xmax=0.1 * lay.radius, gamma=lay.mass * omega, dimension=dim,
+                          dt=DT_FACTOR * 0.1 / omega)
+            t1 = time.perf_counter()
+            sim.commands(text)
+            lammps_time += time.perf_counter() - t1
+            active = [w["id"] for w in walls] + ["ljw_move", "ljw_damp"] + (["ljw_2d"] if dim == 2 else [])
+            per_layer[k + 1] = grower.grow(lay, method)
+        lammps_time += grower.lammps_time
+        # grown.data: the object particles as grown, all types declared for in.lmp
+        x, t, ids = sim.gather("x"), sim.gather("type"), sim.gather("id")
+        keep = t <= K
+        radii = np.array([lays[i - 1].radius for i in t[keep]])
+        masses = np.array([lays[i - 1].mass for i in t[keep]])
+        sim.close()
+    finally:
+        bar.close()
+    grown = ParticleModel(x[keep], radii, t[keep], masses, box=box, dimension=dim)
+    write_data(grown, rd.file("grown.data"), Scales(dimension=dim), ntypes=ntypes,
+               title="ljworkflow fill: layers as grown, before the final relaxation")
+    # in.lmp: separations removed, cross-layer pairs on, relaxed against the input surface
+    rw = []
+    if csg:
+        rw = [_region_wall(f"ljw_wall{k + 1}", f"ljw_t{k + 1}", outer_id, lays[k], outer=True) for k in range(K)]
+        final_regions = outer
+        final_walls = None
+    else:
+        final_regions = []
+        # only the input surface's walls (type K + 1) act on the skin; separations are gone
+        final_walls = dict(walls_info, coeffs=[c if c["j"] == K + 1 else dict(c, epsilon=0)
+                                               for c in walls_info["coeffs"]])
+    excl = [] if csg else [(i, j) for i in range(K + 1, ntypes + 1) for j in range(i, ntypes + 1)]
+    deck = render("fill_relax.lmp.j2", title="ljworkflow fill: final relaxation of all layers", scales=sc,
+                  dimension=dim, boundary=boundary, grown="grown.data", nobject=K,
+                  groups=[dict(id=f"ljw_t{k + 1}", type=k + 1) for k in range(K)], tables=tab, walls=final_walls,
+                  neighbor_skin=0.3 * rmax, exclude=excl, region_cmds=final_regions, region_wall_fixes=rw,
+                  dmax=0.1 * min(pr.radii), ftol=1e-6, thermo_every=max(final_steps // 10, 1), steps=final_steps,
+                  output="object.data")
+    from .rundir import atomic_write_text
+
+    atomic_write_text(rd.file("in.lmp"), deck)
+    t1 = time.perf_counter()
+    with Simulation(rd.path) as sim:
+        sim.file("in.lmp")
+    t_final = time.perf_counter() - t1
+    lammps_time += t_final
+    python_grow = sum(r["python_s"] for r in grower.rounds)
+    timings = dict(setup_s=t_setup, lammps_s=lammps_time, python_candidates_s=python_grow, final_relax_s=t_final)
+    return dict(timings=timings, rounds=dict(count=len(grower.rounds), per_layer=per_layer,
+                                             created=[r["created"] for r in grower.rounds]),
+                boundary=boundary_info)
+
+
+def _region_wall(fix_id, group, region, lay, outer):
+    """fix wall/region of a layer: attractive lj126 (minimum at one radius) on the input surface,
+    purely repulsive harmonic (zero beyond one radius) on a virtual separation, so an inner
+    layer is not held in tension by it and stays put when it is removed."""
+    if outer:
+        sigma = lay.radius / 2 ** (1 / 6)
+        return dict(id=fix_id, group=group, region=region, style="lj126", epsilon=WALL_EPSILON * lay.epsilon,
+                    sigma=sigma, cutoff=2.5 * sigma)
+    return dict(id=fix_id, group=group, region=region, style="harmonic", epsilon=lay.stiffness / 2,
+                sigma=lay.radius, cutoff=lay.radius)
+
+
+def _iso_points(field_, shape, level, spacing, dim):
+    """Wall points on the separation ``depth == level`` from the shared depth field."""
+    iso = field_.iso(level)
+    if iso is None:
+        return np.zeros((0, 3))
+    if dim == 2:
+        return S.project(shape, S._polyline_points(iso, spacing), level)
+    import trimesh
+
+    v, _ = trimesh.remesh.subdivide_to_size(iso.vertices, iso.faces, max_edge=spacing, max_iter=30)
+    return S.project(shape, v[S.thin(v, 0.6 * spacing)], level)
+
+
+def _wall_model(surfaces, first_type, box, dim):
+    pts = [p for p in surfaces]
+    types = np.concatenate([np.full(len(p), first_type + s) for s, p in enumerate(pts)]) if pts else np.zeros(0, int)
+    x = np.concatenate(pts) if pts else np.zeros((0, 3))
+    return ParticleModel(x, np.full(len(x), 0.05), types, np.ones(len(x)), box=box, dimension=dim)
+
+
+def _wall_pairs(lays, surf_pts, shape, plan, dim, ntypes):
+    """lj/cut coefficients between layer types and wall types: minimum one radius from the surface."""
+    K = len(lays)
+    coeffs = []
+    cut = 0.0
+    for s, pts in enumerate(surf_pts):
+        w = K + 1 + s
+        target = shape if s == 0 else S.Offset(shape, plan.depths[s - 1])
+        measure = _surface_measure(target, dim)
+        rho = len(pts) / measure if measure > 0 else 0.0
+        for k in range(K):
+            lay = lays[k]
+            if k == s and rho > 0:
+                h_min, depth1 = _wall_integral(dim, WALL_CUT)
+                sigma = lay.radius / h_min
+                eps = WALL_EPSILON * lay.epsilon / (depth1 * rho * sigma ** (dim - 1))
+                rc = WALL_CUT * sigma
+                if s > 0:  # a separation only repels (WCA cut): no force beyond one radius
+                    sigma = lay.radius / 2 ** (1 / 6)
+                    rc = lay.radius
+                cut = max(cut, rc)
+                coeffs.append(dict(i=k + 1, j=w, epsilon=eps, sigma=sigma, rc=rc))
+            else:
+                coeffs.append(dict(i=k + 1, j=w, epsilon=0))
+    for i in range(K + 1, ntypes + 1):
+        for j in range(i, ntypes + 1):
+            coeffs.append(dict(i=i, j=j, epsilon=0))
+    return dict(file="walls.data", coeffs=coeffs, cutoff=cut)
+
+
+def _wall_integral(dim: int, cut: float) -> tuple[float, float]:
+    """Minimum position h / sigma and depth / (eps rho sigma^(D-1)) of a plane (3D) or line (2D)
+    of LJ 12-6 points of density rho, pairs cut and shifted at ``cut`` sigma."""
+    from scipy.integrate import quad
+    from scipy.optimize import minimize_scalar
+
+    lj = lambda r: 4 * (r**-12 - r**-6) - 4 * (cut**-12 - cut**-6)  # noqa: E731
+
+    def energy(h):
+        if h >= cut:
+            return 0.0
+        if dim == 3:  # rings: dA = 2 pi r dr
+            return 2 * math.pi * quad(lambda r: lj(r) * r, h, cut)[0]
+        return 2 * quad(lambda u: lj(math.hypot(h, u)), 0, math.sqrt(cut**2 - h**2))[0]
+
+    res = minimize_scalar(energy, bounds=(0.8, min(cut, 1.5)), method="bounded", options=dict(xatol=1e-10))
+    return float(res.x), float(-res.fun)
+
+
+def _surface_measure(shape, dim):
+    base, level = S._base_and_level(shape)
+    if level == 0 and isinstance(base, S.Mesh):
+        return base.area
+    if level == 0 and isinstance(base, S.Polygon):
+        return base.perimeter
+    iso = S.DepthField(base, S._grid_spacing(base, max_points=2e5)).iso(level)
+    if iso is None:
+        return 0.0
+    if dim == 3:
+        return float(iso.area)
+    return float(sum(np.linalg.norm(np.diff(c, axis=0), axis=1).sum() for c in iso))
+
+
+def _exclusions(K, nwall, active_layer, csg):
+    """Type pairs left out of the neighbour lists while layer ``active_layer`` grows."""
+    c = active_layer + 1
+    keep = {(c, j) for j in range(c, K + 1)}  # itself and the inner layers it grows onto
+    if not csg:
+        keep.add((c, K + 1 + active_layer))  # its outer separation (the surface for the skin)
+    n = K + nwall
+    return [(i, j) for i in range(1, n + 1) for j in range(i, n + 1) if (i, j) not in keep]

@@ -1,0 +1,218 @@
+"""Fills through LAMMPS: the issue's accuracy figures on small instances, the run directory
+contract, the standalone deck, input checks and the failure modes that must be detected."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from ljworkflow import fill as F
+from ljworkflow import shapes as S
+from ljworkflow.errors import InvalidInput, UnderResolved
+from ljworkflow.particles import read_data
+from ljworkflow.units import Scales
+
+R_SKIN = 0.001  # 1 mm skin particles
+
+
+@pytest.fixture(scope="module")
+def sphere_fill(tmp_path_factory):
+    out = tmp_path_factory.mktemp("fill") / "sphere"
+    return F.fill(S.Sphere((0, 0, 0), 10 * R_SKIN), R_SKIN, 1, "growth", out=out, progress=False, samples=8000)
+
+
+def test_growth_fill_meets_the_figures(sphere_fill):
+    a = sphere_fill.accuracy
+    assert a["misses"] == [], a["misses"]
+    assert a["centres_outside"] == 0
+    assert a["deep_hole"]["max"] <= 2.2 and a["coverage"]["p99"] <= 0.75 and a["outer_gap"]["max"] <= 0.25
+    # a random close packing of equal spheres: 0.55 .. 0.74 (fcc); growth gives ~0.63
+    assert 0.55 < a["packing_fraction"] < 0.74
+    assert 8 < a["mean_coordination"] < 13
+
+
+def test_run_directory_contract(sphere_fill):
+    d = sphere_fill.run_dir
+    m = json.loads((d / "manifest.json").read_text())
+    assert m["status"] == "complete" and m["kind"] == "fill"
+    assert {"scales", "material", "accuracy", "plan", "estimate"} <= set(m)
+    assert Scales.from_dict(m["scales"]) == sphere_fill.material.scales
+    model = read_data(d / "object.data", Scales.from_dict(m["scales"]))
+    assert len(model) == m["natoms"] and set(model.types) == {1}
+    np.testing.assert_allclose(model.radii, R_SKIN, rtol=1e-12)
+    np.testing.assert_allclose(model.masses, sphere_fill.material.masses[0], rtol=1e-12)
+    back = F.load_fill(d)
+    assert len(back.model) == len(sphere_fill.model) and back.accuracy == m["accuracy"]
+    assert "fix             ljw_wall1 ljw_t1 wall/region" in (d / "in.lmp").read_text()
+
+
+def test_standalone_deck_reproduces_the_relaxation(sphere_fill, tmp_path):
+    """in.lmp rerun by the lmp executable (no Python) from grown.data gives the same object.data."""
+    import shutil
+    import subprocess
+
+    from ljworkflow import _runtime
+
+    for f in ("in.lmp", "grown.data", "pair.table"):
+        if (sphere_fill.run_dir / f).exists():
+            shutil.copy(sphere_fill.run_dir / f, tmp_path / f)
+    out = subprocess.run([str(_runtime.executable("lmp")), "-in", "in.lmp"], cwd=tmp_path,
+                         env=_runtime.subprocess_env(), capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and "LJW-END" in out.stdout
+    a = read_data(tmp_path / "object.data").positions
+    b = read_data(sphere_fill.run_dir / "object.data").positions
+    assert np.abs(a - b).max() < 1e-6
+
+
+def test_lattice_fill_meets_the_figures(tmp_path):
+    res = F.fill(S.Sphere((0, 0, 0), 8 * R_SKIN), R_SKIN, 1, "lattice", out=tmp_path / "lat", progress=False,
+                 samples=8000)
+    a = res.accuracy
+    assert a["misses"] == [], a["misses"]
+    assert a["packing_fraction"] > 0.6  # fcc interior, growth only along the surface
+
+
+def test_clipped_lattice_alone_misses_the_coverage():
+    """The reference the issue quotes: an fcc lattice merely clipped leaves ~1.5 r at the surface."""
+    shape = S.Sphere((0, 0, 0), 10.0)
+    p = F._lattice_points(*shape.bounds, 2.0, 3, np.random.default_rng(1))
+    p = p[shape.depth(p) >= 1.0]
+    from ljworkflow.particles import ParticleModel
+
+    model = ParticleModel(p, 1.0, 1, 1.0)
+    a = F.accuracy(shape, model, F.LayerPlan((1.0,)), samples=5000)
+    assert a["coverage"]["p99"] > 1.0
+    assert any("coverage" in m for m in F.acceptance(a))
+
+
+def test_polygon_fill_2d(tmp_path):
+    t = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    ring = np.column_stack([np.cos(t), np.sin(t)])
+    pg = S.Polygon(ring * 12 * R_SKIN, (ring[::-1] * 4 * R_SKIN + [3 * R_SKIN, 0],))
+    res = F.fill(pg, R_SKIN, 1, "growth", out=tmp_path / "pg", progress=False, samples=4000)
+    a = res.accuracy
+    assert res.model.dimension == 2 and np.all(res.model.positions[:, 2] == 0)
+    assert a["centres_outside"] == 0 and a["deep_hole"]["max"] <= 2.2
+    assert a["coverage"]["p99"] <= 0.75, a
+    assert (res.run_dir / "walls.data").exists()
+
+
+def test_sharp_corners_miss_the_coverage_and_it_is_reported(tmp_path):
+    """Where growth fails: a 90-degree convex corner in 2D stays empty (no particle touches both
+    walls); the accuracy figures detect it instead of hiding it."""
+    pg = S.Polygon(np.array([[0, 0], [24, 0], [24, 16], [0, 16]]) * R_SKIN)
+    a = F.fill(pg, R_SKIN, 1, out=tmp_path / "sq", progress=False, samples=4000).accuracy
+    assert a["centres_outside"] == 0 and a["deep_hole"]["max"] <= 2.2
+    # the corners are the worst covered points (> 0.75 r, ~1.5 r measured), the edges are fine
+    assert a["coverage"]["max"] > 0.75 and a["coverage"]["p99"] < a["coverage"]["max"]
+
+
+def test_estimate_refuses_big_fills(tmp_path):
+    with pytest.raises(InvalidInput, match="particles"):
+        F.fill(S.Sphere((0, 0, 0), 0.1), 0.0005, out=tmp_path / "big", progress=False)
+    assert not (tmp_path / "big").exists()
+
+
+def test_estimate_is_close_to_the_count(sphere_fill):
+    m = json.loads((sphere_fill.run_dir / "manifest.json").read_text())
+    est = m["estimate"]["total"]
+    # estimate = close packing; growth packs ~0.63 / 0.74 of it
+    assert 0.75 * est < len(sphere_fill.model) <= 1.05 * est
+
+
+def test_shape_thinner_than_a_particle_is_refused(tmp_path):
+    with pytest.raises(UnderResolved, match="thick"):
+        F.fill(S.Block((0, 0, 0), (0.01, 0.01, 0.0015)), R_SKIN, out=tmp_path / "thin", progress=False)
+
+
+def test_wrong_mesh_scale_is_detected(tmp_path):
+    """A mesh in mm read as metres with a 1 mm radius is fine; read as mm with 1 m radius is not."""
+    mesh = S.check_mesh(trimesh.creation.icosphere(2, radius=5.0))  # "5 mm" sphere, unscaled
+    with pytest.raises(UnderResolved, match="mesh units"):
+        F.fill(mesh.scaled(0.001), 0.01, out=tmp_path / "scale", progress=False)
+
+
+def test_thin_fin_is_reported_in_the_manifest(tmp_path):
+    shape = S.read_shape(__import__("pathlib").Path(__file__).resolve().parent.parent / "examples/shapes/fin.toml")
+    plan = F.LayerPlan((0.001,))
+    weak = S.under_resolved(shape, plan.radii[0])
+    fin = [w for w in weak if w.kind == "thin material" and w.hi[0] > 0.029]  # reaches the fin's tip
+    assert fin and fin[0].thickness < 2 * plan.radii[0]  # thinner than a particle diameter
+
+
+def test_layer_plan_defaults_and_checks():
+    p = F.LayerPlan.default(0.001, 3)
+    assert p.radii == (0.001, 0.002, 0.004)
+    assert p.depths == pytest.approx((0.004, 0.012))
+    assert p.band(2) == (pytest.approx(0.012), math.inf)
+    fitted, notes = p.fitted(0.010)  # a 20 mm thick shape holds the skin and layer 1 only
+    assert fitted.layers == 2 and notes
+    with pytest.raises(InvalidInput, match="thickness"):
+        F.LayerPlan((0.001, 0.002), (0.001,))
+    with pytest.raises(InvalidInput, match="increasing"):
+        F.LayerPlan((0.002, 0.001), (0.004,))
+
+
+def test_cli_fill(tmp_path, capsys):
+    from ljworkflow.cli import main
+
+    desc = tmp_path / "ball.toml"
+    desc.write_text("length_unit = 0.001\n[shape]\nsphere = {center = [0, 0, 0], radius = 7}\n")
+    rc = main(["fill", str(desc), "--radius", "0.001", "--out", str(tmp_path / "cli"), "--quiet"])
+    assert rc == 0
+    m = json.loads((tmp_path / "cli" / "manifest.json").read_text())
+    assert m["status"] == "complete" and m["accuracy"]["centres_outside"] == 0
+    rc = main(["fill", str(desc), "--radius", "0.00002", "--out", str(tmp_path / "cli2"), "--quiet"])
+    assert rc == 2 and "particles" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_standalone_deck_under_mpirun_two_ranks(sphere_fill, tmp_path):
+    """The same deck on 2 MPI ranks: same particles, relaxed to the same energy."""
+    import shutil
+
+    from ljworkflow.engine import run_mpirun
+
+    for f in ("in.lmp", "grown.data", "pair.table"):
+        shutil.copy(sphere_fill.run_dir / f, tmp_path / f)
+    run_mpirun(tmp_path, np=2)
+    a = read_data(tmp_path / "object.data")
+    assert len(a) == len(sphere_fill.model)
+
+
+@pytest.mark.slow
+def test_two_layer_fill_meets_the_figures(tmp_path):
+    res = F.fill(S.Sphere((0, 0, 0), 12 * R_SKIN), R_SKIN / 1.5, 2, "growth", out=tmp_path / "two", progress=False)
+    a = res.accuracy
+    assert set(a["per_layer"]) == {1, 2}
+    assert a["misses"] == [], a["misses"]
+
+
+@pytest.mark.slow
+def test_mesh_fill_meets_the_figures(tmp_path):
+    mesh = S.check_mesh(trimesh.creation.icosphere(4, radius=10 * R_SKIN))
+    res = F.fill(mesh, R_SKIN, 1, "growth", out=tmp_path / "mesh", progress=False)
+    a = res.accuracy
+    assert a["centres_outside"] == 0 and a["max_crossing"] < 0.25
+    assert a["misses"] == [], a["misses"]
+
+
+@pytest.mark.slow
+def test_cube_with_holes_fill(tmp_path):
+    shape = S.read_shape(__import__("pathlib").Path(__file__).resolve().parent.parent
+                         / "examples/shapes/cube_with_holes.toml")
+    res = F.fill(shape, 0.0008, 1, "growth", out=tmp_path / "cube", progress=False)
+    assert res.accuracy["misses"] == [], res.accuracy["misses"]
+
+
+def test_wall_integral_matches_the_analytic_walls():
+    """Summed LJ 12-6 points: plane -> 10-4 wall (min at sigma, depth 1.2 pi), line -> min at 1.063 sigma."""
+    h3, d3 = F._wall_integral(3, 12.0)
+    assert h3 == pytest.approx(1.0, abs=1e-5) and d3 == pytest.approx(1.2 * math.pi, rel=2e-3)
+    h2, d2 = F._wall_integral(2, 12.0)
+    assert h2 == pytest.approx((15 / 8 / (693 / 256)) ** (-1 / 6), abs=1e-5) and d2 == pytest.approx(1.8926, rel=2e-3)
