@@ -197,6 +197,15 @@ def compression(th: dict, area: float, scales: Scales, atom_volume: float | None
     return out
 
 
+def finite_size_limit(sizes, values) -> float:
+    """Limit at infinite size of ``values`` measured at ``sizes`` (k,) float, fitting ``a + b / size``.
+
+    A block's surface layers change a measured modulus by their share of it, ~ 1 / size.
+    """
+    sizes, values = np.asarray(sizes, float), np.asarray(values, float)
+    return float(np.polyfit(1.0 / sizes, values, 1)[1])
+
+
 def _series_csv(path: Path, header: str, rows) -> None:
     atomic_write_text(path, header + "\n" + "\n".join(",".join(repr(float(x)) for x in r) for r in rows) + "\n")
 

@@ -254,7 +254,7 @@ BUILTIN: dict[str, Scene] = {
     "drop-plastic": Scene(kind="drop", name="drop-plastic", object=ObjectSpec(load_ratio=0.1),
                           impact_ratio=0.3, dt_factor=0.5, damping=Damping("friction", periods=10.0)),
     "compress": Scene(kind="compress", name="compress", object=ObjectSpec(shape="cube", size=8), gravity=(0, 0, 0),
-                      strain=0.01, damping=Damping("friction", periods=5.0)),
+                      strain=0.001, damping=Damping("friction", periods=5.0)),
     "volume-change": Scene(kind="volume", name="volume-change", gravity=(0, 0, 0), volume_ratio=1.2,
                            damping=Damping("langevin", periods=5.0)),
     "relax": Scene(kind="relax", name="relax", gravity=(0, 0, 0), minimize=False,
@@ -370,20 +370,29 @@ def _material_young(material) -> float:
     return float(elastic_constants(p.potential, p.rc).young)
 
 
-def _wall_coeffs(wall: Wall, contact: float, eps: float, k: float) -> tuple[float, float, float]:
+#: distance of a wall potential's minimum (the contact) in units of its sigma
+_RMIN_OVER_SIGMA = {"lj93": (2 / 5) ** (1 / 6), "lj126": 2 ** (1 / 6), "lj1043": 1.0, "colloid": 1.0, "harmonic": 1.0}
+
+
+def _wall_contact(wall: Wall, coeffs: tuple[float, float, float]) -> float:
+    """Distance from the wall at which a particle rests (the potential's minimum), reduced."""
+    return coeffs[2] if wall.style == "harmonic" else coeffs[1] * _RMIN_OVER_SIGMA[wall.style]
+
+
+def _wall_coeffs(wall: Wall, contact: float, eps: float, k: float, S: Scales) -> tuple[float, float, float]:
     """(epsilon, sigma, cutoff) reduced for ``fix wall/region``, contact at ``contact`` (reduced).
 
     ``eps`` is the pair depth and ``k`` the pair stiffness (reduced): LJ-type walls take the
     depth, ``harmonic`` (E = K (r - rc)^2) takes K = k / 2, the pair's own contact stiffness.
     """
-    rmin_over_sigma = {"lj93": (2 / 5) ** (1 / 6), "lj126": 2 ** (1 / 6), "lj1043": 1.0, "colloid": 1.0,
-                       "harmonic": 1.0}[wall.style]
-    sigma = wall.sigma if wall.sigma is not None else contact / rmin_over_sigma
-    cutoff = wall.cutoff if wall.cutoff is not None else sigma * rmin_over_sigma
+    rmin_over_sigma = _RMIN_OVER_SIGMA[wall.style]
+    # the Wall's epsilon (J), sigma and cutoff (m) in reduced units
+    sigma = wall.sigma / S.length if wall.sigma is not None else contact / rmin_over_sigma
+    cutoff = wall.cutoff / S.length if wall.cutoff is not None else sigma * rmin_over_sigma
     if wall.style == "harmonic":  # E = K (r - rc)^2: contact at rc, K from eps/sigma^2
-        cutoff = contact if wall.cutoff is None else wall.cutoff
+        cutoff = contact if wall.cutoff is None else wall.cutoff / S.length
     default = 0.5 * k if wall.style == "harmonic" else eps
-    return (wall.epsilon if wall.epsilon is not None else default), sigma, cutoff
+    return (wall.epsilon / S.energy if wall.epsilon is not None else default), sigma, cutoff
 
 
 def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
@@ -446,7 +455,7 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
     if scene.kind in ("drop", "fall"):
         h_bottom = float((pos @ up).min())
         if scene.kind == "drop":
-            wall = _wall_coeffs(scene.floor, r_skin, eps_wall, k_wall)
+            wall = _wall_coeffs(scene.floor, r_skin, eps_wall, k_wall, S)
             gap = 0.25 * r0_min  # start just above contact; the rest of the fall is done exactly
             floor_level = h_bottom - wall[2] - gap
             height = scene.height
@@ -471,7 +480,14 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
     elif scene.kind == "compress":
         ez = up
         lo, hi = float((pos @ ez).min()), float((pos @ ez).max())
-        wall = _wall_coeffs(scene.floor, r_skin, eps_wall, k_wall)
+        wall = _wall_coeffs(scene.floor, r_skin, eps_wall, k_wall, S)
+        contact = _wall_contact(scene.floor, wall)
+        if scene.floor.cutoff is None and scene.floor.style != "harmonic":
+            # adhesive plates: the relaxed end faces are domed (~0.01 r0), and a purely repulsive
+            # plate touches only their centre -- a punch, not a uniform load (measured nu +28 % at
+            # small strain).  The wall's attractive tail out to half a layer holds every end-face
+            # particle, the next layer (0.7 r0 further) stays out of reach; laterally it is frictionless.
+            wall = (wall[0], wall[1], contact + 0.5 * r0_min)
         rate = scene.strain_rate if scene.strain_rate is not None else scene.strain / (20 * t_wave)
         length = hi - lo
         duration = scene.duration if scene.duration is not None else scene.strain / rate
@@ -479,10 +495,10 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
         # strain from the centres of mass of the two end slabs (1.5 r0 thick), so the
         # plate contact's own compliance does not enter it
         ctx_extra.update(plates=dict(style=scene.floor.style, eps=wall[0], sigma=wall[1], cutoff=wall[2],
-                                     bottom=lo - wall[2], top=hi + wall[2], speed=speed,
+                                     bottom=lo - contact, top=hi + contact, speed=speed,
                                      cut_lo=lo + 1.5 * r0_min, cut_hi=hi - 1.5 * r0_min,
                                      mid_lo=0.5 * (lo + hi) - 0.6 * r0_min, mid_hi=0.5 * (lo + hi) + 0.6 * r0_min,
-                                     core_half=0.25 * length + 0.1 * r0_min,
+                                     core_half=0.25 * length + 0.1 * r0_min, half_gap=0.2 * r0_min,
                                      core_a=(lo + 0.25 * length - 0.6 * r0_min, lo + 0.25 * length + 0.6 * r0_min),
                                      core_b=(hi - 0.25 * length - 0.6 * r0_min, hi - 0.25 * length + 0.6 * r0_min)))
         phases.append(dict(name="compress", steps=nsteps(duration), begin=[]))
@@ -500,7 +516,7 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
         phases.append(dict(name="relax", steps=nsteps(duration), begin=[]))
     obstacles = []
     for k, ob in enumerate(scene.obstacles):
-        w = _wall_coeffs(ob.wall, r_skin, eps_wall, k_wall)
+        w = _wall_coeffs(ob.wall, r_skin, eps_wall, k_wall, S)
         obstacles.append(dict(id=f"ljw_tool{k}", shape=ob.shape, axis=ob.axis,
                               center=(np.asarray(ob.center, float) / S.length).tolist(), radius=ob.radius / S.length,
                               velocity=(np.asarray(ob.velocity, float) / S.velocity).tolist(),

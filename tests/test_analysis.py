@@ -80,3 +80,9 @@ def test_compression_fit_recovers_known_moduli():
     assert out["poisson"] == pytest.approx(nu, rel=1e-9)
     assert out["young_modulus_interior"] == pytest.approx(E * S.pressure, rel=1e-9)
     assert out["poisson_interior"] == pytest.approx(nu, rel=1e-9)
+
+
+def test_finite_size_limit_recovers_the_bulk_value():
+    sizes = np.array([6.0, 8.0, 11.0, 14.0])
+    assert analysis.finite_size_limit(sizes, 0.36 + 0.2 / sizes) == pytest.approx(0.36, rel=1e-12)
+    assert analysis.finite_size_limit(sizes[:2], [0.39, 0.38]) == pytest.approx(0.35, rel=1e-12)

@@ -78,22 +78,29 @@ def test_drop_plastic_keeps_a_permanent_deformation(drops):
 
 
 def test_compression_measures_young_and_poisson(tmp_path):
-    # material calibrated by the targets stage to E[100] = 30 kPa; a [100]-aligned fcc cube of it
+    # material calibrated by the targets stage to E[100] = 30 kPa; [100]-aligned fcc cubes of it
+    # at 0.1 % strain (linear: at 1 % the lattice's own nonlinearity adds +0.02 to nu)
     from ljworkflow.targets import derive
 
     mat = derive(1e-3, young=3e4, modulus="100", rc=1.6 * 2e-3, density=1000.0)
-    spec = scenes.ObjectSpec(shape="cube", size=8)
-    sc = scenes.builtin("compress", object=spec)
-    man = scenes.run(sc, tmp_path / "c", model=scenes.builtin_object(spec, mat), material=mat)
-    f = man["figures"]
-    # interior stress / strain: within 5 % of the target (measured +1.2 %)
-    assert f["young_modulus"] == pytest.approx(3e4, rel=0.05)
-    assert abs(f["young_error"]) < 0.05  # same against the lattice sums of the run's pair
-    # the plate force / cross-section includes the weaker surface layers of a small block:
-    # measured -14 % at 8 spacings, -11 % at 11 (converging), so only a loose bound here
-    assert -0.2 < f["young_plates_error"] < 0
-    # Poisson ratio: 0.396 vs 0.361 (lattice) at 8 spacings, 0.380 at 11: within 0.05
-    assert abs(f["poisson"] - f["reference"]["poisson_100"]) < 0.05
+    figs = {}
+    for edge in (8, 11):
+        spec = scenes.ObjectSpec(shape="cube", size=edge)
+        sc = scenes.builtin("compress", object=spec)
+        figs[edge] = scenes.run(sc, tmp_path / f"c{edge}", model=scenes.builtin_object(spec, mat), material=mat)["figures"]
+    ref = figs[8]["reference"]
+    for f in figs.values():
+        # interior stress / strain: within 5 % of the target (measured +1.6 %, +0.6 %)
+        assert f["young_modulus"] == pytest.approx(3e4, rel=0.05)
+        assert abs(f["young_error"]) < 0.05  # same against the lattice sums of the run's pair
+        # the plate force / cross-section includes the weaker surface layers of a small block:
+        # measured -12 % at 8 spacings, -10 % at 11 (converging), so only a loose bound here
+        assert -0.2 < f["young_plates_error"] < 0
+    # Poisson ratio of the interior: the free faces' layers add a 1/L excess (0.3867 at 8 spacings,
+    # 0.3794 at 11 vs nu[100] = C12/(C11+C12) = 0.3607); the 1/L limit of the two is the bulk's
+    nu = analysis.finite_size_limit([8, 11], [figs[8]["poisson"], figs[11]["poisson"]])
+    assert figs[8]["poisson"] > figs[11]["poisson"] > ref["poisson_100"]
+    assert nu == pytest.approx(ref["poisson_100"], rel=0.05)  # measured -0.3 %
 
 
 def test_volume_change_reaches_the_target_ratio(tmp_path):
