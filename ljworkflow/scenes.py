@@ -91,12 +91,16 @@ class Wall:
 
 @dataclass(frozen=True)
 class Obstacle:
-    """A rigid obstacle or tool: a LAMMPS region acting through ``fix wall/region``, moving at a
-    prescribed constant ``velocity`` (m/s; region ``move`` variables).  Positions in m relative to
-    the object's centroid.
+    """A rigid obstacle or tool: a LAMMPS region acting through ``fix wall/region``, with a
+    prescribed motion: rotation at constant ``angular_velocity`` (rad/s, right-handed about
+    ``rotation_axis`` through ``pivot``; region ``rotate`` with an angle variable), then
+    translation at constant ``velocity`` (m/s; region ``move`` variables) of the whole, pivot
+    included.  Positions in m relative to the object's centroid.
 
     shape : ``sphere`` (center, radius) or ``cylinder`` (axis "x"/"y"/"z", center: the two
-    coordinates across the axis + unused third, radius; infinite along the axis)
+    coordinates across the axis + unused third, radius; infinite along the axis).  A wall is
+    frictionless: a tool turning about its own axis pushes nothing, a paddle (an off-pivot
+    cylinder) sweeps.
     """
 
     shape: str = "sphere"
@@ -104,6 +108,9 @@ class Obstacle:
     radius: float = 1e-3
     axis: str = "z"
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    angular_velocity: float = 0.0
+    rotation_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    pivot: tuple[float, float, float] = (0.0, 0.0, 0.0)
     wall: Wall = field(default_factory=Wall)
 
     def __post_init__(self):
@@ -115,6 +122,8 @@ class Obstacle:
             raise InvalidInput("obstacle radius", self.radius, "m, > 0")
         if self.wall.style not in WALL_STYLES:
             raise InvalidInput("obstacle wall style", self.wall.style, f"one of {WALL_STYLES} (fix wall/region styles)")
+        if self.angular_velocity and not np.linalg.norm(np.asarray(self.rotation_axis, float)) > 0:
+            raise InvalidInput("obstacle rotation_axis", self.rotation_axis, "a non-zero vector")
 
 
 @dataclass(frozen=True)
@@ -520,6 +529,8 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
         obstacles.append(dict(id=f"ljw_tool{k}", shape=ob.shape, axis=ob.axis,
                               center=(np.asarray(ob.center, float) / S.length).tolist(), radius=ob.radius / S.length,
                               velocity=(np.asarray(ob.velocity, float) / S.velocity).tolist(),
+                              omega=ob.angular_velocity * S.time, pivot=(np.asarray(ob.pivot, float) / S.length).tolist(),
+                              rotation_axis=list(map(float, ob.rotation_axis)),
                               style=ob.wall.style, eps=w[0], sigma=w[1], cutoff=w[2]))
     ctx_extra["obstacles"] = obstacles
     start = 0

@@ -251,3 +251,37 @@ def test_builtin_drops_at_default_size(tmp_path):
     assert el["volume_change_max_after_settle"] <= 0.02 and el["recovery_rmsd_ratio"] < 0.05  # 0.24 %, 0.30 %
     pl = scenes.drop(None, kind="plastic", out=tmp_path / "p")["figures"]
     assert pl["regime"] == "plastic" and pl["aspect_ratio_change"] < 0.5  # 0.34: a pancake
+
+
+def test_rotating_paddle_sweeps_the_object_its_way(tmp_path):
+    # a paddle (cylinder along z, 10 mm off its pivot) turns at +10 rad/s about +z through the
+    # pivot (-10 mm, 0, 0) and sweeps through a free ball (no gravity): the ball gains angular
+    # momentum about the pivot with the paddle's sign and moves along the paddle's velocity
+    toml = tmp_path / "paddle.toml"
+    toml.write_text('kind = "relax"\ngravity = [0.0, 0.0, 0.0]\nduration = 0.15\nminimize = false\n'
+                    '[object]\nsize = 3.0\n[damping]\nkind = "friction"\n'
+                    '[[obstacles]]\nshape = "cylinder"\naxis = "z"\ncenter = [-0.010, -0.010, 0.0]\nradius = 0.002\n'
+                    'angular_velocity = 10.0\nrotation_axis = [0.0, 0.0, 1.0]\npivot = [-0.010, 0.0, 0.0]\n'
+                    '[obstacles.wall]\nstyle = "harmonic"\n')
+    sc = scenes.load_scene(toml)
+    man = scenes.run(sc, tmp_path / "p", measure_figures=False)
+    assert " rotate v_ljw_tool0_angle " in (tmp_path / "p" / "in.lmp").read_text()
+    S = Scales.from_dict(man["scales"])
+    fin = read_data(tmp_path / "p" / "final.data", S)
+    ref = read_data(tmp_path / "p" / "initial.data", S)
+    c0 = ref.positions.mean(axis=0)
+    pivot = c0 + [-0.010, 0.0, 0.0]
+    r = fin.positions - pivot
+    lz = np.sum(fin.masses * (r[:, 0] * fin.velocities[:, 1] - r[:, 1] * fin.velocities[:, 0]))
+    # the paddle's own angular momentum scale: the ball's mass at the paddle's arm and speed
+    lz_scale = fin.masses.sum() * 0.010 * (10.0 * 0.010)
+    assert lz > 0.05 * lz_scale  # same sign as the paddle's rotation, and not a graze
+    # radians: the paddle turned 1.5 rad (86 deg) and the ball ended outside it
+    t_end = man["derived"]["steps"] * man["derived"]["dt"]
+    phi = 10.0 * t_end
+    paddle = pivot + 0.010 * np.array([np.sin(phi), -np.cos(phi), 0.0])
+    d = np.linalg.norm((fin.positions - paddle)[:, :2], axis=1)
+    assert d.min() > 0.002
+    shift = fin.positions.mean(axis=0) - c0
+    assert shift[0] > 0 and shift[1] > 0  # pushed along the sweep (+x, then +y)
+    print(f"L_z / scale = {lz / lz_scale:.3f}, centroid shift {shift * 1e3} mm, closest to the paddle {d.min() * 1e3:.2f} mm")
