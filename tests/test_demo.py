@@ -1,0 +1,35 @@
+"""The main job end to end (the README's first command, smaller): fill -> drop -> skin -> mesh -> render."""
+
+import json
+import math
+
+from ljworkflow.cli import main
+from ljworkflow.rundir import read_status
+
+
+def test_demo_end_to_end(tmp_path):
+    out = tmp_path / "demo"
+    size, radius = 6e-3, 1e-3
+    assert main(["demo", "--out", str(out), "--size", str(size), "--radius", str(radius)]) == 0
+    assert read_status(out)["status"] == "complete"
+    for sub in ("fill", "drop"):
+        assert read_status(out / sub)["status"] == "complete"
+    s = json.loads((out / "summary.json").read_text())
+    ball = 4 / 3 * math.pi * size**3
+    # the dilated skin mesh of the dropped, recovered ball encloses the ball's volume to a
+    # few per cent (surface resolution is one skin particle diameter on a 6-radius ball)
+    assert s["final_mesh"]["watertight"] is True
+    assert abs(s["final_mesh"]["volume_m3"] / ball - 1) < 0.08, s["final_mesh"]
+    # the ball survives the drop whole and keeps its volume (paper §4.1.2) to 2 %
+    assert s["drop"]["intact_fraction"] == 1.0 and s["drop"]["volume_change_max_after_settle"] < 0.02
+    assert 0 < s["skin_particles"] < s["particles"]
+    assert (out / "figure5.png").stat().st_size > 10_000 and (out / "drop.gif").exists()
+    # frames of the drop carry SI times: step x the scene's SI time step
+    from ljworkflow.rundir import read_manifest
+    from ljworkflow.trajectory import Trajectory
+
+    frame = Trajectory(out / "drop")[1]
+    assert frame.timestep > 0
+    assert abs(frame.time - frame.timestep * read_manifest(out / "drop")["derived"]["dt"]) < 1e-12 * frame.time
+    # refuses to overwrite a complete demo unless told
+    assert main(["demo", "--out", str(out)]) == 2
