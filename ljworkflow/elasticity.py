@@ -149,7 +149,8 @@ class InteriorSample:
     the type's spheres (discs in 2D);  density_ratio : particles per volume / fcc's (hex's) at
     the zero-pressure spacing;  residual_stress : max |p_IJ| after relaxation, Pa (N/m in 2D);
     min_distance : closest pair / r0;  removed : particles deleted at the periodic seams;
-    box_strain : (D,) float, relaxed / carved edge - 1 (tilts not included).
+    box_strain : (D,) float, relaxed / carved edge - 1 (tilts not included);  carved_density_ratio :
+    density_ratio of the fill's own particles in the carved box (before seam deletions, relaxation).
     """
 
     directory: Path
@@ -163,6 +164,7 @@ class InteriorSample:
     min_distance: float
     removed: int
     box_strain: np.ndarray
+    carved_density_ratio: float
 
 
 #: Deepest probe point of an interior cube with no particle centre within this many spacings
@@ -183,16 +185,19 @@ def _interior(pts: np.ndarray, others: np.ndarray, center, half: float, margin: 
     return bool(np.all(np.isfinite(d)))
 
 
-def _seam_mismatch(x: np.ndarray, lo: np.ndarray, L: np.ndarray, ax: int, a: float) -> float:
-    """|mean distance to the 6 nearest| of the particles within a spacing of the ``ax`` faces,
-    made periodic, minus the same mean in the bulk of the sample: > 0 a gap, < 0 an overlap."""
+def _seam_score(x: np.ndarray, lo: np.ndarray, L: np.ndarray, ax: int, a: float, overlap: float) -> tuple:
+    """(particles closer than ``overlap`` to another per seam particle, |mean distance to the 6 nearest of the particles within a
+    spacing of the ``ax`` faces - the same mean in the bulk|) of the periodic sample [lo, lo + L)."""
     inside = np.all((x >= lo) & (x < lo + L), axis=1)
     y = x[inside] - lo
     if len(y) < 8:
-        return math.inf
-    d = cKDTree(y, boxsize=L).query(y, k=7)[0][:, 1:].mean(axis=1)
+        return (math.inf, math.inf)
+    d = cKDTree(y, boxsize=L).query(y, k=7)[0][:, 1:]
     seam = (y[:, ax] < a) | (y[:, ax] > L[ax] - a)
-    return abs(float(d[seam].mean() - d[~seam].mean())) if seam.any() and (~seam).any() else math.inf
+    if not (seam.any() and (~seam).any()):
+        return (math.inf, math.inf)
+    m = d.mean(axis=1)
+    return (float(np.sum(d[:, 0] < overlap)) / int(seam.sum()), abs(float(m[seam].mean() - m[~seam].mean())))
 
 
 def interior_sample(model: ParticleModel, material: Material, directory, *, edge: float | None = None,
@@ -208,8 +213,9 @@ def interior_sample(model: ParticleModel, material: Material, directory, *, edge
     type and no hole deeper than ``HOLE`` spacings, i.e. no surface or other layer nearby).
 
     Matching the periodic images: each edge is chosen, within +- half a spacing, as the one
-    whose seam particles see their 6 nearest neighbours (images included) as far as the bulk
-    particles do (no gap, no overlap at the seams); seam pairs still closer than ``SEAM_OVERLAP`` r0 lose one particle; then atoms
+    with the fewest pairs closer than ``SEAM_OVERLAP`` r0 (per seam particle) and then whose seam
+    particles see their 6 nearest neighbours (images included) as far as the bulk particles do
+    (no gap); the origin shifts by up to half a spacing too; seam pairs still closer than ``SEAM_OVERLAP`` r0 lose one particle; then atoms
     and box (edges and tilts) are relaxed together (``fix box/relax tri 0``, written by LAMMPS).  The
     sample is accepted only if every stress component is below ``stress_tolerance`` times the
     material's Young modulus and no pair is below the table's inner limit; otherwise
@@ -252,11 +258,14 @@ def interior_sample(model: ParticleModel, material: Material, directory, *, edge
                             "Fix: a bigger object or smaller particles")
     lo = c - half
     L = np.full(dim, 2 * half)
-    for _ in range(2):  # coordinate descent over the edges
+    unit = np.arange(dim)
+    for _ in range(2):  # coordinate descent over each axis' origin and edge (a spacing's worth of each)
         for ax in range(dim):
-            trial = L[ax] + np.linspace(-0.5 * a, 0.5 * a, 21)
-            es = [_seam_mismatch(x, lo, np.where(np.arange(dim) == ax, t, L), ax, a) for t in trial]
-            L[ax] = trial[int(np.argmin(es))]
+            trials = [(o, t) for o in np.linspace(0.0, 0.5 * a, 5) for t in L[ax] + np.linspace(-0.5 * a, 0.5 * a, 21)]
+            scores = [_seam_score(x, np.where(unit == ax, lo + o, lo), np.where(unit == ax, t, L), ax, a,
+                                  SEAM_OVERLAP * pot.r0) for o, t in trials]
+            o, t = trials[min(range(len(trials)), key=scores.__getitem__)]
+            lo, L = np.where(unit == ax, lo + o, lo), np.where(unit == ax, t, L)
     carved = L.copy()
     y = x[np.all((x >= lo) & (x < lo + L), axis=1)] - lo
     tree = cKDTree(y, boxsize=L)
@@ -265,6 +274,7 @@ def interior_sample(model: ParticleModel, material: Material, directory, *, edge
         if keep[i] and keep[j]:
             keep[j] = False
     removed = int((~keep).sum())
+    carved_density = len(y) / float(np.prod(L))
     y = y[keep]
     radius, mass = material.radii[k - 1], material.masses[k - 1]
     pos = np.zeros((len(y), 3))
@@ -302,7 +312,8 @@ def interior_sample(model: ParticleModel, material: Material, directory, *, edge
     v_lat = lattice.volume_per_particle(packing, a)
     sphere = 4.0 / 3.0 * math.pi * (radius / sc.length) ** 3 if dim == 3 else math.pi * (radius / sc.length) ** 2
     return InteriorSample(directory, data_file, natoms, k, Lr * sc.length, natoms * sphere / vol,
-                          natoms * v_lat / vol, stress, dmin / pot.r0, removed, Lr / carved - 1.0)
+                          natoms * v_lat / vol, stress, dmin / pot.r0, removed, Lr / carved - 1.0,
+                          carved_density * v_lat)
 
 
 def scale_epsilon(material: Material, factor: float) -> Material:
