@@ -12,19 +12,25 @@ Growth from seeds (the paper's algorithm), one layer at a time, kernel first::
     seeds in the layer (random points >= 6 spacings apart)
     repeat
         candidates: M random directions at the equilibrium spacing a around the front
-                    (the particles created last; all particles in a final sweep)
-        accept:     inside the layer's depth band, >= 0.95 a from every particle and from
-                    each other (KD-tree, vectorised maximal independent set)
+                    (the particles created last); those within 1.7 r of the outer wall
+                    move onto its contact surface (depth wall + r)
+        accept:     inside the layer, >= 0.95 a from every particle and from each other
+                    (KD-tree, vectorised maximal independent set)
         create:     Simulation.create_atoms, one batch
         relax:      damped integration in LAMMPS (nve/limit + viscous) with the
                     boundaries: fix wall/region (CSG) or wall particles (meshes)
-    until a sweep accepts nothing
+        when the front accepts nothing: relax longer, then sweep (candidates around every
+                    particle, plus for the skin points of its contact surface kept down to
+                    0.7 a from the sheet touching the surface, so that sheet is close-packed)
+    until two sweeps accept nothing
 
 Lattice fill: the seeds are an fcc (hexagonal in 2D) lattice at the equilibrium spacing,
 randomly oriented, clipped to the band; the same loop then fills the gaps the clipped
 lattice leaves along the curved boundaries (a lattice merely clipped leaves ~1.5 r at the
 surface).  Both end with ``in.lmp``: separations removed, every layer relaxed together
-with the cross-layer pairs (``r0 = r_i + r_j``) against the input surface, ``object.data``
+with the cross-layer pairs (``r0 = r_i + r_j``) against the input surface by energy
+minimisation (damped dynamics would let the small skin particles flow into the kernel's
+surface pockets: with ``eps_ij ~ r0_ij^D`` the cross bonds are the strongest), ``object.data``
 written.  The deck is standalone (``mpirun -np N lmp -in in.lmp`` redoes it).
 
 Boundaries.  The input surface attracts like two bonds (``WALL_EPSILON`` times the layer's
@@ -33,8 +39,8 @@ settle touching it: a purely repulsive wall leaves them wherever the growth put 
 Virtual separations only repel (zero force beyond one radius): an attractive one would
 hold the inner layer in tension, which snaps into the outer layer once it is removed.
 Each layer grows inside its separation onto the inner layers grown before it, with the
-cross-layer pairs on (the inner layers frozen), so the seam is already relaxed.  Meshes and polygons get immobile
-wall particles on the surface (``walls.data``, spacing 0.8 r) whose lj/cut pair with the
+cross-layer pairs on (the inner layers frozen), so the seam is already relaxed.
+Meshes and polygons get immobile wall particles on the surface (``walls.data``, spacing 0.8 r) whose lj/cut pair with the
 layer's type sums to a smooth wall (its minimum and depth from :func:`_wall_integral`);
 wall-wall pairs are excluded from the neighbour lists.
 
