@@ -218,14 +218,7 @@ def scene_resume_deck(run_dir) -> str:
     Called by ``submit.sh`` inside the job, so a scene runs as a chain of jobs too."""
     from . import scenes
 
-    rd = RunDirectory(Path(run_dir).absolute())
-    rs = scenes.latest_restart(rd.path)
-    if rs is None:
-        return "in.lmp"
-    scenes._truncate_outputs(rd.path, rs[1])  # as scenes.run(resume=True) does before its resume deck
-    atomic_write_text(rd.file(scenes.RESUME_DECK), scenes.render_deck(rd.manifest["deck"], restart=rs[0],
-                                                                       restart_step=rs[1]))
-    return scenes.RESUME_DECK
+    return scenes.prepare_resume(run_dir)  # as scenes.run(resume=True) does
 
 
 # --------------------------------------------------------------------------------------

@@ -144,11 +144,14 @@ class Damping:
 
 @dataclass(frozen=True)
 class Outputs:
-    """Cadence in steps: dumps (``id type x y z vx vy vz radius``), thermo CSV rows, restarts."""
+    """Cadence in steps: dumps (``id type x y z vx vy vz radius``), thermo CSV rows, restarts;
+    ``restart_keep``: how many of the newest restart files stay (the one a resume reads is never
+    deleted while it runs)."""
 
     dump_every: int = 200
     thermo_every: int = 50
     restart_every: int = 1000
+    restart_keep: int = 3
 
 
 @dataclass(frozen=True)
@@ -196,7 +199,7 @@ class Scene:
         for name in ("dt_factor", "volume_ratio"):
             if not getattr(self, name) > 0:
                 raise InvalidInput(name, getattr(self, name), "must be > 0")
-        for name in ("dump_every", "thermo_every", "restart_every"):
+        for name in ("dump_every", "thermo_every", "restart_every", "restart_keep"):
             if int(getattr(self.outputs, name)) < 1:
                 raise InvalidInput(f"outputs.{name}", getattr(self.outputs, name), "must be >= 1 step")
 
@@ -631,14 +634,51 @@ def latest_restart(out: str | os.PathLike) -> tuple[str, int] | None:
     return best
 
 
+def prune_restarts(out: str | os.PathLike, keep: int, protect=()) -> list[str]:
+    """Delete all but the newest ``keep`` ``restart.<step>`` files of a run directory, never one
+    named in ``protect``; returns the deleted names."""
+    found = sorted((int(m.group(1)), p) for p in Path(out).iterdir() if (m := _RESTART.match(p.name)))
+    gone = [p for _, p in found[:max(0, len(found) - int(keep))] if p.name not in set(protect)]
+    for p in gone:
+        p.unlink(missing_ok=True)
+    return [p.name for p in gone]
+
+
+def _restart_keep(manifest: dict) -> int:
+    return int(manifest.get("scene", {}).get("outputs", {}).get("restart_keep", Outputs.restart_keep))
+
+
+def prepare_resume(out: str | os.PathLike) -> str:
+    """Ready a scene run directory to continue from its newest restart file; the deck to run.
+
+    Dump frames and thermo rows from the restart step on are cut (the resumed run writes them
+    again), ``in.resume.lmp`` is written (read_restart, finished phases skipped, outputs
+    appended) and older restart files are pruned to ``outputs.restart_keep``.  Returns
+    ``in.resume.lmp``, or ``in.lmp`` when no restart file was written yet.  Used by
+    :func:`run` (``resume=True``) and inside batch jobs (``ljworkflow.cluster``).
+    """
+    from .rundir import atomic_write_text
+
+    rd = RunDirectory(Path(out).absolute())
+    rs = latest_restart(rd.path)
+    if rs is None:
+        return DECK
+    man = rd.manifest
+    _truncate_outputs(rd.path, rs[1])
+    atomic_write_text(rd.file(RESUME_DECK), render_deck(man["deck"], restart=rs[0], restart_step=rs[1]))
+    prune_restarts(rd.path, _restart_keep(man), protect=(rs[0],))
+    return RESUME_DECK
+
+
 def _truncate_outputs(out: Path, step: int):
-    """Drop dump frames and thermo rows after ``step`` so a resumed run appends cleanly."""
+    """Drop dump frames and thermo rows from ``step`` on: the resumed run writes both again at
+    its first step (dump, and fix print's setup), so they append without a repeated step."""
     from .rundir import atomic_write_text
 
     th = out / THERMO
     if th.exists():
         lines = th.read_text().splitlines()
-        keep = [ln for ln in lines if not ln[:1].isdigit() or int(ln.split(",")[0]) <= step]
+        keep = [ln for ln in lines if not ln[:1].isdigit() or int(ln.split(",")[0]) < step]
         atomic_write_text(th, "\n".join(keep) + "\n")
     dp = out / DUMP
     if dp.exists():
@@ -684,11 +724,12 @@ def _unstable(exc: LammpsError, rd: RunDirectory) -> UnstableSimulation:
 _RUN = re.compile(r"^run\s+(\d+)\s+upto\s*$")
 
 
-def _execute_inprocess(rd: RunDirectory, deck: str, segment: int):
+def _execute_inprocess(rd: RunDirectory, deck: str, segment: int, keep: int, protect=()):
     """Run a deck in this process; long ``run N upto`` lines go in segments so SIGINT is seen.
 
     Segments continue with ``pre no``: no extra neighbour rebuild, so the trajectory equals
-    the one of ``lmp -in`` on the same deck.  On SIGINT/SIGTERM a restart file of the
+    the one of ``lmp -in`` on the same deck.  After each segment the restart files are pruned
+    to the newest ``keep`` (and ``protect``).  On SIGINT/SIGTERM a restart file of the
     current step is written before the status becomes ``interrupted``.
     """
     sim = engine.Simulation(rd.path)
@@ -708,6 +749,7 @@ def _execute_inprocess(rd: RunDirectory, deck: str, segment: int):
                     sim.command(f"run {nxt} upto pre {'yes' if first else 'no'} post no")
                     first = False
                     sim.check_finite()
+                    prune_restarts(rd.path, keep, protect)
             sim.commands("\n".join(block))
         except KeyboardInterrupt:
             try:
@@ -735,14 +777,9 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, np: int = 1, mpirun:
         if man.get("status") == "complete":
             return man
         rs = latest_restart(rd.path)
-        deck = DECK
-        if rs is not None:
-            _truncate_outputs(rd.path, rs[1])
-            from .rundir import atomic_write_text
-
-            atomic_write_text(rd.file(RESUME_DECK), render_deck(man["deck"], restart=rs[0], restart_step=rs[1]))
-            deck = RESUME_DECK
+        deck = prepare_resume(rd.path)
     else:
+        rs = None
         scene = resolve(scene_or_dir)
         if out is None:
             out = Path("runs") / scene.name
@@ -763,7 +800,7 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, np: int = 1, mpirun:
             if threading.current_thread() is threading.main_thread():
                 old_term = signal.signal(signal.SIGTERM, signal.default_int_handler)
             seg = max(1, int(rd.manifest["deck"]["restart_every"]))
-            _execute_inprocess(rd, deck, seg)
+            _execute_inprocess(rd, deck, seg, _restart_keep(rd.manifest), protect=(rs[0],) if rs else ())
             timing = {"wall_time": time.perf_counter() - t0}
     except (KeyboardInterrupt, RunInterrupted) as exc:
         rd.set_status("interrupted", error="interrupted by a signal; continue with ljw run --resume")
@@ -779,7 +816,8 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, np: int = 1, mpirun:
         if old_term is not None:
             signal.signal(signal.SIGTERM, old_term)
     if resume:
-        timing["resumed_from"] = latest_restart(rd.path)
+        timing["resumed_from"] = rs
+    prune_restarts(rd.path, _restart_keep(rd.manifest))  # the resume source is no longer needed
     figures = {}
     if measure_figures:
         from . import analysis

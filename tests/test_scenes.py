@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -148,7 +149,7 @@ def test_sigint_interrupts_and_resume_matches_the_uninterrupted_run(tmp_path):
     part = tmp_path / "part"
     p = _ljw("run", str(toml), "--out", str(part))
     deadline = time.time() + 60
-    while not (part / "restart.400").exists() and time.time() < deadline:
+    while ((scenes.latest_restart(part) if part.exists() else None) or ("", 0))[1] < 400 and time.time() < deadline:
         time.sleep(0.05)
     p.send_signal(signal.SIGINT)
     assert p.wait(60) != 0
@@ -168,6 +169,28 @@ def test_sigint_interrupts_and_resume_matches_the_uninterrupted_run(tmp_path):
     steps_a = [s for s, *_ in analysis.frames(full)]
     steps_b = [s for s, *_ in analysis.frames(part)]
     assert steps_a == steps_b
+    # the files themselves, not only their readers: no thermo row or dump frame repeated at the
+    # restart step, the same rows as the uninterrupted run
+    rows = [ln.split(",")[0] for ln in (part / "thermo.csv").read_text().splitlines() if ln[:1].isdigit()]
+    assert len(rows) == len(set(rows)) == len(ta["step"])
+    heads = [ln for ln in (part / "thermo.csv").read_text().splitlines() if ln and not ln[:1].isdigit()]
+    assert len(heads) == 1  # one header line (the resumed deck appends without a title)
+    assert (part / "traj.lammpstrj").read_text().count("ITEM: TIMESTEP") == len(steps_a)
+    # restart files pruned to the newest restart_keep (3) in both runs
+    for d in (full, part):
+        kept = sorted(int(p.name.split(".")[1]) for p in d.iterdir() if re.fullmatch(r"restart\.\d+", p.name))
+        assert len(kept) == 3 and kept[-1] == max(kept), kept
+
+
+def test_prune_restarts_keeps_the_newest_and_the_protected(tmp_path):
+    for step in (0, 200, 400, 600, 800, 1000):
+        (tmp_path / f"restart.{step}").write_text("x")
+    (tmp_path / "restart.400.partial").write_text("x")
+    gone = scenes.prune_restarts(tmp_path, 2, protect=("restart.200",))
+    assert sorted(gone) == ["restart.0", "restart.400", "restart.600"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["restart.1000", "restart.200", "restart.400.partial",
+                                                           "restart.800"]
+    assert scenes.latest_restart(tmp_path) == ("restart.1000", 1000)
 
 
 def test_deck_only_is_standalone(tmp_path):
