@@ -7,6 +7,10 @@ fixed box, for samples that are not Bravais lattices) and returns the central-di
 stiffness matrix with the VRH moduli.  At fixed geometry every force scales with epsilon, so
 one measurement calibrates epsilon to a target modulus (:func:`calibrate`).
 
+:func:`interior_sample` carves such a periodic sample out of a filled object's interior
+(``ljworkflow.fill``): the modulus of the packing the fill produces, which is not the fcc
+lattice sum (§3.4; ``benchmarks/elastic_packing``: a growth fill's interior ~0.4 E_fcc).
+
 :func:`measure_time_step` runs a thermal solid NVE at ``dt = C / omega_max`` for several
 ``C`` and reports the energy drift and blow-ups, from which
 :data:`ljworkflow.targets.TIME_STEP_FACTOR` is chosen.
@@ -186,8 +190,9 @@ def _interior(pts: np.ndarray, others: np.ndarray, center, half: float, margin: 
 
 
 def _seam_score(x: np.ndarray, lo: np.ndarray, L: np.ndarray, ax: int, a: float, overlap: float) -> tuple:
-    """(particles closer than ``overlap`` to another per seam particle, |mean distance to the 6 nearest of the particles within a
-    spacing of the ``ax`` faces - the same mean in the bulk|) of the periodic sample [lo, lo + L)."""
+    """Seam quality of the periodic sample [lo, lo + L): (particles closer than ``overlap`` to
+    another, per seam particle;  |mean distance to the 6 nearest of the particles within a
+    spacing of the ``ax`` faces - the same mean in the bulk|).  Lower is better."""
     inside = np.all((x >= lo) & (x < lo + L), axis=1)
     y = x[inside] - lo
     if len(y) < 8:
@@ -202,7 +207,7 @@ def _seam_score(x: np.ndarray, lo: np.ndarray, L: np.ndarray, ax: int, a: float,
 
 def interior_sample(model: ParticleModel, material: Material, directory, *, edge: float | None = None,
                     center=None, type: int | None = None, margin: float | None = None,
-                    stress_tolerance: float = 1e-4, relax_iterations: int = 20000,
+                    stress_tolerance: float = 1e-4, relax_iterations: int = 20000, relax_rounds: int = 3,
                     data_file: str = "interior.data") -> InteriorSample:
     """Carve a periodic cube (square in 2D) out of a filled object's interior and relax it.
 
@@ -212,11 +217,13 @@ def interior_sample(model: ParticleModel, material: Material, directory, *, edge
     largest cube whose ``margin``-thick shell — default one cutoff — still holds only that
     type and no hole deeper than ``HOLE`` spacings, i.e. no surface or other layer nearby).
 
-    Matching the periodic images: each edge is chosen, within +- half a spacing, as the one
-    with the fewest pairs closer than ``SEAM_OVERLAP`` r0 (per seam particle) and then whose seam
-    particles see their 6 nearest neighbours (images included) as far as the bulk particles do
-    (no gap); the origin shifts by up to half a spacing too; seam pairs still closer than ``SEAM_OVERLAP`` r0 lose one particle; then atoms
-    and box (edges and tilts) are relaxed together (``fix box/relax tri 0``, written by LAMMPS).  The
+    Matching the periodic images: along each axis the origin (shifted by up to half a spacing)
+    and the edge (+- half a spacing) are chosen with the fewest pairs closer than
+    ``SEAM_OVERLAP`` r0 per seam particle, then with seam particles seeing their 6 nearest
+    neighbours (images included) as far as the bulk particles do (no gap); seam pairs still
+    closer than ``SEAM_OVERLAP`` r0 lose one particle; then atoms and box (edges and tilts)
+    are relaxed together (``fix box/relax tri 0``, ``relax_rounds`` minimizations of at most
+    ``relax_iterations`` each; the result written by LAMMPS).  The
     sample is accepted only if every stress component is below ``stress_tolerance`` times the
     material's Young modulus and no pair is below the table's inner limit; otherwise
     :class:`~ljworkflow.errors.UnstableSimulation` says which.
@@ -290,7 +297,8 @@ def interior_sample(model: ParticleModel, material: Material, directory, *, edge
     with engine.Simulation(directory, log="log.interior.lammps") as sim:
         sim.commands(engine.render("strain.lmp.j2", title="interior sample relaxation", scales=sc, dimension=dim,
                                    tables=tb, cells=1, lattice_density=1.0, perturb=0.0, seed=1, relax_box=True,
-                                   relax_iterations=relax_iterations, data_file="carved.data", write_file=data_file))
+                                   relax_iterations=relax_iterations, relax_rounds=relax_rounds,
+                                   data_file="carved.data", write_file=data_file))
         stress = max(abs(sim.thermo(f"p{c_}")) for c_ in comps) * sc.pressure
         dmin = float(sim.lmp.extract_compute("ljw_dmin", 0, 0))
         box1 = _box(sim)

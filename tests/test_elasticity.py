@@ -121,7 +121,7 @@ def test_interior_sample_of_a_growth_fill_is_periodic_relaxed_and_calibrates(gro
     p = mat.pair(1, 1)
     s = elasticity.interior_sample(growth_fill.model, mat, tmp_path / "s")
     assert s.natoms > 100 and s.removed < 0.25 * s.natoms
-    assert s.residual_stress < 1e-4 * mat.young  # accepted only relaxed to zero stress
+    assert s.residual_stress < 1e-6 * mat.young  # relaxed to zero stress (acceptance: 1e-4 E)
     assert s.min_distance > 0.85  # no pair near the table's inner limit (0.72 r0 for 12-6)
     assert 0.85 < s.density_ratio < 1.01  # a dense packing, not denser than fcc
     assert min(s.edge) > 1.5 * p.rc  # carved >= 2 rc; relaxation shrinks the edges by the seam deletions
