@@ -86,9 +86,10 @@ def size(positions: np.ndarray, radii: np.ndarray) -> float:
     return float(np.max(positions.max(axis=0) - positions.min(axis=0)) + 2 * radii.max())
 
 
-def aspect_ratio(positions: np.ndarray) -> float:
-    """sqrt(smallest / largest eigenvalue) of the gyration tensor of (n, 3) positions: 1 for a ball."""
-    x = positions - positions.mean(axis=0)
+def aspect_ratio(positions: np.ndarray, dimension: int = 3) -> float:
+    """sqrt(smallest / largest eigenvalue) of the gyration tensor of (n, 3) positions: 1 for a ball
+    (2D: of the x-y columns, 1 for a disc)."""
+    x = positions[:, :dimension] - positions[:, :dimension].mean(axis=0)
     ev = np.linalg.eigvalsh(x.T @ x / len(x))
     return float(np.sqrt(ev[0] / ev[-1]))
 
@@ -108,6 +109,34 @@ def volume(positions: np.ndarray, radii: np.ndarray, method: str = "implicit") -
     if method == "triples" and not mesh.watertight:
         return math.nan
     return mesh.volume
+
+
+def area(positions: np.ndarray, radii: np.ndarray, pixel: float | None = None) -> float:
+    """Area, m^2, inside the outline of a 2D object: the union of the particles' discs (the
+    dilated skin, §5.2, in the plane) with the packing's enclosed pores filled.
+
+    positions : (n, 3) float (z ignored), radii : (n,) float; rasterised on pixels of
+    ``pixel`` (default a tenth of the smallest radius: discretisation error ~0.1 %).
+    """
+    from scipy import ndimage
+    from scipy.spatial import cKDTree
+
+    xy = np.asarray(positions, float)[:, :2]
+    radii = np.asarray(radii, float)
+    h = 0.1 * float(radii.min()) if pixel is None else float(pixel)
+    lo = xy.min(axis=0) - radii.max() - 2 * h
+    shape = tuple(np.ceil((xy.max(axis=0) + radii.max() + 2 * h - lo) / h).astype(int))
+    grid = np.stack(np.meshgrid(*(lo[k] + h * (np.arange(shape[k]) + 0.5) for k in range(2)), indexing="ij"), -1)
+    k = min(len(xy), 6)
+    d, i = cKDTree(xy).query(grid.reshape(-1, 2), k=k)
+    d, i = d.reshape(len(d), -1), i.reshape(len(i), -1)
+    inside = np.any(d <= radii[i], axis=1).reshape(shape)
+    return float(ndimage.binary_fill_holes(inside).sum() * h * h)
+
+
+def _extent(positions: np.ndarray, radii: np.ndarray, dimension: int) -> float:
+    """Volume (3D, implicit mesh) or area (2D) of an object: the scenes' volume series."""
+    return volume(positions, radii) if dimension == 3 else area(positions, radii)
 
 
 def largest_cluster(positions: np.ndarray, radii: np.ndarray, reach: float = 1.5) -> np.ndarray:
@@ -238,21 +267,26 @@ def measure(run_dir: str | os.PathLike) -> dict:
         out["poisson_error"] = out["poisson"] - out["reference"]["poisson_100"]
         return out
     # volume series from the dumps (drop, volume, relax)
-    v0 = volume(ref.positions, ref.radii)
+    dim = int(man["scales"].get("dimension", 3))
+    v0 = _extent(ref.positions, ref.radii, dim)
     up = -np.asarray(deck["gravity"]["vector"]) if deck.get("gravity") else np.array([0.0, 0.0, 1.0])
     rows, last = [], None
     for step, pos, rad in frames(run_dir, scales=S):
         keep = largest_cluster(pos, rad)
         # a fragmented frame has no single volume: that of its largest piece is reported
-        v = volume(pos[keep], rad[keep]) if len(keep) > 1 else math.nan
+        v = _extent(pos[keep], rad[keep], dim) if len(keep) > 1 else math.nan
         lowest = float((pos @ up).min()) / S.length
         rows.append((step, step * deck["dt"] * S.time, v, v / v0 - 1.0, lowest))
         last = (pos, rad)
     rows = np.array(rows)
     _series_csv(run_dir / "volume.csv", "step,time_s,volume_m3,relative_change,lowest_reduced", rows)
-    out.update(volume_method="implicit (ljworkflow.surface, marching cubes)", volume_initial=v0,
-               volume_initial_triples=volume(ref.positions, ref.radii, "triples"),
-               volume_final_triples=volume(*last, "triples") if len(largest_cluster(*last)) == len(last[0]) else math.nan)
+    if dim == 3:
+        out.update(volume_method="implicit (ljworkflow.surface, marching cubes)", volume_initial=v0,
+                   volume_initial_triples=volume(ref.positions, ref.radii, "triples"),
+                   volume_final_triples=volume(*last, "triples") if len(largest_cluster(*last)) == len(last[0])
+                   else math.nan)
+    else:  # the "volume" of a 2D scene is its area, m^2
+        out.update(volume_method="area inside the outline (union of discs, pores filled)", volume_initial=v0)
     if kind == "drop":
         floor = deck["floor"]
         level = float(np.dot(floor["point"], floor["normal"]))
@@ -273,7 +307,7 @@ def measure(run_dir: str | os.PathLike) -> dict:
         out["recovery_rmsd"] = aligned_rmsd(pos, ref.positions)
         out["recovery_rmsd_ratio"] = out["recovery_rmsd"] / sz
         out["size"] = sz
-        out["aspect_ratio_change"] = aspect_ratio(pos) / aspect_ratio(ref.positions)
+        out["aspect_ratio_change"] = aspect_ratio(pos, dim) / aspect_ratio(ref.positions, dim)
     elif kind == "volume":
         settle_end = deck["phases"][0]["end"]
         before = rows[rows[:, 0] <= settle_end][-1]

@@ -56,10 +56,11 @@ _RESTART = re.compile(r"^restart\.(\d+)$")
 
 @dataclass(frozen=True)
 class ObjectSpec:
-    """The object: a fill run directory, or a built-in fcc ``ball``/``cube`` when ``fill`` is None.
+    """The object: a fill run directory, or a built-in ``ball``/``cube`` when ``fill`` is None
+    (fcc in 3D; in ``dimension`` 2 a hexagonal disc/square, gravity then in the x-y plane).
 
     size : built-in object's radius (ball) or edge (cube) in particle spacings
-    particle_radius : m, density : kg/m^3, young_modulus : Pa (built-in material)
+    particle_radius : m, density : kg/m^3 (2D: kg/m^2), young_modulus : Pa (2D: N/m) (built-in material)
     stiffness : multiplies every pair's epsilon (all forces scale with it at fixed geometry)
     load_ratio : if set, the stiffness is chosen so rho g H / E equals it (H: object height)
     """
@@ -73,6 +74,11 @@ class ObjectSpec:
     stiffness: float = 1.0
     load_ratio: float | None = None
     velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    dimension: int = 3
+
+    def __post_init__(self):
+        if self.dimension not in (2, 3):
+            raise InvalidInput("object dimension", self.dimension, "2 or 3")
 
 
 @dataclass(frozen=True)
@@ -292,7 +298,7 @@ def builtin_material(spec: ObjectSpec, rc_factor: float = 1.6):
     from .targets import derive
 
     return derive(spec.particle_radius, young=spec.young_modulus, density=spec.density,
-                  rc=rc_factor * 2.0 * spec.particle_radius)
+                  rc=rc_factor * 2.0 * spec.particle_radius, dimension=spec.dimension)
 
 
 def scaled_material(material, stiffness: float = 1.0, length: float = 1.0):
@@ -303,11 +309,14 @@ def scaled_material(material, stiffness: float = 1.0, length: float = 1.0):
 
 
 def builtin_object(spec: ObjectSpec, material) -> ParticleModel:
-    """fcc ``ball`` (radius ``size`` spacings) or ``cube`` (edge ``size`` spacings), centred at 0."""
-    from .lattice import equilibrium_spacing
+    """fcc ``ball`` (radius ``size`` spacings) or ``cube`` (edge ``size`` spacings), centred at 0;
+    in 2D (``spec.dimension``) the hexagonal disc / square of the plane's packing."""
+    from .lattice import default_packing, equilibrium_spacing
 
     p = material.pair(1, 1)
-    a = equilibrium_spacing(p.potential, p.rc)  # nearest-neighbour distance, m
+    a = equilibrium_spacing(p.potential, p.rc, default_packing(spec.dimension))  # nearest-neighbour distance, m
+    if spec.dimension == 2:
+        return _hex_object(spec, material, a)
     c = a * math.sqrt(2.0)  # cubic cell
     k = int(math.ceil(spec.size)) + 2
     g = np.arange(-k, k + 1)
@@ -326,6 +335,21 @@ def builtin_object(spec: ObjectSpec, material) -> ParticleModel:
         raise InvalidInput("object shape", spec.shape, "built-in objects: 'ball' or 'cube' (or give a fill)")
     pts = pts - pts.mean(axis=0)
     return ParticleModel(positions=pts, radii=material.radii[0], types=1, masses=material.masses[0])
+
+
+def _hex_object(spec: ObjectSpec, material, a: float) -> ParticleModel:
+    """2D built-in object: the hexagonal packing (spacing ``a``) cut to a disc or a square, z = 0."""
+    k = int(math.ceil(spec.size / math.sqrt(0.75))) + 2
+    i, j = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
+    pts = np.stack([(i + 0.5 * (j % 2)) * a, j * a * math.sqrt(0.75), 0.0 * i], -1).reshape(-1, 3)
+    if spec.shape == "ball":
+        pts = pts[np.linalg.norm(pts, axis=1) <= spec.size * a + 1e-9 * a]
+    elif spec.shape == "cube":
+        pts = pts[np.all(np.abs(pts[:, :2]) <= 0.5 * spec.size * a + 1e-9 * a, axis=1)]
+    else:
+        raise InvalidInput("object shape", spec.shape, "built-in objects: 'ball' or 'cube' (or give a fill)")
+    pts = pts - pts.mean(axis=0)
+    return ParticleModel(positions=pts, radii=material.radii[0], types=1, masses=material.masses[0], dimension=2)
 
 
 def load_object(spec: ObjectSpec):
@@ -362,24 +386,33 @@ def _object_height(model: ParticleModel, axis: np.ndarray) -> float:
     return float(h.max() - h.min() + 2 * model.radii.max())
 
 
+def _packing(material) -> str:
+    from .lattice import default_packing
+
+    return default_packing(material.scales.dimension)
+
+
 def _object_density(model: ParticleModel, material) -> float:
-    return float(model.masses.mean() / (_spacing(material) ** 3 / math.sqrt(2.0)))
+    """kg/m^3 (2D: kg/m^2): mean mass over the packing's volume (area) per particle."""
+    from .lattice import volume_per_particle
+
+    return float(model.masses.mean() / volume_per_particle(_packing(material), _spacing(material)))
 
 
 def _spacing(material) -> float:
-    """Nearest-neighbour distance of the kernel pair's fcc packing at zero pressure, m."""
+    """Nearest-neighbour distance of the kernel pair's packing (fcc; 2D hexagonal) at zero pressure, m."""
     from .lattice import equilibrium_spacing
 
     p = material.pair(material.ntypes, material.ntypes)
-    return float(equilibrium_spacing(p.potential, p.rc))
+    return float(equilibrium_spacing(p.potential, p.rc, _packing(material)))
 
 
 def _material_young(material) -> float:
-    """Isotropic (VRH) fcc Young modulus of the kernel pair, Pa: the material's bulk stiffness."""
+    """Isotropic (VRH) Young modulus of the kernel pair's packing, Pa (2D: N/m): the bulk stiffness."""
     from .lattice import elastic_constants
 
     p = material.pair(material.ntypes, material.ntypes)
-    return float(elastic_constants(p.potential, p.rc).young)
+    return float(elastic_constants(p.potential, p.rc, _packing(material)).young)
 
 
 #: distance of a wall potential's minimum (the contact) in units of its sigma
@@ -412,6 +445,11 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
     S: Scales = material.scales
     spec = scene.object
     g = np.asarray(scene.gravity, dtype=float)
+    if model.dimension == 2 and (g[2] != 0 or any(v != 0 for v in (scene.object.velocity[2],))):
+        raise InvalidInput("gravity", scene.gravity, "a 2D object moves in the x-y plane: give gravity and "
+                           "object.velocity with z = 0, e.g. gravity = [0, -9.81, 0]")
+    if model.dimension != material.scales.dimension:
+        raise InvalidInput("object dimension", model.dimension, f"the material is {material.scales.dimension}D")
     gnorm = float(np.linalg.norm(g))
     down = g / gnorm if gnorm > 0 else np.array([0.0, 0.0, -1.0])
     up = -down
@@ -544,7 +582,7 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
     box_pad = rc_max + 2.0
     ctx = dict(
         title=f"ljworkflow scene {scene.name} ({scene.kind})", scales=S.to_dict(), dimension=model.dimension,
-        boundary="m m m", pairs=pairs, rc_max=rc_max, damping=damping, gravity=dict(magnitude=float(np.linalg.norm(g_red)),
+        boundary="m m m" if model.dimension == 3 else "m m p", pairs=pairs, rc_max=rc_max, damping=damping, gravity=dict(magnitude=float(np.linalg.norm(g_red)),
         vector=down.tolist()) if gnorm > 0 else None, velocity=vel.tolist(), dt=dt / S.time, phases=phases,
         minimize=bool(scene.minimize), dump_every=int(o.dump_every), thermo_every=int(o.thermo_every),
         restart_every=int(o.restart_every), guard_every=int(scene.guard_every), neighbor_skin=0.3 * r0_min,

@@ -86,3 +86,17 @@ def test_finite_size_limit_recovers_the_bulk_value():
     sizes = np.array([6.0, 8.0, 11.0, 14.0])
     assert analysis.finite_size_limit(sizes, 0.36 + 0.2 / sizes) == pytest.approx(0.36, rel=1e-12)
     assert analysis.finite_size_limit(sizes[:2], [0.39, 0.38]) == pytest.approx(0.35, rel=1e-12)
+
+
+def test_area_of_discs_fills_enclosed_pores():
+    r = 1e-3
+    one = analysis.area(np.zeros((1, 3)), np.array([r]))
+    assert one == pytest.approx(math.pi * r**2, rel=0.01)
+    two = analysis.area(np.array([[0, 0, 0], [5 * r, 0, 0]]), np.full(2, r))
+    assert two == pytest.approx(2 * math.pi * r**2, rel=0.01)
+    # a ring of 24 touching discs on a circle of radius R: the empty middle is inside the outline
+    R = 24 * r / math.pi
+    phi = np.linspace(0, 2 * math.pi, 24, endpoint=False)
+    ring = np.stack([R * np.cos(phi), R * np.sin(phi), 0 * phi], 1)
+    a = analysis.area(ring, np.full(24, r))
+    assert math.pi * (R + r) ** 2 > a > math.pi * (R - r) ** 2 + 0.5 * 24 * math.pi * r**2

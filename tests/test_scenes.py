@@ -308,3 +308,25 @@ def test_rotating_paddle_sweeps_the_object_its_way(tmp_path):
     shift = fin.positions.mean(axis=0) - c0
     assert shift[0] > 0 and shift[1] > 0  # pushed along the sweep (+x, then +y)
     print(f"L_z / scale = {lz / lz_scale:.3f}, centroid shift {shift * 1e3} mm, closest to the paddle {d.min() * 1e3:.2f} mm")
+
+
+def test_2d_drops_hexagonal_disc(tmp_path):
+    # dimension 2: a hexagonal disc (lattice.default_packing(2)) of 91 particles dropped in the
+    # x-y plane; the "volume" series is the area inside the outline (analysis.area)
+    res = {}
+    for kind in ("elastic", "plastic"):
+        obj = replace(scenes.BUILTIN[f"drop-{kind}"].object, size=5.0, dimension=2)
+        res[kind] = scenes.drop(None, kind=kind, out=tmp_path / kind, object=obj, gravity=(0.0, -9.81, 0.0))
+    deck = (tmp_path / "elastic" / "in.lmp").read_text()
+    assert "dimension       2" in deck and "boundary        m m p" in deck and "enforce2d" in deck
+    S = Scales.from_dict(res["elastic"]["scales"])
+    fin = read_data(tmp_path / "elastic" / "final.data", S)
+    assert fin.dimension == 2 and np.all(fin.positions[:, 2] == 0) and np.all(fin.velocities[:, 2] == 0)
+    el, pl = res["elastic"]["figures"], res["plastic"]["figures"]
+    assert el["volume_method"].startswith("area")
+    # measured: elastic RMSD 0.4 % of the size, |dA|/A <= 0.6 %; plastic RMSD 45 %, aspect 0.20
+    assert el["regime"] == "elastic" and el["recovery_rmsd_ratio"] < 0.05
+    assert el["volume_change_max_after_settle"] <= 0.02
+    assert pl["regime"] == "plastic" and pl["aspect_ratio_change"] < 0.5 and pl["intact_fraction"] > 0.95
+    with pytest.raises(InvalidInput, match="x-y plane"):
+        scenes.prepare(scenes.builtin("drop-elastic", object=replace(obj, size=2.0)), tmp_path / "bad")
