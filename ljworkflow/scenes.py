@@ -448,6 +448,8 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
     if model.dimension == 2 and (g[2] != 0 or any(v != 0 for v in (scene.object.velocity[2],))):
         raise InvalidInput("gravity", scene.gravity, "a 2D object moves in the x-y plane: give gravity and "
                            "object.velocity with z = 0, e.g. gravity = [0, -9.81, 0]")
+    if model.dimension == 2 and scene.kind == "compress":
+        raise InvalidInput("scene kind", scene.kind, "2D compression is not supported: compress a 3D object")
     if model.dimension != material.scales.dimension:
         raise InvalidInput("object dimension", model.dimension, f"the material is {material.scales.dimension}D")
     gnorm = float(np.linalg.norm(g))

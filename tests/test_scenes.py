@@ -330,3 +330,7 @@ def test_2d_drops_hexagonal_disc(tmp_path):
     assert pl["regime"] == "plastic" and pl["aspect_ratio_change"] < 0.5 and pl["intact_fraction"] > 0.95
     with pytest.raises(InvalidInput, match="x-y plane"):
         scenes.prepare(scenes.builtin("drop-elastic", object=replace(obj, size=2.0)), tmp_path / "bad")
+    # the vertical of the plane is y: a 2D free fall keeps g (measured error 4e-12)
+    ff = scenes.run(scenes.builtin("free-fall", object=scenes.ObjectSpec(size=3.0, dimension=2),
+                                   gravity=(0.0, -9.81, 0.0), duration=0.01), tmp_path / "fall")
+    assert abs(ff["figures"]["g_error"]) < 1e-6
