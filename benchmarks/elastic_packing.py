@@ -9,6 +9,9 @@ material (LJ 12-6, eta_c = 0.02, the default) this measures, by +-1e-4 strains i
   seam-matched, relaxed to zero stress), for several sphere sizes (sample size dependence),
   and for cubes of several edges carved from the largest fill.
 
+``carved_density_ratio`` is the fill's own density (vs fcc) in the carved box, ``density_ratio``
+the relaxed periodic sample's: a growth fill's interior is looser than the zero-stress packing.
+
 E is the VRH average; ratios E/E_fcc side by side in one run.
 
     python -m benchmarks.elastic_packing
@@ -34,7 +37,8 @@ def _measure(f, work: Path, edge, fcc) -> dict:
     s = elasticity.interior_sample(f.model, f.material, work, edge=edge)
     m = elasticity.measure_moduli(f.material, work, data_file=s.data_file, relax=True, strain=STRAIN)
     return dict(natoms=s.natoms, edge_mm=1e3 * float(s.edge.mean()), removed=s.removed,
-                density_ratio=s.density_ratio, fraction=s.fraction, E_over_Efcc=m.young / fcc["young"],
+                density_ratio=s.density_ratio, carved_density_ratio=s.carved_density_ratio,
+                box_strain=float(s.box_strain.mean()), fraction=s.fraction, E_over_Efcc=m.young / fcc["young"],
                 nu=m.poisson, E100_over_Efcc=m.young_100 / fcc["young"], residual_stress_Pa=s.residual_stress,
                 min_distance_r0=s.min_distance)
 
@@ -56,7 +60,8 @@ def main() -> list[dict]:
                 rows.append(dict(packing="fcc lattice", sphere_over_r=0, natoms=m.natoms, edge_mm=0, removed=0,
                                  density_ratio=1.0, fraction=0.7405, E_over_Efcc=m.young / fcc["young"],
                                  nu=m.poisson, E100_over_Efcc=m.young_100 / fcc["young"],
-                                 residual_stress_Pa=m.residual_pressure, min_distance_r0=f.material.extras["spacing_over_r0"]))
+                                 residual_stress_Pa=m.residual_pressure,
+                                 min_distance_r0=f.material.extras["spacing_over_r0"]))
             edges = EDGES if k == SPHERES[-1] else (None,)
             for edge in edges:
                 row = dict(packing=f"{method} fill interior", sphere_over_r=k, fill_particles=len(f.model),
