@@ -88,6 +88,12 @@ DIRECTIONS = {2: 12, 3: 24}
 SNAP = 1.7
 #: A sweep over all particles first relaxes the layer this many rounds' worth of steps.
 SWEEP_RELAX = 8
+#: A sweep creating at most this fraction of the layer (and at most TAIL_MAX particles) counts as
+#: quiet: its particles are kept but it does not restart the growth.  Without it the fill ends in
+#: a long tail of sweeps (each SWEEP_RELAX rounds of steps) creating 1-6 particles each, as
+#: relaxation reopens single vacancies (measured: 20 of 22 sweeps, 80% of a lattice fill's time).
+TAIL_FRACTION = 2e-3
+TAIL_MAX = 50
 #: Lattice points are kept this many radii away from the walls (the growth fills the rest).
 LATTICE_CLEARANCE = 2.5
 #: Wall attraction in units of the layer's pair epsilon.
@@ -517,10 +523,18 @@ class _Grower:
             py = time.perf_counter() - t0
             self.rounds.append(dict(layer=lay.k, candidates=len(cand), created=len(new), python_s=py,
                                     sweep=front is None))
-            if len(new) == 0:
+            quiet = front is None and len(new) <= min(TAIL_MAX, TAIL_FRACTION * total)
+            if len(new) == 0 or quiet:
+                if len(new):  # fill the last vacancies
+                    self._create(lay, new)
+                    total += len(new)
                 if front is None:
                     sweeps += 1
                     if sweeps >= 2:
+                        if len(new):  # settle them as a sweep would (the final minimisation is slower)
+                            t1 = time.perf_counter()
+                            self.sim.run(SWEEP_RELAX * self.relax_steps)
+                            self.lammps_time += time.perf_counter() - t1
                         break
                 front = None
                 continue
