@@ -389,6 +389,12 @@ def _lattice_points(lo, hi, spacing, dimension, rng) -> np.ndarray:
     return p[np.all((p[:, :dimension] >= lo[:dimension] - spacing) & (p[:, :dimension] <= hi[:dimension] + spacing), axis=1)]
 
 
+def _clear(tree, pts, gap) -> np.ndarray:
+    """(n,) bool: no point of ``tree`` closer than ``gap`` to ``pts`` (n, 3)."""
+    dist, _ = tree.query(pts, distance_upper_bound=gap)
+    return dist >= gap
+
+
 class _Grower:
     """Candidate generation and acceptance for one in-process fill (reduced units)."""
 
@@ -467,18 +473,17 @@ class _Grower:
                 # a hole in the sheet counts only the sheet: a deeper particle under it is
                 # pushed in by the new one, it does not cover the surface
                 ref = mine[self.depth(mine) < lo + SNAP * lay.radius]
-            tree = cKDTree(ref) if len(ref) else None
+            # the layer's own particles reject most candidates: that filter first, the depth
+            # after; queries bounded by the gap (only "is anything closer" is needed)
+            g = gap * lay.spacing
+            if len(ref) and len(pts):
+                pts = pts[_clear(cKDTree(ref), pts, g)]
             pts = pts[self._in_band(lay, pts)]
             for op, og in others:
                 if len(pts):
-                    dist, _ = cKDTree(op).query(pts)
-                    pts = pts[dist >= og]
-            if tree is not None and len(pts):
-                dist, _ = tree.query(pts)
-                pts = pts[dist >= gap * lay.spacing]
+                    pts = pts[_clear(cKDTree(op), pts, og)]
             if out and len(pts):
-                dist, _ = cKDTree(out[0]).query(pts)
-                pts = pts[dist >= gap * lay.spacing]
+                pts = pts[_clear(cKDTree(out[0]), pts, g)]
             out.append(pts[S.thin(pts, gap * lay.spacing, seed=int(self.rng.integers(1 << 31)))])
         return np.concatenate(out) if out else np.zeros((0, 3))
 
