@@ -122,15 +122,9 @@ def _finalize(value):
 
 @lru_cache(maxsize=1)
 def _jinja():
-    import jinja2
+    from .engine import integer, template_environment
 
-    from .engine import integer, templates_dir
-
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(templates_dir())), undefined=jinja2.StrictUndefined,
-                             finalize=_finalize, keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True,
-                             autoescape=False)
-    env.filters.update(sh=_sh, int=integer)
-    return env
+    return template_environment(_finalize, autoescape=False, sh=_sh, int=integer)
 
 
 # --------------------------------------------------------------------------------------

@@ -126,15 +126,24 @@ def templates_dir() -> Path:
     raise FileNotFoundError("ljworkflow templates not found; reinstall the package")
 
 
-@lru_cache(maxsize=1)
-def _jinja():
+def template_environment(finalize, autoescape: bool = True, **filters):
+    """A Jinja2 environment over ``templates/`` whose ``finalize`` decides what may enter the text.
+
+    Decks use :func:`_finalize` with the LAMMPS filters; ``submit.sh`` (ljworkflow.cluster)
+    uses its own finalize with shell quoting.
+    """
     import jinja2
 
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(templates_dir())), undefined=jinja2.StrictUndefined,
-                             finalize=_finalize, keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True,
-                             autoescape=True)
-    env.filters.update(num=num, int=integer, ident=ident, word=word, path=path, comment=comment)
+                             finalize=finalize, keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True,
+                             autoescape=autoescape)
+    env.filters.update(filters)
     return env
+
+
+@lru_cache(maxsize=1)
+def _jinja():
+    return template_environment(_finalize, num=num, int=integer, ident=ident, word=word, path=path, comment=comment)
 
 
 def render(template: str, **context) -> str:
