@@ -38,6 +38,7 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
         raise RunDirectoryError(f"cannot write in {path.parent}: {exc.strerror}. "
                                 "Fix: choose a writable output directory (--out)") from exc
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; outputs get the usual permissions
         with os.fdopen(fd, "w") as f:
             f.write(text)
             f.flush()
@@ -47,6 +48,12 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def atomic_write_json(path: str | os.PathLike, obj) -> Path:

@@ -216,3 +216,13 @@ def test_oversubscribed_mpirun_still_runs(run_dir):
     write_block(run_dir, steps=20)
     m = engine.run_deck(run_dir, np=(os.cpu_count() or 2) + 1)
     assert m["status"] == "complete"
+
+
+def test_atomic_outputs_have_the_usual_permissions(tmp_path):
+    from ljworkflow.rundir import atomic_write_json
+
+    p = atomic_write_json(tmp_path / "m.json", {"a": 1})
+    mask = os.umask(0o022)
+    os.umask(mask)
+    assert p.stat().st_mode & 0o777 == 0o666 & ~mask
+    assert not [q for q in tmp_path.iterdir() if q.name.startswith(".")]  # no temporary left behind
