@@ -89,9 +89,13 @@ SNAP = 1.7
 #: A sweep over all particles first relaxes the layer this many rounds' worth of steps.
 SWEEP_RELAX = 8
 #: A sweep creating at most this fraction of the layer (and at most TAIL_MAX particles) counts as
-#: quiet: its particles are kept but it does not restart the growth.  Without it the fill ends in
+#: quiet: its particles grow as a front but it does not restart the count; the layer ends after two
+#: quiet sweeps in a row (the original rule: two empty ones).  Without it the fill ends in
 #: a long tail of sweeps (each SWEEP_RELAX rounds of steps) creating 1-6 particles each, as
 #: relaxation reopens single vacancies (measured: 20 of 22 sweeps, 80% of a lattice fill's time).
+#: Lattice fills only: a growth fill is still compacting in its tail (its random packing is under
+#: tension), and stopped early the final minimisation opens a void in it (sphere of 30 r:
+#: deep hole 8.7 r after minimisation, 1.9 r before).
 TAIL_FRACTION = 2e-3
 TAIL_MAX = 50
 #: Lattice points are kept this many radii away from the walls (the growth fills the rest).
@@ -427,6 +431,11 @@ class _Grower:
             self.progress.update(added)
         return added
 
+    def _relax(self, steps):
+        t0 = time.perf_counter()
+        self.sim.run(steps)
+        self.lammps_time += time.perf_counter() - t0
+
     def _snap(self, lay, cand):
         """Candidates within SNAP radii of a wall move onto the contact surface (depth = wall + r).
 
@@ -511,12 +520,15 @@ class _Grower:
         self._create(lay, seeds)
         front = None if method == "lattice" else seeds
         total, m = len(seeds), DIRECTIONS[self.dim]
-        sweeps, contact = 0, None
+        sweeps, contact, settled = 0, None, True
         while True:
             if front is None:  # sweep: let the layer compact first, so the voids it opens get filled
-                t1 = time.perf_counter()
-                self.sim.run(SWEEP_RELAX * self.relax_steps)
-                self.lammps_time += time.perf_counter() - t1
+                if sweeps >= 2:  # two quiet sweeps in a row, their fronts grown out
+                    if not settled:  # settle the last particles as a sweep would (minimising them is slower)
+                        self._relax(SWEEP_RELAX * self.relax_steps)
+                    break
+                self._relax(SWEEP_RELAX * self.relax_steps)
+                settled = True
             t0 = time.perf_counter()
             mine, others = self._mine(lay)
             src = mine if front is None else front
@@ -528,23 +540,16 @@ class _Grower:
             py = time.perf_counter() - t0
             self.rounds.append(dict(layer=lay.k, candidates=len(cand), created=len(new), python_s=py,
                                     sweep=front is None))
-            quiet = front is None and len(new) <= min(TAIL_MAX, TAIL_FRACTION * total)
-            if len(new) == 0 or quiet:
-                if len(new):  # fill the last vacancies
-                    self._create(lay, new)
-                    total += len(new)
-                if front is None:
-                    sweeps += 1
-                    if sweeps >= 2:
-                        if len(new):  # settle them as a sweep would (the final minimisation is slower)
-                            t1 = time.perf_counter()
-                            self.sim.run(SWEEP_RELAX * self.relax_steps)
-                            self.lammps_time += time.perf_counter() - t1
-                        break
+            if front is None:
+                # a quiet sweep (lattice fills only) still grows its front, into voids behind
+                # narrow necks, but does not restart the count
+                quiet = TAIL_FRACTION * total if method == "lattice" else 0
+                sweeps = sweeps + 1 if len(new) <= min(TAIL_MAX, quiet) else 0
+            if len(new) == 0:
                 front = None
                 continue
-            sweeps = 0
             self._create(lay, new)
+            settled = False
             total += len(new)
             # the new particles moved while relaxing: take their current positions as the front
             front = self._mine(lay)[0][-len(new):]
