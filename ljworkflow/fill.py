@@ -782,7 +782,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
                   dimension=dim, boundary=boundary, grown="grown.data", nobject=K,
                   groups=[dict(id=f"ljw_t{k + 1}", type=k + 1) for k in range(K)], tables=tab, walls=final_walls,
                   neighbor_skin=0.3 * rmax, exclude=excl, region_cmds=final_regions, region_wall_fixes=rw,
-                  dmax=0.1 * min(pr.radii), ftol=1e-6, thermo_every=max(final_steps // 10, 1), steps=final_steps,
+                  dmax=0.1 * min(pr.radii), etol=1e-8, ftol=1e-6, thermo_every=max(final_steps // 10, 1), steps=final_steps,
                   output="object.data")
     from .rundir import atomic_write_text
 
