@@ -48,5 +48,22 @@ def write_csv(name: str, rows: list[dict], info: dict | None = None) -> Path:
     return path
 
 
+def read_csv(name: str) -> list[dict]:
+    """Rows of ``results/<name>.csv`` with numbers and booleans converted (empty -> None)."""
+
+    def value(v):
+        if v in ("", None):
+            return None
+        if v in ("True", "False"):
+            return v == "True"
+        try:
+            return float(v)
+        except ValueError:
+            return v
+
+    with open(RESULTS / f"{name}.csv") as f:
+        return [{k: value(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
 def read_meta(name: str) -> dict:
     return json.loads((RESULTS / f"{name}.meta.json").read_text())

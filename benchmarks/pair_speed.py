@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import RESULTS, write_csv
+from benchmarks import RESULTS, read_csv, write_csv
 
 NAME = "pair_speed"
 RC_OVER_R0 = None  # set from 12-6 at eta_c = 0.02
@@ -208,21 +208,6 @@ def plot(speed_rows, eta_rows, dt_rows, path):
     fig.savefig(path, dpi=120)
 
 
-def _read(name: str) -> list[dict]:
-    import csv
-
-    def conv(v):
-        if v in ("True", "False"):
-            return v == "True"
-        try:
-            return float(v)
-        except ValueError:
-            return v
-
-    with open(RESULTS / f"{name}.csv") as f:
-        return [{k: conv(v) for k, v in row.items()} for row in csv.DictReader(f)]
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cells", type=int, default=13)
@@ -241,7 +226,7 @@ def main(argv=None):
         write_csv(f"{NAME}_eta", eta_sweep(work, 8, 200))
     if "dt" in parts:
         write_csv(f"{NAME}_dt", dt_sweep(work))
-    srows, erows, drows = (_read(f"{NAME}{suffix}") for suffix in ("", "_eta", "_dt"))
+    srows, erows, drows = (read_csv(f"{NAME}{suffix}") for suffix in ("", "_eta", "_dt"))
     plot(srows, erows, drows, RESULTS / f"{NAME}.png")
     for r in srows:
         print(f"{r['pot']:9s} {r['config']:32s} {r['ratio_lj_cut']:.3f} x lj/cut  force error {r['force_error']:.1e}")

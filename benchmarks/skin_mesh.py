@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import RESULTS, meta, write_csv
+from benchmarks import RESULTS, meta, read_csv, write_csv
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import reference_fills as rf  # noqa: E402  (the reference shapes and fills of the tests)
@@ -168,23 +168,6 @@ def _info() -> dict:
             "pysplashsurf": version("pysplashsurf")}
 
 
-def _read(name) -> list[dict]:
-    import csv
-
-    def num(v):
-        if v in ("", None):
-            return None
-        if v in ("True", "False"):
-            return v == "True"
-        try:
-            return float(v)
-        except ValueError:
-            return v
-
-    with open(RESULTS / f"{name}.csv") as f:
-        return [{k: num(v) for k, v in r.items()} for r in csv.DictReader(f)]
-
-
 def main(argv=None) -> int:
     argv = argv if argv is not None else sys.argv[1:]
     quick = "--quick" in argv
@@ -192,7 +175,7 @@ def main(argv=None) -> int:
     if "--chart" in argv:
         from benchmarks import read_meta
 
-        chart(_read(name), read_meta(name), RESULTS / f"{name}.png")
+        chart(read_csv(name), read_meta(name), RESULTS / f"{name}.png")
         return 0
     scale = 0.35 if quick else 1.0
     rows = skin_rows(40.0 if quick else 110.0, (1.0,) if quick else (0.75, 1.0, 1.25))
