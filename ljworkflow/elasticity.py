@@ -37,7 +37,7 @@ _VOIGT = {3: ("xx", "yy", "zz", "yz", "xz", "xy"), 2: ("xx", "yy", "xy")}
 
 
 @dataclass(frozen=True, eq=False)
-class Measurement:
+class Measurement(lattice.StiffnessModuli):
     """Moduli measured on a periodic sample, SI (Pa in 3D, N/m in 2D).
 
     C : (6, 6) or (3, 3) float Voigt stiffness, SI; natoms, strain used, residual pressure
@@ -48,21 +48,6 @@ class Measurement:
     natoms: int
     strain: float
     residual_pressure: float
-
-    def moduli(self) -> dict:
-        return lattice.isotropic_moduli(self.C)
-
-    @property
-    def young(self) -> float:
-        return self.moduli()["young"]
-
-    @property
-    def poisson(self) -> float:
-        return self.moduli()["poisson"]
-
-    @property
-    def young_100(self) -> float:
-        return self.moduli()["young_100"]
 
 
 def _lattice_density(material: Material) -> float:

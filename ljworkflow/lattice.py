@@ -117,8 +117,35 @@ def equilibrium_spacing(potential, rc: float, packing: str = "fcc") -> float:
     return a
 
 
+class StiffnessModuli:
+    """Moduli of a Voigt stiffness matrix ``self.C`` (shared by lattice sums and measurements)."""
+
+    C: np.ndarray
+
+    def moduli(self) -> dict:
+        return isotropic_moduli(self.C)
+
+    @property
+    def young(self) -> float:
+        """Voigt-Reuss-Hill isotropic Young modulus."""
+        return self.moduli()["young"]
+
+    @property
+    def poisson(self) -> float:
+        return self.moduli()["poisson"]
+
+    @property
+    def young_100(self) -> float:
+        """Young modulus for uniaxial stress along x ([100] in fcc)."""
+        return self.moduli()["young_100"]
+
+    @property
+    def poisson_100(self) -> float:
+        return self.moduli()["poisson_100"]
+
+
 @dataclass(frozen=True, eq=False)
-class Elastic:
+class Elastic(StiffnessModuli):
     """Zero-temperature elastic constants of a packing (units of the potential: energy/length^D).
 
     C : (6, 6) float Voigt matrix in 3D (xx yy zz yz xz xy), (3, 3) in 2D (xx yy xy), cubic /
@@ -151,26 +178,6 @@ class Elastic:
         """C44 in 3D, C66 (in-plane shear) in 2D."""
         return float(self.C[-1, -1])
 
-    @property
-    def young_100(self) -> float:
-        return 1.0 / float(np.linalg.inv(self.C)[0, 0])
-
-    @property
-    def poisson_100(self) -> float:
-        S = np.linalg.inv(self.C)
-        return float(-S[0, 1] / S[0, 0])
-
-    def moduli(self) -> dict:
-        return isotropic_moduli(self.C)
-
-    @property
-    def young(self) -> float:
-        """Voigt-Reuss-Hill isotropic Young modulus."""
-        return self.moduli()["young"]
-
-    @property
-    def poisson(self) -> float:
-        return self.moduli()["poisson"]
 
 
 def isotropic_moduli(C: np.ndarray) -> dict:
