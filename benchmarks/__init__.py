@@ -30,6 +30,12 @@ def meta() -> dict:
             "machine": platform.machine(), "versions": software_versions()}
 
 
+def stamp(fig, info: dict | None = None) -> None:
+    """Machine and date in a chart's corner (the same figures as the CSV's meta.json)."""
+    info = info or meta()
+    fig.text(0.01, 0.01, f"{info['host']} {info['date'][:10]} {info['cpu'][:40]} {info['cores']} cores", fontsize=6)
+
+
 def write_csv(name: str, rows: list[dict], info: dict | None = None) -> Path:
     """``results/<name>.csv`` from dict rows, and ``results/<name>.meta.json`` beside it."""
     from ljworkflow.rundir import atomic_write_json, atomic_write_text

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import RESULTS, meta, write_csv
+from benchmarks import RESULTS, stamp, write_csv
 from ljworkflow import analysis, scenes
 from ljworkflow.errors import UnstableSimulation
 
@@ -87,8 +87,7 @@ def main(argv=None):
     ax.set_ylabel("energy drift / kinetic energy")
     ax.set_title("undamped vibrating fcc ball, 123 particles, same physical time", fontsize=10)
     ax.legend(fontsize=8)
-    info = meta()
-    fig.text(0.01, 0.01, f"{info['host']} {info['date'][:10]} {info['cpu'][:40]}", fontsize=6)
+    stamp(fig)
     fig.tight_layout()
     fig.savefig(RESULTS / "dt_stability.png", dpi=120)
     return 0

@@ -18,7 +18,7 @@ import sys
 import tempfile
 import time
 
-from benchmarks import RESULTS, write_csv
+from benchmarks import RESULTS, read_csv, write_csv
 
 R = 0.0005
 
@@ -60,7 +60,7 @@ def chart(rows_):
     ax.plot(n, [float(r["coverage_p99"]) for r in rows_], "o-", label="surface coverage p99 / r")
     ax.plot(n, [float(r["outer_gap_max"]) for r in rows_], "s-", label="outer layer gap / skin d")
     for r in rows_:
-        ax.annotate(f"{r['layers']} layer(s)", (int(r["particles"]), float(r["coverage_p99"])), fontsize=8)
+        ax.annotate(f"{int(r['layers'])} layer(s)", (int(r["particles"]), float(r["coverage_p99"])), fontsize=8)
     ax.axhline(0.75, color="C0", ls="--", lw=0.8)
     ax.axhline(0.25, color="C1", ls="--", lw=0.8)
     ax.set_xlabel("particles")
@@ -74,9 +74,7 @@ def chart(rows_):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if "--chart" in argv:
-        import csv
-
-        chart(list(csv.DictReader(open(RESULTS / "fill_layers.csv"))))
+        chart(read_csv("fill_layers"))
         return
     r = rows(quick="--quick" in argv)
     write_csv("fill_layers", r, {"skin_radius_m": R, "note": "one core, machine shared"})

@@ -18,7 +18,7 @@ import sys
 import tempfile
 import time
 
-from benchmarks import RESULTS, write_csv
+from benchmarks import RESULTS, read_csv, write_csv
 
 SPHERE_RADII = (8.0, 12.0, 18.0)  # sphere radius in skin radii
 CUBE_SIDES = (24.0, 32.0)          # cube side in skin radii (holes 1/4 of the side in radius)
@@ -80,9 +80,7 @@ def chart(rows_):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if "--chart" in argv:
-        import csv
-
-        chart(list(csv.DictReader(open(RESULTS / "fill_speed.csv"))))
+        chart(read_csv("fill_speed"))
         return
     r = rows(quick="--quick" in argv, big="--big" in argv)
     write_csv("fill_speed", r, {"skin_radius_m": R, "note": "one core, machine shared: compare within one run"})

@@ -19,7 +19,7 @@ from dataclasses import replace
 from pathlib import Path
 
 
-from benchmarks import RESULTS, meta, write_csv
+from benchmarks import RESULTS, stamp, write_csv
 from ljworkflow import analysis, scenes
 from ljworkflow.errors import UnstableSimulation
 from ljworkflow.particles import read_data
@@ -59,8 +59,6 @@ def main(argv=None):
                 rows.append(one(load, imp, a.size, Path(tmp)))
                 print(rows[-1], flush=True)
     write_csv("regime_map", rows, {"object_size_spacings": a.size, "what": __doc__.splitlines()[0]})
-    info = meta()
-    stamp = f"{info['host']} {info['date'][:10]} {info['cpu'][:40]}"
     import matplotlib
 
     matplotlib.use("Agg")
@@ -84,7 +82,7 @@ def main(argv=None):
     ax.set_ylabel("impact energy per particle / pair binding energy")
     ax.set_title("drop regimes (labels: RMSD / size after release)", fontsize=10)
     ax.legend(loc="upper left", fontsize=8)
-    fig.text(0.01, 0.01, stamp, fontsize=6)
+    stamp(fig)
     fig.tight_layout()
     fig.savefig(RESULTS / "regime_map.png", dpi=120)
     return 0

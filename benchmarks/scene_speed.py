@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import RESULTS, meta, write_csv
+from benchmarks import RESULTS, stamp, write_csv
 from ljworkflow import _runtime, engine, scenes
 from ljworkflow.rundir import read_manifest
 
@@ -111,8 +111,7 @@ def main(argv=None):
     ax[1].set_xticks([0, 1, 2, 3], ["in LAMMPS\n1 rank", "in LAMMPS\n2 ranks", "efficiency\nscene", "efficiency\nbare"])
     ax[1].set_ylim(0, 1.1)
     ax[1].set_title("targets: share >= 0.95 (--), efficiency >= 0.85 (:)", fontsize=10)
-    info = meta()
-    fig.text(0.01, 0.01, f"{info['host']} {info['date'][:10]} {info['cpu'][:40]} {info['cores']} cores", fontsize=6)
+    stamp(fig)
     fig.tight_layout()
     fig.savefig(RESULTS / "scene_speed.png", dpi=120)
     return 0

@@ -64,6 +64,18 @@ def fcc_clipped(shape, r: float) -> np.ndarray:
     return p[shape.sdf(p) >= r]
 
 
+def _repulsion(p: np.ndarray, r: float) -> np.ndarray:
+    """(m, 3) displacement pushing every overlapping pair (centres closer than 2 r) half-way apart."""
+    pairs = cKDTree(p).query_pairs(2.0 * r, output_type="ndarray")
+    d = p[pairs[:, 1]] - p[pairs[:, 0]]
+    dist = np.linalg.norm(d, axis=1)
+    push = (0.5 * (2.0 * r - dist) / np.maximum(dist, 1e-12))[:, None] * d
+    move = np.zeros_like(p)
+    np.add.at(move, pairs[:, 0], -push)
+    np.add.at(move, pairs[:, 1], push)
+    return move
+
+
 def relaxed_fill(shape, r: float, steps: int = 12) -> np.ndarray:
     """Lattice inside, outermost band projected onto the surface offset by r and relaxed; (m, 3)."""
     p = fcc_points(*shape.bounds, r)
@@ -74,13 +86,7 @@ def relaxed_fill(shape, r: float, steps: int = 12) -> np.ndarray:
     eps = 1e-3 * r
     p[band] = _project(shape.sdf, p[band], r, eps)
     for _ in range(steps):
-        pairs = cKDTree(p).query_pairs(2.0 * r, output_type="ndarray")
-        d = p[pairs[:, 1]] - p[pairs[:, 0]]
-        dist = np.linalg.norm(d, axis=1)
-        push = (0.5 * (2.0 * r - dist) / np.maximum(dist, 1e-12))[:, None] * d
-        move = np.zeros_like(p)
-        np.add.at(move, pairs[:, 0], -push)
-        np.add.at(move, pairs[:, 1], push)
+        move = _repulsion(p, r)
         move[~band] *= 0.5  # the interior lattice stays nearly put
         p = p + 0.6 * move
         s = shape.sdf(p)
@@ -105,13 +111,7 @@ def dense_fill(shape, r: float, depth: float = 3.0, steps: int = 30) -> np.ndarr
     eps = 1e-3 * r
     p[band] = _project(shape.sdf, p[band], r + s[band] / (r + depth * r) * depth * r, eps)
     for _ in range(steps):
-        pairs = cKDTree(p).query_pairs(2.0 * r, output_type="ndarray")
-        d = p[pairs[:, 1]] - p[pairs[:, 0]]
-        dist = np.linalg.norm(d, axis=1)
-        push = (0.5 * (2.0 * r - dist) / np.maximum(dist, 1e-12))[:, None] * d
-        move = np.zeros_like(p)
-        np.add.at(move, pairs[:, 0], -push)
-        np.add.at(move, pairs[:, 1], push)
+        move = _repulsion(p, r)
         p = p + 0.5 * move
         out = shape.sdf(p) < r
         p[out] = _project(shape.sdf, p[out], r, eps, steps=2)
