@@ -20,7 +20,6 @@ import math
 import numbers
 import os
 import re
-import select
 import signal
 import subprocess
 import threading
@@ -215,6 +214,7 @@ class Simulation:
         self.directory = Path(directory).absolute()
         self.log_path = self.directory / log if log else None
         self.comm = comm
+        self._in_call, self._watcher = False, None
         self._cwd = os.getcwd()
         os.chdir(self.directory)
         try:
@@ -230,6 +230,12 @@ class Simulation:
         self.close()
 
     def close(self):
+        if getattr(self, "_watcher", None) is not None:
+            os.write(self._wake[1], bytes([self._STOP_WATCHER]))
+            self._watcher.join()
+            for fd in self._wake:
+                os.close(fd)
+            self._watcher = None
         if getattr(self, "lmp", None) is not None:
             self.lmp.close()
             self.lmp = None
@@ -246,50 +252,50 @@ class Simulation:
         finally:
             os.chdir(self._cwd)
 
+    _STOP_WATCHER = 255  # not a signal number: tells the watcher thread to end
+
+    def _start_watcher(self):
+        """One wake-up pipe and one watcher thread per instance (a thread per call cost 0.7 ms)."""
+        r, w = os.pipe()
+        os.set_blocking(w, False)
+
+        def watch():
+            while True:
+                got = set(os.read(r, 64))  # blocks without polling; ctypes and os.read free the GIL
+                if self._STOP_WATCHER in got:
+                    return
+                if got & {signal.SIGINT, signal.SIGTERM} and self._in_call:
+                    self.lmp.force_timeout()
+
+        self._wake = (r, w)
+        self._watcher = threading.Thread(target=watch, daemon=True)
+        self._watcher.start()
+
     @contextmanager
     def _interruptible(self):
         """Let SIGINT/SIGTERM stop a run that is inside LAMMPS's C code.
 
         Python handlers only run when the C call returns, but the signal is also written
-        to a wake-up pipe at once; a watcher thread reads it and calls LAMMPS's
+        to a wake-up pipe at once; the watcher thread reads it and calls LAMMPS's
         ``force_timeout`` (ctypes releases the GIL), so the run ends at its next timeout
         check (every 10 steps) and :class:`RunInterrupted` is raised here.
         """
-        if threading.current_thread() is not threading.main_thread() or getattr(self, "_guarding", False):
+        if threading.current_thread() is not threading.main_thread() or self._in_call:
             yield
             return
-        self._guarding = True
-        r, w = os.pipe()
-        os.set_blocking(w, False)
+        if self._watcher is None:
+            self._start_watcher()
         hit: list[int] = []
         old_handlers = {s: signal.signal(s, lambda sig, _f: hit.append(sig)) for s in (signal.SIGINT, signal.SIGTERM)}
-        old_fd = signal.set_wakeup_fd(w, warn_on_full_buffer=False)
-        done = threading.Event()
-
-        def watch():
-            while not done.is_set():
-                if select.select([r], [], [], 0.1)[0]:
-                    if set(os.read(r, 64)) & {signal.SIGINT, signal.SIGTERM}:
-                        self.lmp.force_timeout()
-                        return
-
-        watcher = threading.Thread(target=watch, daemon=True)
-        watcher.start()
+        old_fd = signal.set_wakeup_fd(self._wake[1], warn_on_full_buffer=False)
+        self._in_call = True
         try:
             yield
         finally:
-            done.set()
-            try:  # wake the watcher now rather than at its 0.1 s select timeout (0.1 s per call)
-                os.write(w, b"\0")
-            except BlockingIOError:
-                pass
-            watcher.join()
+            self._in_call = False
             signal.set_wakeup_fd(old_fd)
             for s, h in old_handlers.items():
                 signal.signal(s, h)
-            os.close(r)
-            os.close(w)
-            self._guarding = False
         if hit:
             self.lmp.command("timer timeout off")  # later runs of this instance work again
             raise RunInterrupted(f"signal {signal.Signals(hit[0]).name} at step {self.step}; "
