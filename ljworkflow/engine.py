@@ -342,7 +342,9 @@ class Simulation:
         """Per-atom property for all atoms on every rank, sorted by atom id.
 
         ``x``, ``v``, ``f`` -> (n, 3) float; ``type``, ``id`` -> (n,) int; ``radius``,
-        ``mass`` (per-atom, atom_style sphere) -> (n,) float.
+        ``mass`` (per-atom, atom_style sphere) -> (n,) float.  Atom ids need not be
+        consecutive (atoms deleted or added between segments): the values are gathered in
+        rank order with their ids and sorted.
         """
         shapes = {"x": (1, 3), "v": (1, 3), "f": (1, 3), "type": (0, 1), "id": (0, 1), "radius": (1, 1),
                   "rmass": (1, 1), "image": (0, 1)}
@@ -352,21 +354,16 @@ class Simulation:
             raise InvalidInput("per-atom property", name, f"one of {sorted(shapes)}")
         kind, count = shapes[name]
         n = self.natoms
-        data = self._call(self.lmp.gather_atoms, name, kind, count)
-        arr = np.ctypeslib.as_array(data) if n else np.zeros(0)
-        arr = np.array(arr[: n * count], dtype=float if kind else np.int64)
-        return arr.reshape(n, 3) if count == 3 else arr
+        if n == 0:
+            return np.zeros((0, 3) if count == 3 else 0, dtype=float if kind else np.int64)
 
-    def scatter(self, name: str, values: np.ndarray):
-        """Set a per-atom property of all atoms (ordered by id, as :meth:`gather` returns)."""
-        import ctypes
+        def concat(prop, k, c):
+            data = self._call(self.lmp.gather_atoms_concat, prop, k, c)
+            return np.array(np.ctypeslib.as_array(data)[: n * c], dtype=float if k else np.int64)
 
-        values = np.ascontiguousarray(values, dtype=float if name in ("x", "v", "radius", "rmass") else np.int32)
-        kind = 1 if values.dtype == float else 0
-        count = 3 if values.ndim == 2 else 1
-        ctype = ctypes.c_double if kind else ctypes.c_int
-        buf = (ctype * values.size)(*values.ravel())
-        self._call(self.lmp.scatter_atoms, name, kind, count, buf)
+        order = np.argsort(concat("id", 0, 1), kind="stable")
+        arr = concat(name, kind, count).reshape(n, count)[order]
+        return arr if count == 3 else arr[:, 0]
 
     def create_atoms(self, types: np.ndarray, positions: np.ndarray, radii: np.ndarray, masses: np.ndarray,
                      velocities: np.ndarray | None = None, group: str | None = None) -> int:

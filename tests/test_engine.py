@@ -226,3 +226,15 @@ def test_atomic_outputs_have_the_usual_permissions(tmp_path):
     os.umask(mask)
     assert p.stat().st_mode & 0o777 == 0o666 & ~mask
     assert not [q for q in tmp_path.iterdir() if q.name.startswith(".")]  # no temporary left behind
+
+
+def test_gather_after_deleting_atoms_sorts_by_id(run_dir):
+    write_block(run_dir, steps=0)
+    with engine.Simulation(run_dir.path) as sim:
+        sim.file("in.lmp")
+        x = sim.gather("x")
+        sim.command("group gone id 3:200:2")
+        sim.command("delete_atoms group gone compress no")  # ids 3, 5, ..., 199 now missing
+        ids = sim.gather("id")
+        assert len(ids) == 256 - 99 and np.all(np.diff(ids) > 0) and 3 not in ids and 4 in ids
+        np.testing.assert_array_equal(sim.gather("x"), x[ids - 1])
