@@ -503,7 +503,10 @@ class _Grower:
             p = _lattice_points(lo, hi, lay.spacing, self.dim, self.rng)
             blo, bhi = lay.band
             d = self.depth(p)
-            return p[(d >= blo + LATTICE_CLEARANCE * lay.radius) & (d <= bhi - LATTICE_CLEARANCE * lay.radius)]
+            p = p[(d >= blo + LATTICE_CLEARANCE * lay.radius) & (d <= bhi - LATTICE_CLEARANCE * lay.radius)]
+            if len(p):
+                return p
+            # a layer thinner than the lattice's wall clearance: start it from random seeds instead
         vol = float(np.prod((hi - lo)[: self.dim]))
         n = int(min(2e5, max(1000, 20 * vol / (6 * lay.spacing) ** self.dim)))
         p = np.zeros((n, 3))

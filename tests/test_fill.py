@@ -228,3 +228,12 @@ def test_wall_integral_matches_the_analytic_walls():
     assert h3 == pytest.approx(1.0, abs=1e-5) and d3 == pytest.approx(1.2 * math.pi, rel=2e-3)
     h2, d2 = F._wall_integral(2, 12.0)
     assert h2 == pytest.approx((15 / 8 / (693 / 256)) ** (-1 / 6), abs=1e-5) and d2 == pytest.approx(1.8926, rel=2e-3)
+
+
+def test_lattice_fill_of_walls_thinner_than_its_clearance_starts_from_seeds(tmp_path):
+    """cube_with_holes.toml at r = 1.5 mm: 3.3 radii between bore and face leave no lattice seed
+    after the wall clearance; the layer is grown from random seeds instead of coming out empty."""
+    shape = S.read_shape(__import__("pathlib").Path(__file__).resolve().parent.parent
+                         / "examples/shapes/cube_with_holes.toml")
+    f = F.fill(shape, radius=1.5e-3, layers=1, method="lattice", out=tmp_path / "f", progress=False)
+    assert len(f.model) > 150 and f.accuracy["centres_outside"] == 0
