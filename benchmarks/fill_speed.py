@@ -1,11 +1,14 @@
 """Fill speed vs accuracy (issue 4): growth from seeds and lattice fill of a sphere and of the
-paper's cube with holes at several resolutions, side by side in one run, one core.
+paper's cube with holes at several resolutions, a torus mesh and a scan-like mesh (marching
+cubes of a segmented, bumpy 3D image, as a CT pipeline gives), side by side in one run.
 
 For each fill: wall time, time inside LAMMPS, particle count, and the accuracy figures of
 ``ljworkflow.fill.accuracy`` (deep hole, surface coverage p99, outer-layer gap, packing
 fraction).  Writes benchmarks/results/fill_speed.csv (+ .meta.json) and fill_speed.png
 (accuracy vs time).  Run: ``.venv/bin/python -m benchmarks.fill_speed`` (``--quick``: the two
-smallest sizes only; ``--big``: adds a ~20k-particle sphere; ``--chart``: redraw from the CSV).
+smallest sizes only; ``--big``: adds ~20k- and ~100k-particle spheres; ``--chart``: redraw from
+the CSV).  Fills below 20k particles run on one core; the big ones' final relaxation (in.lmp)
+runs on both (``fill(ranks=None)``), their growth in-process on one.
 """
 
 from __future__ import annotations
@@ -18,11 +21,47 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+
 from benchmarks import RESULTS, read_csv, write_csv
 
 SPHERE_RADII = (8.0, 12.0, 18.0)  # sphere radius in skin radii
 CUBE_SIDES = (24.0, 32.0)          # cube side in skin radii (holes 1/4 of the side in radius)
+BIG_SPHERES = (30.0, 52.0)         # ~20k and ~100k particles
 R = 0.001
+
+
+def torus_mesh(major=14 * R, minor=6 * R):
+    import trimesh
+
+    from ljworkflow import shapes as S
+
+    return S.check_mesh(trimesh.creation.torus(major, minor, major_sections=128, minor_sections=64), name="torus")
+
+
+def scan_like_mesh(size=16 * R, voxel=0.5 * R, seed=5):
+    """Marching cubes of a segmented image: a lumpy blob (sum of Gaussians) with noise, filtered
+    and thresholded, largest component, cavities filled."""
+    import trimesh
+    from scipy import ndimage
+    from skimage.measure import marching_cubes
+
+    from ljworkflow import shapes as S
+
+    rng = np.random.default_rng(seed)
+    n = int(2.6 * size / voxel)
+    g = (np.arange(n) - n / 2) * voxel
+    X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
+    f = np.zeros_like(X)
+    for c, w in zip(rng.normal(scale=0.35 * size, size=(6, 3)), rng.uniform(0.5, 0.8, 6) * size):
+        f += np.exp(-((X - c[0]) ** 2 + (Y - c[1]) ** 2 + (Z - c[2]) ** 2) / (2 * (0.5 * w) ** 2))
+    # scanner noise, the usual Gaussian pre-filter, a threshold: bumpy, voxel-sized triangles
+    seg = ndimage.gaussian_filter(f + rng.normal(scale=0.15, size=f.shape), 1.0) > 0.5
+    lab, k = ndimage.label(seg)
+    seg = lab == (1 + np.argmax(ndimage.sum(seg, lab, range(1, k + 1))))
+    seg = ndimage.binary_fill_holes(seg)
+    v, fc, _, _ = marching_cubes(np.pad(seg, 1).astype(float), 0.5, spacing=(voxel,) * 3)
+    return S.check_mesh(trimesh.Trimesh(v, fc), name="scan-like")
 
 
 def rows(quick=False, big=False):
@@ -31,8 +70,10 @@ def rows(quick=False, big=False):
 
     cases = [("sphere", k, S.Sphere((0, 0, 0), k * R)) for k in SPHERE_RADII[: 2 if quick else None]]
     cases += [("cube_with_holes", k, S.cube_with_holes(k * R, k * R / 4)) for k in CUBE_SIDES[: 1 if quick else None]]
+    if not quick:
+        cases += [("torus_mesh", 20.0, torus_mesh()), ("scan_like_mesh", 16.0, scan_like_mesh())]
     if big:
-        cases.append(("sphere", 30.0, S.Sphere((0, 0, 0), 30 * R)))
+        cases += [("sphere", k, S.Sphere((0, 0, 0), k * R)) for k in BIG_SPHERES]
     out = []
     for name, size, shape in cases:
         for method in F.METHODS:
@@ -42,6 +83,7 @@ def rows(quick=False, big=False):
                 wall = time.perf_counter() - t
             a = res.accuracy
             row = dict(shape=name, size_over_r=size, method=method, particles=len(res.model), wall_s=round(wall, 2),
+                       final_relax_ranks=res.timings.get("final_ranks", 1),
                        lammps_s=round(res.timings["lammps_s"], 2),
                        lammps_fraction_of_fill=round(res.timings["lammps_s"] / (res.timings["total_s"]
                                                                                   - res.timings["accuracy_s"]), 3),
@@ -63,12 +105,14 @@ def chart(rows_):
     for ax, key, target, label in zip(axes, ("deep_hole_max", "coverage_p99", "outer_gap_max"), (2.2, 0.75, 0.25),
                                       ("deepest hole / r", "surface coverage p99 / r", "outer layer gap / skin d")):
         for method, mk in (("growth", "o"), ("lattice", "s")):
-            for shape, c in (("sphere", "C0"), ("cube_with_holes", "C1")):
+            for shape, c in (("sphere", "C0"), ("cube_with_holes", "C1"), ("torus_mesh", "C2"), ("scan_like_mesh", "C3")):
                 pts = [r for r in rows_ if r["method"] == method and r["shape"] == shape]
+                if not pts:
+                    continue
                 ax.plot([float(r["wall_s"]) for r in pts], [float(r[key]) for r in pts], mk + "-", color=c,
                         label=f"{method}, {shape}")
         ax.axhline(target, color="k", ls="--", lw=0.8)
-        ax.set_xlabel("fill wall time (s, 1 core)")
+        ax.set_xlabel("fill wall time (s)")
         ax.set_ylabel(label)
         ax.set_xscale("log")
     axes[0].legend(fontsize=7)
@@ -83,7 +127,8 @@ def main(argv=None):
         chart(read_csv("fill_speed"))
         return
     r = rows(quick="--quick" in argv, big="--big" in argv)
-    write_csv("fill_speed", r, {"skin_radius_m": R, "note": "one core, machine shared: compare within one run"})
+    write_csv("fill_speed", r, {"skin_radius_m": R, "note": "growth on one core; final relaxation on both from 20k "
+                                "particles; machine shared: compare within one run"})
     chart(r)
 
 

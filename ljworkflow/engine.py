@@ -365,6 +365,23 @@ class Simulation:
         arr = concat(name, kind, count).reshape(n, count)[order]
         return arr if count == 3 else arr[:, 0]
 
+    def set_flags(self, name: str, ids: np.ndarray, values: np.ndarray):
+        """Set the custom per-atom integer ``i_<name>`` (``fix property/atom i_<name>``) of the atoms ``ids``.
+
+        Decks turn such flags into groups (``group G variable``), so Python can choose which
+        atoms move between run segments without a command line listing thousands of ids.
+        """
+        import ctypes
+
+        ids = np.ascontiguousarray(ids, dtype=np.int32)
+        values = np.ascontiguousarray(values, dtype=np.int32)
+        if len(ids) != len(values):
+            raise InvalidInput("flags", f"{len(values)} values for {len(ids)} atoms", "one value per atom id")
+        if len(ids) == 0:
+            return
+        as_c = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_int))  # noqa: E731
+        self._call(self.lmp.scatter_atoms_subset, f"i_{ident(name)}", 0, 1, len(ids), as_c(ids), as_c(values))
+
     def create_atoms(self, types: np.ndarray, positions: np.ndarray, radii: np.ndarray, masses: np.ndarray,
                      velocities: np.ndarray | None = None, group: str | None = None) -> int:
         """Add atoms in one batch (reduced units); returns how many LAMMPS kept.

@@ -18,17 +18,23 @@ Growth from seeds (the paper's algorithm), one layer at a time, kernel first::
                     (KD-tree, vectorised maximal independent set)
         create:     Simulation.create_atoms, one batch
         relax:      damped integration in LAMMPS (nve/limit + viscous) with the
-                    boundaries: fix wall/region (CSG) or wall particles (meshes)
-        when the front accepts nothing: relax longer, then sweep (candidates around every
-                    particle, plus for the skin points of its contact surface kept down to
-                    0.7 a from the sheet touching the surface, so that sheet is close-packed)
+                    boundaries: fix wall/region (CSG) or wall particles (meshes); only
+                    the particles within 2 spacings of the new ones move, the rest of the
+                    layer holds still and its pairs among themselves leave the neighbour
+                    lists (a round costs in proportion to the front, not to the layer)
+        when the front accepts nothing: relax the whole layer longer, then sweep
+                    (candidates around every particle, plus for the skin points of its
+                    contact surface kept down to 0.7 a from the sheet touching the
+                    surface, so that sheet is close-packed)
     until two sweeps accept nothing
 
 Lattice fill: the seeds are an fcc (hexagonal in 2D) lattice at the equilibrium spacing,
 randomly oriented, clipped to the band; the same loop then fills the gaps the clipped
 lattice leaves along the curved boundaries (a lattice merely clipped leaves ~1.5 r at the
-surface).  Both end with ``in.lmp``: separations removed, every layer relaxed together
-with the cross-layer pairs (``r0 = r_i + r_j``) against the input surface by energy
+surface).  The lattice's deep core, beyond the reach of every creation and of the atoms it
+moves (clearance + 3 spacings + cutoff), stays out of LAMMPS until the final relaxation.
+Both end with ``in.lmp``: separations removed, every layer relaxed together with the
+cross-layer pairs (``r0 = r_i + r_j``) against the input surface by energy
 minimisation (damped dynamics would let the small skin particles flow into the kernel's
 surface pockets: with ``eps_ij ~ r0_ij^D`` the cross bonds are the strongest), ``object.data``
 written.  The deck is standalone (``mpirun -np N lmp -in in.lmp`` redoes it).
@@ -73,6 +79,8 @@ from .units import Scales
 METHODS = ("growth", "lattice")
 #: Refuse fills estimated above this many particles unless ``force=True``.
 MAX_PARTICLES = 1_000_000
+#: Fills estimated at this many particles or more run their final relaxation on every core.
+PARALLEL_FROM = 20_000
 #: LAMMPS memory per particle (positions, neighbour lists at ~55 neighbours, ghosts), measured
 #: roughly from ``Per MPI rank memory`` of 30k-particle fills; Python side ~ the same again.
 BYTES_PER_PARTICLE = 2000
@@ -100,12 +108,22 @@ TAIL_FRACTION = 2e-3
 TAIL_MAX = 50
 #: Lattice points are kept this many radii away from the walls (the growth fills the rest).
 LATTICE_CLEARANCE = 2.5
+#: While the front grows, atoms within this many spacings of the particles created last move
+#: while those relax; the rest of the layer holds still and its pairs with itself leave the
+#: neighbour lists, so a round costs in proportion to the front, not to the layer.  Sweeps
+#: relax the whole layer: relaxing only around their creations left the packing strained
+#: (the final minimisation then took 2.4x the iterations and the outer-layer figure got worse).
+ACTIVE_RANGE = 2.0
 #: Wall attraction in units of the layer's pair epsilon.
 WALL_EPSILON = 2.0
 #: Wall particles on mesh / polygon surfaces: spacing and lj/cut range (in sigma) of their pairs.
 #: At 0.8 r spacing the corrugation of the summed wall is ~1e-4 of its depth.
 WALL_SPACING = 0.8
 WALL_CUT = 1.8
+#: Neighbour-list skin of the fill decks, in radii of the biggest particle: new particles move
+#: up to 0.1 r per step, and a rebuild sorts every atom of the layer, still ones included; at
+#: 0.3 r the lists were rebuilt every 2-3 steps (60 % of a 100k-particle round).
+NEIGHBOR_SKIN = 0.6
 #: Fill time step as a multiple of the material's (damped, displacement-limited runs stay stable).
 DT_FACTOR = 3.0
 #: Acceptance figures of the issue (r = local particle radius).
@@ -360,6 +378,7 @@ class _Layer:
     stiffness: float
     deepest: float = math.inf   # deepest centre: the inner layer's contact plane
     cross: dict = field(default_factory=dict)  # inner type -> equilibrium spacing to it
+    reach: float = 0.0          # pair cutoff plus neighbour skin
 
 
 def _random_directions(n: int, dimension: int, rng) -> np.ndarray:
@@ -400,14 +419,24 @@ def _clear(tree, pts, gap) -> np.ndarray:
 
 
 class _Grower:
-    """Candidate generation and acceptance for one in-process fill (reduced units)."""
+    """Candidate generation and acceptance for one in-process fill (reduced units).
+
+    While the front grows only the atoms near the latest creations move (``ACTIVE_RANGE``); a
+    sweep relaxes the whole layer.  A lattice fill keeps its deep core, which no creation can
+    reach, outside LAMMPS until the final relaxation (``cores``).
+    """
 
     def __init__(self, sim, shape, plan, layers, dimension, rng, progress, relax_steps, margin=0.8):
+        from .engine import render
+
         self.sim, self.shape, self.plan, self.layers = sim, shape, plan, layers
         self.dim, self.depth, self.rng, self.progress = dimension, shape.depth, rng, progress
         self.relax_steps, self.margin = relax_steps, margin
         self.rounds = []
         self.lammps_time = 0.0
+        self.cores: dict[int, np.ndarray] = {}
+        self.held = np.zeros(0, np.int64)  # ids of the lattice standing in for the cores
+        self._regroup = render("fill_mobile.lmp.j2")
 
     def _in_band(self, lay, p):
         """Centres allowed: below the outer wall's contact, above the inner layer's centres."""
@@ -415,18 +444,36 @@ class _Grower:
         return (d >= lay.band[0] + self.margin * lay.radius) & (d <= lay.deepest)
 
     def _mine(self, lay):
-        """Current layer's positions, and the grown inner layers' with their minimum distances."""
-        x, t = self.sim.gather("x"), self.sim.gather("type")
+        """The layer's positions and ids in LAMMPS (id order), and the grown inner layers'
+        positions with their minimum distances."""
+        x, t, ids = self.sim.gather("x"), self.sim.gather("type"), self.sim.gather("id")
         others = [(x[t == j], MIN_GAP * a) for j, a in lay.cross.items()]
-        return x[t == lay.k + 1], [(p, g) for p, g in others if len(p)]
+        own = t == lay.k + 1
+        return x[own], ids[own], [(p, g) for p, g in others if len(p)]
 
-    def _create(self, lay, pts):
+    def _mobilise(self, lay, centres=None):
+        """Flag the layer's atoms within ACTIVE_RANGE spacings of ``centres`` (default: all) mobile,
+        the rest still."""
+        x, ids, _ = self._mine(lay)
+        near = ~np.isin(ids, self.held)
+        if centres is not None:
+            near &= np.isfinite(cKDTree(centres).query(x, distance_upper_bound=ACTIVE_RANGE * lay.spacing)[0])
+        t0 = time.perf_counter()
+        self.sim.set_flags("ljw_mobile", ids, near)
+        self.sim.commands(self._regroup)
+        self.lammps_time += time.perf_counter() - t0
+
+    def _create(self, lay, pts, held=None):
+        """Add ``pts`` to the layer and relax them; ``held`` (bool per point) hold still for good."""
         n = len(pts)
         t0 = time.perf_counter()
         added = self.sim.create_atoms(np.full(n, lay.k + 1), pts, np.full(n, lay.radius), np.full(n, lay.mass),
                                       group=f"ljw_layer{lay.k + 1}")
-        self.sim.run(self.relax_steps)
         self.lammps_time += time.perf_counter() - t0
+        if held is not None and held.any():  # the newest ids, in creation order
+            self.held = np.union1d(self.held, self._mine(lay)[1][-n:][held])
+        self._mobilise(lay, pts)
+        self._relax(self.relax_steps)
         if self.progress is not None:
             self.progress.update(added)
         return added
@@ -497,49 +544,68 @@ class _Grower:
         return np.concatenate(out) if out else np.zeros((0, 3))
 
     def seeds(self, lay, method):
+        """Seed positions (a lattice's without its deep core, kept in ``cores``) and which of them
+        hold still for good (the lattice standing in for the core)."""
         lo, hi = self.shape.bounds
         if method == "lattice":
             # clipped away from the walls: the growth builds the sheet against them
             p = _lattice_points(lo, hi, lay.spacing, self.dim, self.rng)
             blo, bhi = lay.band
             d = self.depth(p)
-            p = p[(d >= blo + LATTICE_CLEARANCE * lay.radius) & (d <= bhi - LATTICE_CLEARANCE * lay.radius)]
+            keep = (d >= blo + LATTICE_CLEARANCE * lay.radius) & (d <= bhi - LATTICE_CLEARANCE * lay.radius)
+            p, d = p[keep], d[keep]
             if len(p):
-                return p
+                # the deep core: out of reach of every creation and of the atoms they move
+                reach = LATTICE_CLEARANCE * lay.radius + (ACTIVE_RANGE + 1) * lay.spacing + lay.reach
+                core = (d >= blo + reach) & (d <= bhi - reach)
+                self.cores[lay.k] = p[core]
+                # the lattice within one interaction range of the core stands in for it: it holds
+                # still, else the atoms there would relax as at a free surface
+                p, d = p[~core], d[~core]
+                return p, (d >= blo + reach - lay.reach) & (d <= bhi - reach + lay.reach)
             # a layer thinner than the lattice's wall clearance: start it from random seeds instead
         vol = float(np.prod((hi - lo)[: self.dim]))
         n = int(min(2e5, max(1000, 20 * vol / (6 * lay.spacing) ** self.dim)))
         p = np.zeros((n, 3))
         p[:, : self.dim] = lo[: self.dim] + self.rng.random((n, self.dim)) * (hi - lo)[: self.dim]
         p = p[self._in_band(lay, p)]
-        return p[S.thin(p, 6 * lay.spacing, seed=int(self.rng.integers(1 << 31)))]
+        p = p[S.thin(p, 6 * lay.spacing, seed=int(self.rng.integers(1 << 31)))]
+        return p, np.zeros(len(p), bool)
 
     def grow(self, lay, method):
         """Seeds, then rounds of creation around the front; sweeps over all particles at the end."""
-        seeds = self.seeds(lay, method)
-        seeds = seeds[S.thin(seeds, MIN_GAP * lay.spacing)] if len(seeds) else seeds
+        seeds, buffer = self.seeds(lay, method)
+        core = self.cores.get(lay.k, np.zeros((0, 3)))
+        if len(seeds) and method != "lattice":
+            keep = S.thin(seeds, MIN_GAP * lay.spacing)
+            seeds, buffer = seeds[keep], buffer[keep]
         if len(seeds) == 0:
-            return 0
-        self._create(lay, seeds)
+            return len(core)
+        self._create(lay, seeds, buffer)
+        if self.progress is not None:
+            self.progress.update(len(core))
         front = None if method == "lattice" else seeds
-        total, m = len(seeds), DIRECTIONS[self.dim]
+        total, m = len(seeds) + len(core), DIRECTIONS[self.dim]
         sweeps, contact, settled = 0, None, True
         while True:
-            if front is None:  # sweep: let the layer compact first, so the voids it opens get filled
+            if front is None:  # sweep: let the whole layer compact first, so the voids it opens get filled
                 if sweeps >= 2:  # two quiet sweeps in a row, their fronts grown out
                     if not settled:  # settle the last particles as a sweep would (minimising them is slower)
+                        self._mobilise(lay)
                         self._relax(SWEEP_RELAX * self.relax_steps)
                     break
+                self._mobilise(lay)
                 self._relax(SWEEP_RELAX * self.relax_steps)
                 settled = True
             t0 = time.perf_counter()
-            mine, others = self._mine(lay)
+            mine, _, others = self._mine(lay)
             src = mine if front is None else front
             mult = m if front is not None else 2 * m
             cand = np.repeat(src, mult, axis=0) + _random_directions(len(src) * mult, self.dim, self.rng) * lay.spacing
             if front is None and contact is None:
                 contact = self._contact_points(lay)
-            new = self._accept(lay, cand, mine, others, contact if front is None else None)
+            ref = np.concatenate([mine, core]) if len(core) else mine
+            new = self._accept(lay, cand, ref, others, contact if front is None else None)
             py = time.perf_counter() - t0
             self.rounds.append(dict(layer=lay.k, candidates=len(cand), created=len(new), python_s=py,
                                     sweep=front is None))
@@ -556,6 +622,9 @@ class _Grower:
             total += len(new)
             # the new particles moved while relaxing: take their current positions as the front
             front = self._mine(lay)[0][-len(new):]
+        # the layer is done: it holds still while the next one grows onto it
+        _, ids, _ = self._mine(lay)
+        self.sim.set_flags("ljw_mobile", ids, np.zeros(len(ids), int))
         return total
 
 
@@ -572,7 +641,8 @@ def _material_for(plan: LayerPlan, material):
 def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: str = "growth", *,
          plan: LayerPlan | None = None, material=None, out: str | os.PathLike | None = None,
          max_particles: int = MAX_PARTICLES, force: bool = False, overwrite: bool = False, seed: int = 0,
-         relax_steps: int = 60, final_steps: int = 1500, progress: bool = True, samples: int = 20000) -> Fill:
+         relax_steps: int = 60, final_steps: int = 1500, progress: bool = True, samples: int = 20000,
+         ranks: int | None = None) -> Fill:
     """Fill ``shape`` (SI metres) with particles; write and return the run directory's record.
 
     radius : skin particle radius, m (or give ``plan``);  layers : number of layers (kernel
@@ -580,7 +650,9 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
     gap filling);  material : a ``targets.Material`` for the plan's radii (default:
     ``targets.default_material``);  out : run directory (default: a new temporary one).
     Prints the estimated particle count and memory first; refuses more than
-    ``max_particles`` unless ``force``.
+    ``max_particles`` unless ``force``.  ranks : MPI ranks of the final relaxation (in.lmp
+    through ``mpirun``; default: every core from PARALLEL_FROM estimated particles, else 1
+    in-process); the growth itself runs in this process.
     """
     import tempfile
 
@@ -618,6 +690,10 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
     if est["total"] > max_particles and not force:
         raise InvalidInput("radius", rskin, f"the fill would need ~{est['total']} particles (> {max_particles}): raise "
                            "the radius, add layers, or pass force=True (--force) if the memory is there")
+    if ranks is None:
+        ranks = len(os.sched_getaffinity(0)) if est["total"] >= PARALLEL_FROM else 1
+    if not (isinstance(ranks, int) and ranks >= 1):
+        raise InvalidInput("ranks", ranks, "a number of MPI ranks >= 1")
     if probe.spacing <= rskin / 2:
         weak = S.under_resolved(shape, rskin, field_=probe)
     else:  # a grid fine enough would not fit in memory: say so rather than report nothing
@@ -630,14 +706,14 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
 
     rd = RunDirectory.create(out if out is not None else tempfile.mkdtemp(prefix="ljw_fill_"), overwrite=overwrite)
     inputs = dict(radius=rskin, layers=plan.layers, method=method, shape=type(shape).__name__, seed=seed,
-                  relax_steps=relax_steps, final_steps=final_steps)
+                  relax_steps=relax_steps, final_steps=final_steps, ranks=ranks)
     rd.begin("fill", inputs, plan=plan.to_dict(), estimate=est, scales=material.scales.to_dict(),
              material=material.to_dict(), warnings=warnings,
              under_resolved=[w.to_dict() for w in weak],
              repairs=list(getattr(shape, "repairs", ())))
     try:
         record = _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress, render,
-                           Simulation, tables)
+                           Simulation, tables, ranks)
         model = read_data(rd.file("object.data"), material.scales)
         t_acc = time.perf_counter()
         acc = accuracy(shape, model, plan, samples=samples)
@@ -653,7 +729,8 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
     return Fill(model, material, plan, acc, method, rd.path, timings, tuple(warnings))
 
 
-def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress, render, Simulation, tables):
+def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress, render, Simulation, tables,
+              ranks=1):
     """Grow every layer in LAMMPS in-process, write grown.data and in.lmp, run in.lmp."""
     sc = material.scales
     L = sc.length
@@ -664,6 +741,8 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     rng = np.random.default_rng(seed)
     tab = tables.write_tables(material, rd.path)
     spacing_ratio = float(material.extras.get("spacing_over_r0", 1.0))
+    rmax = max(pr.radii)
+    rc_max = max(p.rc for _, _, p in material.pairs) / L
     lays = []
     for k in range(K):
         p = material.pair(k + 1, k + 1)
@@ -672,9 +751,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
         deepest = pr.band(k)[1] + pr.radii[k + 1] if k + 1 < K else math.inf
         cross = {j: spacing_ratio * material.pair(k + 1, j).r0 / L for j in range(k + 2, K + 1)}
         lays.append(_Layer(k, pr.radii[k], material.masses[k] / sc.mass, spacing_ratio * r0, pr.band(k), eps,
-                           p.potential.stiffness * L**2 / sc.energy, deepest, cross))
-    rmax = max(pr.radii)
-    rc_max = max(p.rc for _, _, p in material.pairs) / L
+                           p.potential.stiffness * L**2 / sc.energy, deepest, cross, rc_max + NEIGHBOR_SKIN * rmax))
     lo, hi = rs.bounds
     pad = 2 * rmax + rc_max
     box = np.array([lo - pad, hi + pad])
@@ -738,7 +815,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
         setup = render("fill_grow.lmp.j2", title="ljworkflow fill (in-process growth)", scales=sc, dimension=dim,
                        boundary=boundary, box=box, ntypes=ntypes, groups=groups, tables=tab,
                        walls=walls_info, separations="separations.data" if (not csg and nwall > 1) else None,
-                       neighbor_skin=0.3 * rmax, region_cmds=region_cmds, thermo_every=100000)
+                       neighbor_skin=NEIGHBOR_SKIN * rmax, region_cmds=region_cmds, thermo_every=100000)
         sim.commands(setup)
         lammps_time += time.perf_counter() - t1
         grower = _Grower(sim, fast, pr, lays, dim, rng, bar, relax_steps)
@@ -747,7 +824,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
         for lay in reversed(lays):  # kernel first
             k = lay.k
             excl = _exclusions(K, nwall, active_layer=k, csg=csg)
-            walls = [_region_wall(f"ljw_wall{k + 1}", groups[k], layer_regions[k], lay, outer=k == 0)] if csg else []
+            walls = [_region_wall(f"ljw_wall{k + 1}", "ljw_mobile", layer_regions[k], lay, outer=k == 0)] if csg else []
             omega = math.sqrt(lay.stiffness / lay.mass)
             text = render("fill_layer.lmp.j2", unfix=active, exclude=excl, walls=walls, group=groups[k],
                           xmax=0.1 * lay.radius, gamma=lay.mass * omega, dimension=dim,
@@ -759,14 +836,18 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
             per_layer[k + 1] = grower.grow(lay, method)
         lammps_time += grower.lammps_time
         # grown.data: the object particles as grown, all types declared for in.lmp
-        x, t, ids = sim.gather("x"), sim.gather("type"), sim.gather("id")
-        keep = t <= K
-        radii = np.array([lays[i - 1].radius for i in t[keep]])
-        masses = np.array([lays[i - 1].mass for i in t[keep]])
+        x, t = sim.gather("x"), sim.gather("type")
         sim.close()
     finally:
         bar.close()
-    grown = ParticleModel(x[keep], radii, t[keep], masses, box=box, dimension=dim)
+    # the lattice cores, kept outside LAMMPS while the layers grew, join the object
+    cores = [(c, k + 1) for k, c in sorted(grower.cores.items()) if len(c)]
+    keep = t <= K
+    x = np.concatenate([c for c, _ in cores] + [x[keep]])
+    t = np.concatenate([np.full(len(c), ty) for c, ty in cores] + [t[keep]])
+    radii = np.array([lays[i - 1].radius for i in t])
+    masses = np.array([lays[i - 1].mass for i in t])
+    grown = ParticleModel(x, radii, t, masses, box=box, dimension=dim)
     write_data(grown, rd.file("grown.data"), Scales(dimension=dim), ntypes=ntypes,
                title="ljworkflow fill: layers as grown, before the final relaxation")
     # in.lmp: separations removed, cross-layer pairs on, relaxed against the input surface
@@ -784,21 +865,28 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     deck = render("fill_relax.lmp.j2", title="ljworkflow fill: final relaxation of all layers", scales=sc,
                   dimension=dim, boundary=boundary, grown="grown.data", nobject=K,
                   groups=[dict(id=f"ljw_t{k + 1}", type=k + 1) for k in range(K)], tables=tab, walls=final_walls,
-                  neighbor_skin=0.3 * rmax, exclude=excl, region_cmds=final_regions, region_wall_fixes=rw,
+                  neighbor_skin=NEIGHBOR_SKIN * rmax, exclude=excl, region_cmds=final_regions, region_wall_fixes=rw,
                   dmax=0.1 * min(pr.radii), etol=1e-8, ftol=1e-6, thermo_every=max(final_steps // 10, 1), steps=final_steps,
                   output="object.data")
     from .rundir import atomic_write_text
 
     atomic_write_text(rd.file("in.lmp"), deck)
     t1 = time.perf_counter()
-    with Simulation(rd.path) as sim:
-        sim.file("in.lmp")
+    if ranks > 1:
+        from .engine import run_mpirun
+
+        run_mpirun(rd.path, np=ranks)
+    else:
+        with Simulation(rd.path) as sim:
+            sim.file("in.lmp")
     t_final = time.perf_counter() - t1
     lammps_time += t_final
     python_grow = sum(r["python_s"] for r in grower.rounds)
-    timings = dict(setup_s=t_setup, lammps_s=lammps_time, python_candidates_s=python_grow, final_relax_s=t_final)
+    timings = dict(setup_s=t_setup, lammps_s=lammps_time, python_candidates_s=python_grow, final_relax_s=t_final,
+                   final_ranks=ranks)
     return dict(timings=timings, rounds=dict(count=len(grower.rounds), per_layer=per_layer,
-                                             created=[r["created"] for r in grower.rounds]),
+                                             created=[r["created"] for r in grower.rounds],
+                                             lattice_core={k + 1: len(c) for k, c in grower.cores.items()}),
                 boundary=boundary_info)
 
 

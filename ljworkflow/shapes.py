@@ -763,7 +763,11 @@ class _MeshQuery:
         if m.edges_unique_length.max() > limit:  # big triangles: centres would be poor candidates
             v, f = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, max_edge=limit, max_iter=20)
             m = trimesh.Trimesh(v, f, process=True)
-        fn = m.face_normals
+        # from the triangles themselves: trimesh's cached face_normals came out flipped for a
+        # marching-cubes mesh after check_mesh inverted it (every inside point read as outside)
+        fn = np.zeros((len(m.faces), 3))
+        valid_normals, valid = trimesh.triangles.normals(m.triangles)
+        fn[valid] = valid_normals
         en = np.zeros((len(m.edges_unique), 3))
         np.add.at(en, m.faces_unique_edges.ravel(), np.repeat(fn, 3, axis=0))
         vn = trimesh.geometry.weighted_vertex_normals(len(m.vertices), m.faces, fn, m.face_angles)
@@ -861,10 +865,6 @@ def check_mesh(mesh, gap_tolerance: float | None = None, name: str = "mesh") -> 
     if m.volume < 0:
         m.invert()
         repairs.append("inverted the orientation (normals pointed inward)")
-    for b in bodies:
-        if b.volume < 0 and len(bodies) > 1:
-            # a body with inward normals inside another is a cavity: keep it; alone it is inverted
-            pass
     if abs(m.volume) < 1e-12 * diag**3:
         raise MeshDefect(f"{name}: zero volume (a flat or degenerate surface). Fix: export a closed solid")
     shape = Mesh(m, tuple(repairs), len(bodies))

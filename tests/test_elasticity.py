@@ -108,10 +108,11 @@ def test_recommended_time_step_is_stable_on_a_bidisperse_sample(tmp_path):
 
 @pytest.fixture(scope="module")
 def growth_fill(tmp_path_factory):
-    """A one-layer growth fill of a sphere, 15 particle radii (~2250 particles)."""
+    """A one-layer growth fill of a sphere, 16 particle radii (~2700 particles: the carved cube of
+    2 rc then holds > 100 after relaxation)."""
     from ljworkflow import fill, shapes
 
-    return fill.fill(shapes.Sphere(center=(0, 0, 0), radius=15e-3), radius=1e-3, layers=1, method="growth",
+    return fill.fill(shapes.Sphere(center=(0, 0, 0), radius=16e-3), radius=1e-3, layers=1, method="growth",
                      out=tmp_path_factory.mktemp("fill") / "sphere", progress=False)
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from ljworkflow import engine, errors
+from ljworkflow.errors import InvalidInput
 from ljworkflow.rundir import RunDirectory, read_manifest, read_status
 from ljworkflow.units import Scales
 
@@ -238,3 +239,22 @@ def test_gather_after_deleting_atoms_sorts_by_id(run_dir):
         ids = sim.gather("id")
         assert len(ids) == 256 - 99 and np.all(np.diff(ids) > 0) and 3 not in ids and 4 in ids
         np.testing.assert_array_equal(sim.gather("x"), x[ids - 1])
+
+
+def test_flags_choose_which_atoms_move(run_dir):
+    """set_flags on a custom per-atom integer, turned into a group: exactly the flagged atoms
+    move, the others keep their positions bit for bit; a wrong-length call is refused."""
+    write_block(run_dir, steps=0)
+    with engine.Simulation(run_dir.path) as sim:
+        sim.file("in.lmp")
+        sim.commands("fix flags all property/atom i_mob ghost no\nvariable mob atom i_mob\nunfix integrate")
+        ids = sim.gather("id")
+        chosen = ids[::7]
+        sim.set_flags("mob", chosen, np.ones(len(chosen), int))
+        sim.commands("group mob variable mob\nvelocity all create 1.0 4 loop geom\nfix 2 mob nve")
+        x0 = sim.gather("x")
+        sim.run(50)
+        moved = np.abs(sim.gather("x") - x0).max(axis=1) > 0
+        np.testing.assert_array_equal(moved, np.isin(ids, chosen))
+        with pytest.raises(InvalidInput):
+            sim.set_flags("mob", chosen, np.ones(len(chosen) + 1, int))

@@ -101,14 +101,16 @@ def test_polygon_fill_2d(tmp_path):
     assert (res.run_dir / "walls.data").exists()
 
 
-def test_sharp_corners_miss_the_coverage_and_it_is_reported(tmp_path):
-    """Where growth fails: a 90-degree convex corner in 2D stays empty (no particle touches both
-    walls); the accuracy figures detect it instead of hiding it."""
+def test_sharp_corners_in_2d_are_reached(tmp_path):
+    """A 90-degree convex corner in 2D: a particle must touch both walls there.  The fill once
+    left the corners empty (worst coverage ~1.5 r, this test asserted the miss); with the
+    front relaxed locally the snapped corner particles stay: all figures met, the worst
+    point within 1 r (0.49 r measured with this seed; 0.49-0.81 r over seeds 0-2)."""
     pg = S.Polygon(np.array([[0, 0], [24, 0], [24, 16], [0, 16]]) * R_SKIN)
     a = F.fill(pg, R_SKIN, 1, out=tmp_path / "sq", progress=False, samples=4000).accuracy
+    assert a["misses"] == [], a["misses"]
     assert a["centres_outside"] == 0 and a["deep_hole"]["max"] <= 2.2
-    # the corners are the worst covered points (> 0.75 r, ~1.5 r measured), the edges are fine
-    assert a["coverage"]["max"] > 0.75 and a["coverage"]["p99"] < a["coverage"]["max"]
+    assert a["coverage"]["max"] < 1.0, a["coverage"]
 
 
 def test_estimate_refuses_big_fills(tmp_path):
@@ -237,3 +239,28 @@ def test_lattice_fill_of_walls_thinner_than_its_clearance_starts_from_seeds(tmp_
                          / "examples/shapes/cube_with_holes.toml")
     f = F.fill(shape, radius=1.5e-3, layers=1, method="lattice", out=tmp_path / "f", progress=False)
     assert len(f.model) > 150 and f.accuracy["centres_outside"] == 0
+
+
+def test_lattice_core_held_outside_lammps_rejoins_intact(tmp_path):
+    """A lattice fill keeps its deep core out of LAMMPS while the boundary grows: the core
+    must come back once (no particle doubled, none lost: every pair >= 0.85 spacing), on
+    its lattice (uniform nearest-neighbour distances after the final relaxation), and the
+    fill must still meet the figures."""
+    from scipy.spatial import cKDTree
+
+    res = F.fill(S.Sphere((0, 0, 0), 20 * R_SKIN), R_SKIN, 1, "lattice", out=tmp_path / "lat", progress=False,
+                 samples=8000, ranks=1)
+    m = json.loads((res.run_dir / "manifest.json").read_text())
+    core = m["rounds"]["lattice_core"]["1"]
+    assert core > 200, core  # the case must exercise the core
+    x = res.model.positions
+    spacing = res.material.extras["spacing_over_r0"] * res.material.pair(1, 1).r0
+    d, _ = cKDTree(x).query(x, k=2)
+    assert d[:, 1].min() > 0.85 * spacing
+    deep = d[S.Sphere((0, 0, 0), 20 * R_SKIN).depth(x) > 10 * R_SKIN, 1]
+    # still one lattice: uniform nearest-neighbour distance; the attractive input surface holds
+    # the relaxed object ~1 % stretched (1.011 measured)
+    assert deep.std() / deep.mean() < 5e-3 and abs(deep.mean() / spacing - 1) < 0.02
+    assert res.accuracy["misses"] == [], res.accuracy["misses"]
+    grown = read_data(res.run_dir / "grown.data")
+    assert len(grown.positions[grown.types == 1]) == len(x) == m["rounds"]["per_layer"]["1"]

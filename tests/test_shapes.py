@@ -203,3 +203,23 @@ def test_bad_description_file(tmp_path):
     f.write_text('[shape]\ntorus = {r = 1}\n')
     with pytest.raises(InvalidInput, match="one of"):
         S.read_shape(f)
+
+
+def test_scan_like_marching_cubes_mesh_inside_is_inside():
+    """A segmented, noisy image through marching cubes (skimage's winding points inwards, so
+    check_mesh inverts it): the sign test must agree with trimesh's ray test everywhere, the
+    self-intersection check must pass.  Regression: trimesh's cached face normals stayed
+    flipped after the inversion and every inside point read as outside."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from benchmarks.fill_speed import scan_like_mesh
+
+    m = scan_like_mesh()
+    assert any("inverted" in r for r in m.repairs)
+    lo, hi = m.bounds
+    p = lo + np.random.default_rng(1).random((3000, 3)) * (hi - lo)
+    d = m.depth(p)
+    far = np.abs(d) > 1e-6  # ties on the surface aside
+    assert np.array_equal((d > 0)[far], m.mesh.contains(p)[far])

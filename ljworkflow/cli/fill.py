@@ -19,6 +19,8 @@ def add_arguments(p):
     p.add_argument("--max-particles", type=int, default=None, help="refuse fills estimated above this count")
     p.add_argument("--force", action="store_true", help="fill even above --max-particles")
     p.add_argument("--overwrite", action="store_true", help="replace a complete run directory")
+    p.add_argument("--np", type=int, default=None,
+                   help="MPI ranks of the final relaxation (default: every core from 20k particles, else 1)")
     p.add_argument("--quiet", action="store_true", help="no estimate, warnings or progress bar")
 
 
@@ -32,7 +34,7 @@ def run(args) -> int:
     shape = S.read_shape(path) if path.suffix.lower() in (".toml", ".json") else S.load_mesh(path, args.mesh_scale)
     res = F.fill(shape, args.radius, args.layers, args.method, out=args.out, seed=args.seed,
                  max_particles=args.max_particles or F.MAX_PARTICLES, force=args.force, overwrite=args.overwrite,
-                 progress=not args.quiet)
+                 progress=not args.quiet, ranks=args.np)
     a = res.accuracy
     if not args.quiet:
         print(f"{len(res.model)} particles {a['per_layer']} in {res.run_dir}: packing {a['packing_fraction']:.3f}, "
