@@ -493,7 +493,9 @@ class _Grower:
         near = self.depth(cand) < lo + SNAP * lay.radius
         if near.any():
             cand[near] = S.project(self.shape, cand[near], lo + lay.radius, steps=2)
-        return cand
+        # a mesh's depth field ends a few spacings outside the surface (-inf beyond): a
+        # candidate from there has no gradient to follow and is dropped
+        return cand[np.isfinite(cand).all(axis=1)]
 
     def _contact_points(self, lay):
         """(n, 3) points on the contact surface one radius inside the input surface, ~8 per particle.
