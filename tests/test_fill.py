@@ -264,3 +264,18 @@ def test_lattice_core_held_outside_lammps_rejoins_intact(tmp_path):
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
     grown = read_data(res.run_dir / "grown.data")
     assert len(grown.positions[grown.types == 1]) == len(x) == m["rounds"]["per_layer"]["1"]
+
+
+def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
+    """The sampled depth field of a mesh ends a few spacings outside it (-inf beyond): a
+    candidate projected from there has no gradient (NaN) and must be dropped, not passed to
+    the KD-tree (it crashed a torus fill)."""
+    torus = S.check_mesh(trimesh.creation.torus(10 * R_SKIN, 4 * R_SKIN))
+    field = S.DepthField(torus, R_SKIN / 2)
+    grower = F._Grower(None, field, None, None, 3, np.random.default_rng(0), None, 0)
+    lay = F._Layer(0, R_SKIN, 1.0, 2 * R_SKIN, (0.0, math.inf), 1.0, 1.0)
+    cand = np.array([[10 * R_SKIN, 0, 3.5 * R_SKIN], [100 * R_SKIN, 0, 0], [10 * R_SKIN, 0, 0]])
+    with np.errstate(invalid="ignore"):
+        kept = grower._snap(lay, cand.copy())
+    assert len(kept) == 2 and np.isfinite(kept).all()
+    np.testing.assert_allclose(torus.depth(kept[:1]), R_SKIN, atol=0.05 * R_SKIN)  # snapped onto depth r
