@@ -18,10 +18,10 @@ Growth from seeds (the paper's algorithm), one layer at a time, kernel first::
                     (KD-tree, vectorised maximal independent set)
         create:     Simulation.create_atoms, one batch
         relax:      damped integration in LAMMPS (nve/limit + viscous) with the
-                    boundaries: fix wall/region (CSG) or wall particles (meshes); only
-                    the particles within 2 spacings of the new ones move, the rest of the
-                    layer holds still and its pairs among themselves leave the neighbour
-                    lists (a round costs in proportion to the front, not to the layer)
+                    boundaries: fix wall/region (CSG) or wall particles (meshes); in a
+                    lattice fill only the particles within 2 spacings of the new ones
+                    move, the rest holds still and its pairs among themselves leave the
+                    neighbour lists (a round costs in proportion to the front)
         when the front accepts nothing: relax the whole layer longer, then sweep
                     (candidates around every particle, plus for the skin points of its
                     contact surface kept down to 0.7 a from the sheet touching the
@@ -108,11 +108,14 @@ TAIL_FRACTION = 2e-3
 TAIL_MAX = 50
 #: Lattice points are kept this many radii away from the walls (the growth fills the rest).
 LATTICE_CLEARANCE = 2.5
-#: While the front grows, atoms within this many spacings of the particles created last move
-#: while those relax; the rest of the layer holds still and its pairs with itself leave the
-#: neighbour lists, so a round costs in proportion to the front, not to the layer.  Sweeps
-#: relax the whole layer: relaxing only around their creations left the packing strained
-#: (the final minimisation then took 2.4x the iterations and the outer-layer figure got worse).
+#: Lattice fills: while the front grows, atoms within this many spacings of the particles created
+#: last move while those relax; the rest of the layer holds still and its pairs with itself
+#: leave the neighbour lists, so a round costs in proportion to the front, not to the layer.
+#: Sweeps relax the whole layer: relaxing only around their creations left the packing strained
+#: (the final minimisation then took 2.4x the iterations, the outer-layer figure got worse).
+#: Growth fills relax the whole layer every round: their random packing compacts as it grows,
+#: and with local rounds the strain left for in.lmp opened a void (sphere of 30 r: deep hole
+#: 7.9 r after the final minimisation).
 ACTIVE_RANGE = 2.0
 #: Wall attraction in units of the layer's pair epsilon.
 WALL_EPSILON = 2.0
@@ -421,8 +424,8 @@ def _clear(tree, pts, gap) -> np.ndarray:
 class _Grower:
     """Candidate generation and acceptance for one in-process fill (reduced units).
 
-    While the front grows only the atoms near the latest creations move (``ACTIVE_RANGE``); a
-    sweep relaxes the whole layer.  A lattice fill keeps its deep core, which no creation can
+    In a lattice fill, while the front grows only the atoms near the latest creations move
+    (``ACTIVE_RANGE``); a sweep, and every round of a growth fill, relaxes the whole layer.  A lattice fill keeps its deep core, which no creation can
     reach, outside LAMMPS until the final relaxation (``cores``).
     """
 
@@ -436,6 +439,7 @@ class _Grower:
         self.lammps_time = 0.0
         self.cores: dict[int, np.ndarray] = {}
         self.held = np.zeros(0, np.int64)  # ids of the lattice standing in for the cores
+        self.local_front = False
         self._regroup = render("fill_mobile.lmp.j2")
 
     def _in_band(self, lay, p):
@@ -472,7 +476,7 @@ class _Grower:
         self.lammps_time += time.perf_counter() - t0
         if held is not None and held.any():  # the newest ids, in creation order
             self.held = np.union1d(self.held, self._mine(lay)[1][-n:][held])
-        self._mobilise(lay, pts)
+        self._mobilise(lay, pts if self.local_front else None)
         self._relax(self.relax_steps)
         if self.progress is not None:
             self.progress.update(added)
@@ -576,6 +580,7 @@ class _Grower:
 
     def grow(self, lay, method):
         """Seeds, then rounds of creation around the front; sweeps over all particles at the end."""
+        self.local_front = method == "lattice"
         seeds, buffer = self.seeds(lay, method)
         core = self.cores.get(lay.k, np.zeros((0, 3)))
         if len(seeds) and method != "lattice":
