@@ -102,10 +102,11 @@ def test_polygon_fill_2d(tmp_path):
 
 
 def test_sharp_corners_in_2d_are_reached(tmp_path):
-    """A 90-degree convex corner in 2D: a particle must touch both walls there.  The fill once
-    left the corners empty (worst coverage ~1.5 r, this test asserted the miss); with the
-    front relaxed locally the snapped corner particles stay: all figures met, the worst
-    point within 1 r (0.49 r measured with this seed; 0.49-0.81 r over seeds 0-2)."""
+    """A 90-degree convex corner in 2D, where a particle must touch both walls: all figures
+    met and the worst covered point (a corner) within 1 r: 0.84, 0.75, 0.53 r over seeds
+    0-2.  The first session measured ~1.5 r on one seed and asserted that miss; a changed
+    neighbour skin reorders the pair sums, round-off then takes the damped dynamics
+    elsewhere, so one seed said little.  This bound keeps a systematic miss from coming back."""
     pg = S.Polygon(np.array([[0, 0], [24, 0], [24, 16], [0, 16]]) * R_SKIN)
     a = F.fill(pg, R_SKIN, 1, out=tmp_path / "sq", progress=False, samples=4000).accuracy
     assert a["misses"] == [], a["misses"]
