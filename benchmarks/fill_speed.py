@@ -64,7 +64,7 @@ def scan_like_mesh(size=16 * R, voxel=0.5 * R, seed=5):
     return S.check_mesh(trimesh.Trimesh(v, fc), name="scan-like")
 
 
-def rows(quick=False, big=False):
+def rows(quick=False, big=False, only=None):
     from ljworkflow import fill as F
     from ljworkflow import shapes as S
 
@@ -77,6 +77,8 @@ def rows(quick=False, big=False):
     out = []
     for name, size, shape in cases:
         for method in F.METHODS:
+            if only and (name, size, method) not in only:
+                continue
             with tempfile.TemporaryDirectory() as d:
                 t = time.perf_counter()
                 res = F.fill(shape, R, 1, method, out=d + "/f", progress=False, samples=10000)
