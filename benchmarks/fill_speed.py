@@ -8,7 +8,7 @@ fraction).  Writes benchmarks/results/fill_speed.csv (+ .meta.json) and fill_spe
 (accuracy vs time).  Run: ``.venv/bin/python -m benchmarks.fill_speed`` (``--quick``: the two
 smallest sizes only; ``--big``: adds ~20k- and ~100k-particle spheres; ``--chart``: redraw from
 the CSV).  Fills below 20k particles run on one core; the big ones' final relaxation (in.lmp)
-runs on both (``fill(ranks=None)``), their growth in-process on one.
+runs on both (``fill(np=None)``), their growth in-process on one.
 """
 
 from __future__ import annotations

@@ -649,7 +649,7 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
          plan: LayerPlan | None = None, material=None, out: str | os.PathLike | None = None,
          max_particles: int = MAX_PARTICLES, force: bool = False, overwrite: bool = False, seed: int = 0,
          relax_steps: int = 60, final_steps: int = 1500, progress: bool = True, samples: int = 20000,
-         ranks: int | None = None) -> Fill:
+         np: int | None = None) -> Fill:  # noqa: A002 - the name of scenes.run and --np
     """Fill ``shape`` (SI metres) with particles; write and return the run directory's record.
 
     radius : skin particle radius, m (or give ``plan``);  layers : number of layers (kernel
@@ -657,7 +657,7 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
     gap filling);  material : a ``targets.Material`` for the plan's radii (default:
     ``targets.default_material``);  out : run directory (default: a new temporary one).
     Prints the estimated particle count and memory first; refuses more than
-    ``max_particles`` unless ``force``.  ranks : MPI ranks of the final relaxation (in.lmp
+    ``max_particles`` unless ``force``.  np : MPI ranks of the final relaxation (in.lmp
     through ``mpirun``; default: every core from PARALLEL_FROM estimated particles, else 1
     in-process); the growth itself runs in this process.
     """
@@ -683,7 +683,7 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
     max_depth = float(probe.values.max())
     if max_depth < rskin:
         lo, hi = shape.bounds
-        raise UnderResolved(f"the shape is at most {2 * max_depth:.4g} m thick (extent {np.round(hi - lo, 6).tolist()} m) "
+        raise UnderResolved(f"the shape is at most {2 * max_depth:.4g} m thick (extent {[round(float(v), 6) for v in hi - lo]} m) "
                             f"but a skin particle is {2 * rskin:.4g} m wide: nothing fits. Fix: lower --radius below "
                             f"{max_depth:.3g} m, or check the mesh units (a mesh in mm read as m is 1000x too big, "
                             "scale = 0.001)")
@@ -697,10 +697,9 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
     if est["total"] > max_particles and not force:
         raise InvalidInput("radius", rskin, f"the fill would need ~{est['total']} particles (> {max_particles}): raise "
                            "the radius, add layers, or pass force=True (--force) if the memory is there")
-    if ranks is None:
-        ranks = len(os.sched_getaffinity(0)) if est["total"] >= PARALLEL_FROM else 1
+    ranks = np if np is not None else (len(os.sched_getaffinity(0)) if est["total"] >= PARALLEL_FROM else 1)
     if not (isinstance(ranks, int) and ranks >= 1):
-        raise InvalidInput("ranks", ranks, "a number of MPI ranks >= 1")
+        raise InvalidInput("np", ranks, "a number of MPI ranks >= 1")
     if probe.spacing <= rskin / 2:
         weak = S.under_resolved(shape, rskin, field_=probe)
     else:  # a grid fine enough would not fit in memory: say so rather than report nothing

@@ -250,7 +250,7 @@ def test_lattice_core_held_outside_lammps_rejoins_intact(tmp_path):
     from scipy.spatial import cKDTree
 
     res = F.fill(S.Sphere((0, 0, 0), 20 * R_SKIN), R_SKIN, 1, "lattice", out=tmp_path / "lat", progress=False,
-                 samples=8000, ranks=1)
+                 samples=8000, np=1)
     m = json.loads((res.run_dir / "manifest.json").read_text())
     core = m["rounds"]["lattice_core"]["1"]
     assert core > 200, core  # the case must exercise the core
