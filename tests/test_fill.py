@@ -280,3 +280,17 @@ def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
         kept = grower._snap(lay, cand.copy())
     assert len(kept) == 2 and np.isfinite(kept).all()
     np.testing.assert_allclose(torus.depth(kept[:1]), R_SKIN, atol=0.05 * R_SKIN)  # snapped onto depth r
+
+
+def test_final_relaxation_through_mpirun_two_ranks(tmp_path):
+    """fill(np=2): in.lmp runs through mpirun on two ranks (the default from 20k particles);
+    same figures, and the relaxed object agrees with the one-rank run to round-off growth."""
+    shape = S.Sphere((0, 0, 0), 8 * R_SKIN)
+    one = F.fill(shape, R_SKIN, 1, "lattice", out=tmp_path / "one", progress=False, samples=4000, np=1)
+    two = F.fill(shape, R_SKIN, 1, "lattice", out=tmp_path / "two", progress=False, samples=4000, np=2)
+    assert two.timings["final_ranks"] == 2
+    assert "with 2 MPI tasks" in (two.run_dir / "log.lammps").read_text()
+    assert two.accuracy["misses"] == [], two.accuracy["misses"]
+    assert len(one.model) == len(two.model)
+    # same grown.data, same deck: positions agree far below the particle size
+    assert np.abs(one.model.positions - two.model.positions).max() < 0.05 * R_SKIN
