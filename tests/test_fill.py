@@ -260,7 +260,7 @@ def test_lattice_core_held_outside_lammps_rejoins_intact(tmp_path):
     assert d[:, 1].min() > 0.85 * spacing
     deep = d[S.Sphere((0, 0, 0), 20 * R_SKIN).depth(x) > 10 * R_SKIN, 1]
     # still one lattice: uniform nearest-neighbour distance; the attractive input surface holds
-    # the relaxed object ~1 % stretched (1.011 measured)
+    # the relaxed object ~1 % stretched (1.009-1.011 measured)
     assert deep.std() / deep.mean() < 5e-3 and abs(deep.mean() / spacing - 1) < 0.02
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
     grown = read_data(res.run_dir / "grown.data")
