@@ -425,8 +425,9 @@ class _Grower:
     """Candidate generation and acceptance for one in-process fill (reduced units).
 
     In a lattice fill, while the front grows only the atoms near the latest creations move
-    (``ACTIVE_RANGE``); a sweep, and every round of a growth fill, relaxes the whole layer.  A lattice fill keeps its deep core, which no creation can
-    reach, outside LAMMPS until the final relaxation (``cores``).
+    (``ACTIVE_RANGE``); a sweep, and every round of a growth fill, relaxes the whole layer.
+    A lattice fill keeps its deep core, which no creation can reach, outside LAMMPS until
+    the final relaxation (``cores``).
     """
 
     def __init__(self, sim, shape, plan, layers, dimension, rng, progress, relax_steps, margin=0.8):
@@ -455,10 +456,10 @@ class _Grower:
         own = t == lay.k + 1
         return x[own], ids[own], [(p, g) for p, g in others if len(p)]
 
-    def _mobilise(self, lay, centres=None):
+    def _mobilise(self, lay, centres=None, mine=None):
         """Flag the layer's atoms within ACTIVE_RANGE spacings of ``centres`` (default: all) mobile,
-        the rest still."""
-        x, ids, _ = self._mine(lay)
+        the rest still; ``mine``: the layer's (positions, ids) if just gathered."""
+        x, ids = mine if mine is not None else self._mine(lay)[:2]
         near = ~np.isin(ids, self.held)
         if centres is not None:
             near &= np.isfinite(cKDTree(centres).query(x, distance_upper_bound=ACTIVE_RANGE * lay.spacing)[0])
@@ -474,9 +475,10 @@ class _Grower:
         added = self.sim.create_atoms(np.full(n, lay.k + 1), pts, np.full(n, lay.radius), np.full(n, lay.mass),
                                       group=f"ljw_layer{lay.k + 1}")
         self.lammps_time += time.perf_counter() - t0
+        x, ids, _ = self._mine(lay)
         if held is not None and held.any():  # the newest ids, in creation order
-            self.held = np.union1d(self.held, self._mine(lay)[1][-n:][held])
-        self._mobilise(lay, pts if self.local_front else None)
+            self.held = np.union1d(self.held, ids[-n:][held])
+        self._mobilise(lay, pts if self.local_front else None, (x, ids))
         self._relax(self.relax_steps)
         if self.progress is not None:
             self.progress.update(added)
@@ -832,7 +834,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
             excl = _exclusions(K, nwall, active_layer=k, csg=csg)
             walls = [_region_wall(f"ljw_wall{k + 1}", "ljw_mobile", layer_regions[k], lay, outer=k == 0)] if csg else []
             omega = math.sqrt(lay.stiffness / lay.mass)
-            text = render("fill_layer.lmp.j2", unfix=active, exclude=excl, walls=walls, group=groups[k],
+            text = render("fill_layer.lmp.j2", unfix=active, exclude=excl, walls=walls,
                           xmax=0.1 * lay.radius, gamma=lay.mass * omega, dimension=dim,
                           dt=DT_FACTOR * 0.1 / omega)
             t1 = time.perf_counter()
