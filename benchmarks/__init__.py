@@ -1,6 +1,7 @@
 """Benchmarks: each module ``benchmarks/<name>.py`` has ``main()`` and writes CSV + PNG into
 ``benchmarks/results/`` with :func:`meta` (machine, date, versions) beside the numbers.
-Run all with ``make bench`` (``python -m benchmarks``) or one with ``python -m benchmarks.<name>``.
+Run all with ``make bench`` (``python -m benchmarks``) or one with ``python -m benchmarks.<name>``;
+``python -m benchmarks.<name> --chart`` redraws its PNG from the committed CSV without measuring.
 """
 
 from __future__ import annotations
@@ -30,10 +31,37 @@ def meta() -> dict:
             "machine": platform.machine(), "versions": software_versions()}
 
 
-def stamp(fig, info: dict | None = None) -> None:
-    """Machine and date in a chart's corner (the same figures as the CSV's meta.json)."""
-    info = info or meta()
+def subplots(*args, **kwargs):
+    """``plt.subplots`` on the Agg backend: benchmarks draw without a display."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(*args, **kwargs)
+
+
+def save_figure(fig, name: str) -> None:
+    """Stamp ``fig`` with the machine and date of ``results/<name>.meta.json``, lay it out, write
+    ``results/<name>.png`` and close it.
+
+    The stamp comes from the meta.json, not :func:`meta`, so a redraw (``--chart``) keeps the date
+    of the run that measured the CSV.  Written to a temporary file beside the PNG and renamed: a
+    reader never sees half a PNG, and an interrupted redraw keeps the old one.
+    """
+    import matplotlib.pyplot as plt
+
+    info = read_meta(name)
     fig.text(0.01, 0.01, f"{info['host']} {info['date'][:10]} {info['cpu'][:40]} {info['cores']} cores", fontsize=6)
+    fig.tight_layout()
+    path = RESULTS / f"{name}.png"
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        fig.savefig(tmp, dpi=120, format="png")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
+        plt.close(fig)
 
 
 def write_csv(name: str, rows: list[dict], info: dict | None = None) -> Path:

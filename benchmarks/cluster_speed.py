@@ -14,7 +14,7 @@ total wall time), ``wall_s`` (bare: mpirun process; sbatch: job start to end as 
 recorded them), ``queue_s`` (sbatch only: submission to job start) and ``end_s`` (job end
 to the scheduler reporting it ended).  Parallel efficiency = t(1) / (2 t(2)).
 
-    python -m benchmarks.cluster_speed [--deck drop|block] [--repeats 3] [--steps 200] [--cells 29]
+    python -m benchmarks.cluster_speed [--deck drop|block] [--repeats 3] [--steps 200] [--cells 29] [--chart]
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks import RESULTS, write_csv
+from benchmarks import read_csv, read_meta, save_figure, subplots, write_csv
 
 NAME = "cluster_speed"
 DROP_TOML = """kind = "drop"
@@ -128,7 +128,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--cells", type=int, default=29)
     ap.add_argument("--deck", choices=("drop", "block"),
                     default="drop" if importlib.util.find_spec("ljworkflow.cli.run") else "block")
+    ap.add_argument("--chart", action="store_true", help="redraw the PNG from the committed CSV, no measurement")
     args = ap.parse_args(argv)
+    if args.chart:
+        chart()
+        return
     from ljworkflow import cluster
 
     cluster.sbatch_path()  # fail early, saying what to install
@@ -166,7 +170,7 @@ def main(argv: list[str] | None = None) -> None:
             "loadavg_before": load_before, "loadavg_after": os.getloadavg()}
     write_csv(f"{NAME}_runs", rows, info)
     write_csv(NAME, summary, info)
-    _plot(summary, natoms, args)
+    chart()
     for s in summary:
         print(s, flush=True)
 
@@ -186,13 +190,10 @@ def _paired(rows, kind: str, np_: int) -> dict:
     return out
 
 
-def _plot(summary, natoms, args):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
+def chart():
+    """results/cluster_speed.png from the summary CSV; the deck and repeats from its meta.json."""
+    summary, info = read_csv(NAME), read_meta(NAME)
+    fig, (a, b) = subplots(1, 2, figsize=(10, 4))
     w = 0.35
     for i, kind in enumerate(("mpirun", "sbatch")):
         rows = [s for s in summary if s["path"] == kind]
@@ -203,14 +204,12 @@ def _plot(summary, natoms, args):
         if any(q):
             for xi, r, qi in zip(x, rows, q):
                 a.annotate(f"+{qi:.1f} s sched.", (xi, r["step_ms_median"]), ha="center", va="bottom", fontsize=8)
-    a.set(xlabel="MPI tasks", ylabel="time per step (ms)", xticks=[1, 2],
-          title=f"{args.deck}: {natoms} particles (medians of {args.repeats})")
+    a.set(xlabel="MPI tasks", ylabel="time per step (ms)", xticks=[1, 2])
     b.set(xlabel="MPI tasks", ylabel="parallel efficiency t1/(N tN)", xticks=[1, 2], ylim=(0, 1.1))
     a.legend(fontsize=8)
     b.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(RESULTS / f"{NAME}.png", dpi=120)
-    plt.close(fig)
+    fig.suptitle(f"{info['deck']} (medians of {info['repeats']})", fontsize=10)
+    save_figure(fig, NAME)
 
 
 if __name__ == "__main__":

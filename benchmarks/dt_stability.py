@@ -7,7 +7,7 @@ exponent pairs (pair stiffness n m eps / r0^2).  Energy drift = max |E(t) - E(0)
 mean kinetic energy (velocity Verlet's energy error grows as dt^2); a run the guard stops
 (or that blows up) is unstable.  Accurate: stable and drift below DRIFT_LIMIT.
 
-    python -m benchmarks.dt_stability
+    python -m benchmarks.dt_stability [--chart]
 """
 
 from __future__ import annotations
@@ -18,10 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import RESULTS, stamp, write_csv
+from benchmarks import read_csv, save_figure, subplots, write_csv
 from ljworkflow import analysis, scenes
 from ljworkflow.errors import UnstableSimulation
 
+NAME = "dt_stability"
 EXPONENTS = ((8.0, 4.0), (12.0, 6.0), (18.0, 9.0), (24.0, 12.0))
 FACTORS = (0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0)
 DRIFT_LIMIT = 0.05  # energy error above 5 % of the kinetic energy: stable but not accurate
@@ -57,24 +58,30 @@ def one(n, m, factor, work: Path) -> dict:
 
 
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if "--chart" in argv:
+        chart()
+        return 0
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for n, m in EXPONENTS:
             for f in FACTORS:
                 rows.append(one(n, m, f, Path(tmp)))
                 print(rows[-1], flush=True)
-    write_csv("dt_stability", rows, {"drift_limit": DRIFT_LIMIT, "what": __doc__.splitlines()[0]})
-    import matplotlib
+    write_csv(NAME, rows, {"drift_limit": DRIFT_LIMIT, "what": __doc__.splitlines()[0]})
+    chart()
+    return 0
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+def chart():
+    """results/dt_stability.png from the committed CSV."""
+    rows = read_csv(NAME)
+    fig, ax = subplots(figsize=(6.4, 4.8))
     for n, m in EXPONENTS:
         sel = [r for r in rows if r["n"] == n]
-        f = np.array([r["dt_over_recommended"] for r in sel])
-        d = np.array([r["drift"] if r["stable"] or np.isfinite(r["drift"]) else np.nan for r in sel])
-        line, = ax.plot(f, np.where(np.isfinite(d), d, np.nan), "o-", label=f"LJ {n:g}-{m:g} (n m = {n * m:g})")
+        # an unstable run's drift is nan: no point, the dotted line and x mark it instead
+        line, = ax.plot([r["dt_over_recommended"] for r in sel], [r["drift"] for r in sel], "o-",
+                        label=f"LJ {n:g}-{m:g} (n m = {n * m:g})")
         bad = [r["dt_over_recommended"] for r in sel if not r["stable"]]
         if bad:
             ax.axvline(min(bad), color=line.get_color(), ls=":", lw=1)
@@ -87,10 +94,7 @@ def main(argv=None):
     ax.set_ylabel("energy drift / kinetic energy")
     ax.set_title("undamped vibrating fcc ball, 123 particles, same physical time", fontsize=10)
     ax.legend(fontsize=8)
-    stamp(fig)
-    fig.tight_layout()
-    fig.savefig(RESULTS / "dt_stability.png", dpi=120)
-    return 0
+    save_figure(fig, NAME)
 
 
 if __name__ == "__main__":

@@ -14,19 +14,21 @@ the relaxed periodic sample's: a growth fill's interior is looser than the zero-
 
 E is the VRH average; ratios E/E_fcc side by side in one run.
 
-    python -m benchmarks.elastic_packing
+    python -m benchmarks.elastic_packing [--chart]
 """
 
 from __future__ import annotations
 
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-from benchmarks import RESULTS, write_csv
+from benchmarks import read_csv, save_figure, subplots, write_csv
 from ljworkflow import elasticity, fill, lattice, shapes
 from ljworkflow.errors import LjwError
 
+NAME = "elastic_packing"
 RADIUS = 1e-3
 SPHERES = (15, 20, 25)  # sphere radius / particle radius
 EDGES = (10e-3, 14e-3, 18e-3, None)  # cubes carved from the largest fill (None: the largest that fits)
@@ -43,7 +45,11 @@ def _measure(f, work: Path, edge, fcc) -> dict:
                 min_distance_r0=s.min_distance)
 
 
-def main() -> list[dict]:
+def main(argv=None) -> None:
+    argv = sys.argv[1:] if argv is None else argv
+    if "--chart" in argv:
+        chart()
+        return
     work = Path(tempfile.mkdtemp(prefix="ljw_bench_elastic_"))
     rows = []
     fills = {}
@@ -72,19 +78,15 @@ def main() -> list[dict]:
                     row["error"] = f"{type(exc).__name__}: {exc}"[:200]
                 rows.append(row)
                 print(row, flush=True)
-    write_csv("elastic_packing", rows, {"material": "LJ 12-6, eta_c 0.02, E 3e5 Pa (ljworkflow default)",
-                                        "strain": STRAIN, "work": str(work)})
-    plot(rows)
-    return rows
+    write_csv(NAME, rows, {"material": "LJ 12-6, eta_c 0.02, E 3e5 Pa (ljworkflow default)", "strain": STRAIN,
+                           "work": str(work)})
+    chart()
 
 
-def plot(rows):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
+def chart():
+    """results/elastic_packing.png from the committed CSV."""
+    rows = read_csv(NAME)
+    fig, (a1, a2) = subplots(1, 2, figsize=(10, 4))
     for ax in (a1, a2):
         ax.set_xscale("log")
         ax.set_xlabel("particles in the periodic sample")
@@ -92,15 +94,15 @@ def plot(rows):
     for ax, key in ((a1, "E_over_Efcc"), (a2, "nu")):
         ax.axhline(fcc[key], color="k", ls="--", label="fcc lattice (lattice sums)")
         for method, mk in (("growth", "o"), ("lattice", "s")):
-            pts = sorted((r["natoms"], r[key]) for r in rows if r["packing"].startswith(method) and "natoms" in r)
+            # a row whose sample did not fit or relax has its error and no natoms
+            pts = sorted((r["natoms"], r[key]) for r in rows if r["packing"].startswith(method) and r["natoms"])
             if pts:
                 ax.plot(*zip(*pts), mk, label=f"{method} fill interior")
     a1.set_ylabel("E / E_fcc (VRH)")
     a2.set_ylabel("Poisson ratio (VRH)")
     a1.legend(fontsize=8)
     fig.suptitle("Elastic moduli of the packing: fcc vs filled interiors (LJ 12-6, strain 1e-4)")
-    fig.tight_layout()
-    fig.savefig(RESULTS / "elastic_packing.png", dpi=120)
+    save_figure(fig, NAME)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,8 @@ The surface error is the coverage (99th percentile of surface-point distance to 
 sphere, over the skin radius) and the outer-layer gap; with the skin the same, a layered
 model should give the same surface error with fewer particles.  Writes
 benchmarks/results/fill_layers.csv (+ .meta.json) and fill_layers.png.
-Run: ``.venv/bin/python -m benchmarks.fill_layers`` (``--quick``: smaller sphere).
+Run: ``.venv/bin/python -m benchmarks.fill_layers`` (``--quick``: smaller sphere; ``--chart``: redraw
+from the CSV).
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ import sys
 import tempfile
 import time
 
-from benchmarks import RESULTS, read_csv, write_csv
+from benchmarks import read_csv, save_figure, subplots, write_csv
 
+NAME = "fill_layers"
 R = 0.0005
 
 
@@ -49,36 +51,31 @@ def rows(quick=False):
     return out
 
 
-def chart(rows_):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6, 4))
-    n = [int(r["particles"]) for r in rows_]
-    ax.plot(n, [float(r["coverage_p99"]) for r in rows_], "o-", label="surface coverage p99 / r")
-    ax.plot(n, [float(r["outer_gap_max"]) for r in rows_], "s-", label="outer layer gap / skin d")
+def chart():
+    """results/fill_layers.png from the committed CSV."""
+    rows_ = read_csv(NAME)
+    fig, ax = subplots(figsize=(6, 4))
+    n = [r["particles"] for r in rows_]
+    ax.plot(n, [r["coverage_p99"] for r in rows_], "o-", label="surface coverage p99 / r")
+    ax.plot(n, [r["outer_gap_max"] for r in rows_], "s-", label="outer layer gap / skin d")
     for r in rows_:
-        ax.annotate(f"{int(r['layers'])} layer(s)", (int(r["particles"]), float(r["coverage_p99"])), fontsize=8)
+        ax.annotate(f"{r['layers']:g} layer(s)", (r["particles"], r["coverage_p99"]), fontsize=8)
     ax.axhline(0.75, color="C0", ls="--", lw=0.8)
     ax.axhline(0.25, color="C1", ls="--", lw=0.8)
     ax.set_xlabel("particles")
     ax.set_ylabel("surface error")
     ax.set_title("same skin radius, 1-3 layers (dashed: targets)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(RESULTS / "fill_layers.png", dpi=120)
+    save_figure(fig, NAME)
 
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if "--chart" in argv:
-        chart(read_csv("fill_layers"))
+        chart()
         return
-    r = rows(quick="--quick" in argv)
-    write_csv("fill_layers", r, {"skin_radius_m": R, "note": "one core, machine shared"})
-    chart(r)
+    write_csv(NAME, rows(quick="--quick" in argv), {"skin_radius_m": R, "note": "one core, machine shared"})
+    chart()
 
 
 if __name__ == "__main__":

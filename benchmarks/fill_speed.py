@@ -23,8 +23,9 @@ import time
 
 import numpy as np
 
-from benchmarks import RESULTS, read_csv, write_csv
+from benchmarks import read_csv, save_figure, subplots, write_csv
 
+NAME = "fill_speed"
 SPHERE_RADII = (8.0, 12.0, 18.0)  # sphere radius in skin radii
 CUBE_SIDES = (24.0, 32.0)          # cube side in skin radii (holes 1/4 of the side in radius)
 BIG_SPHERES = (30.0, 52.0)         # ~20k and ~100k particles
@@ -97,13 +98,10 @@ def rows(quick=False, big=False, only=None):
     return out
 
 
-def chart(rows_):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+def chart():
+    """results/fill_speed.png from the committed CSV."""
+    rows_ = read_csv(NAME)
+    fig, axes = subplots(1, 3, figsize=(13, 4))
     for ax, key, target, label in zip(axes, ("deep_hole_max", "coverage_p99", "outer_gap_max"), (2.2, 0.75, 0.25),
                                       ("deepest hole / r", "surface coverage p99 / r", "outer layer gap / skin d")):
         for method, mk in (("growth", "o"), ("lattice", "s")):
@@ -111,27 +109,25 @@ def chart(rows_):
                 pts = [r for r in rows_ if r["method"] == method and r["shape"] == shape]
                 if not pts:
                     continue
-                ax.plot([float(r["wall_s"]) for r in pts], [float(r[key]) for r in pts], mk + "-", color=c,
-                        label=f"{method}, {shape}")
+                ax.plot([r["wall_s"] for r in pts], [r[key] for r in pts], mk + "-", color=c, label=f"{method}, {shape}")
         ax.axhline(target, color="k", ls="--", lw=0.8)
         ax.set_xlabel("fill wall time (s)")
         ax.set_ylabel(label)
         ax.set_xscale("log")
     axes[0].legend(fontsize=7)
     fig.suptitle("ljw fill: accuracy vs time (dashed: issue targets)")
-    fig.tight_layout()
-    fig.savefig(RESULTS / "fill_speed.png", dpi=120)
+    save_figure(fig, NAME)
 
 
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     if "--chart" in argv:
-        chart(read_csv("fill_speed"))
+        chart()
         return
     r = rows(quick="--quick" in argv, big="--big" in argv)
-    write_csv("fill_speed", r, {"skin_radius_m": R, "note": "growth on one core; final relaxation on both from 20k "
-                                "particles; machine shared: compare within one run"})
-    chart(r)
+    write_csv(NAME, r, {"skin_radius_m": R, "note": "growth on one core; final relaxation on both from 20k "
+                        "particles; machine shared: compare within one run"})
+    chart()
 
 
 if __name__ == "__main__":

@@ -11,7 +11,7 @@
    drift, and the measured Young modulus's deviation from the long-cutoff value at fixed eps.
 3. ``pair_speed_dt.csv``: time-step factor C (dt = C / omega_max) vs energy drift and blow-up.
 
-    python -m benchmarks.pair_speed [--cells 13] [--steps 300] [--repeats 5] [--parts speed,eta,dt]
+    python -m benchmarks.pair_speed [--cells 13] [--steps 300] [--repeats 5] [--parts speed,eta,dt] [--chart]
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import RESULTS, read_csv, write_csv
+from benchmarks import read_csv, save_figure, subplots, write_csv
 
 NAME = "pair_speed"
 RC_OVER_R0 = None  # set from 12-6 at eta_c = 0.02
@@ -166,13 +166,10 @@ def dt_sweep(work: Path) -> list[dict]:
     return rows
 
 
-def plot(speed_rows, eta_rows, dt_rows, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(1, 3, figsize=(17, 5.2))
+def chart():
+    """results/pair_speed.png from the three committed CSVs (stamped with the speed part's meta.json)."""
+    speed_rows, eta_rows, dt_rows = (read_csv(f"{NAME}{suffix}") for suffix in ("", "_eta", "_dt"))
+    fig, ax = subplots(1, 3, figsize=(17, 5.2))
     for tag, mk in (("12-6", "o"), ("11.3-5.7", "s")):
         sel = [r for r in speed_rows if r["pot"] == tag]
         for r in sel:
@@ -204,8 +201,7 @@ def plot(speed_rows, eta_rows, dt_rows, path):
     ax[2].set(yscale="log", xlabel="C (dt = C / omega_max)", ylabel="|dE| per particle / kT, 2000 steps",
               title="time step: drift; red: first unstable C")
     ax[2].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    save_figure(fig, NAME)
 
 
 def main(argv=None):
@@ -215,7 +211,11 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--parts", default="speed,eta,dt", help="comma list of speed, eta, dt (others are read "
                     "back from results/ for the chart)")
+    ap.add_argument("--chart", action="store_true", help="redraw the PNG from the committed CSVs, no measurement")
     args = ap.parse_args(argv)
+    if args.chart:
+        chart()
+        return
     parts = set(args.parts.split(","))
     work = Path(__file__).resolve().parents[1] / "runs" / "bench-pair-speed"
     work.mkdir(parents=True, exist_ok=True)
@@ -226,9 +226,8 @@ def main(argv=None):
         write_csv(f"{NAME}_eta", eta_sweep(work, 8, 200))
     if "dt" in parts:
         write_csv(f"{NAME}_dt", dt_sweep(work))
-    srows, erows, drows = (read_csv(f"{NAME}{suffix}") for suffix in ("", "_eta", "_dt"))
-    plot(srows, erows, drows, RESULTS / f"{NAME}.png")
-    for r in srows:
+    chart()
+    for r in read_csv(NAME):
         print(f"{r['pot']:9s} {r['config']:32s} {r['ratio_lj_cut']:.3f} x lj/cut  force error {r['force_error']:.1e}")
 
 

@@ -6,7 +6,7 @@ classified against the relaxed initial one (ljworkflow.analysis.regime): elastic
 rigid alignment < 5 % of the size), plastic, fragmentation (largest piece < 95 % of the
 particles).  The chart picks the defaults of the built-in drop-elastic / drop-plastic scenes.
 
-    python -m benchmarks.regime_map [--size 4]
+    python -m benchmarks.regime_map [--size 4] [--chart]
 """
 
 from __future__ import annotations
@@ -18,14 +18,14 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-
-from benchmarks import RESULTS, stamp, write_csv
+from benchmarks import read_csv, save_figure, subplots, write_csv
 from ljworkflow import analysis, scenes
 from ljworkflow.errors import UnstableSimulation
 from ljworkflow.particles import read_data
 from ljworkflow.rundir import read_manifest
 from ljworkflow.units import Scales
 
+NAME = "regime_map"
 LOADS = (0.001, 0.003, 0.01, 0.03, 0.1)
 IMPACTS = (0.03, 0.1, 0.3, 1.0, 3.0)
 
@@ -51,21 +51,27 @@ def one(load: float, impact: float, size: float, work: Path) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=float, default=4.0)
+    ap.add_argument("--chart", action="store_true", help="redraw the PNG from the committed CSV, no measurement")
     a = ap.parse_args(argv)
+    if a.chart:
+        chart()
+        return 0
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for load in LOADS:
             for imp in IMPACTS:
                 rows.append(one(load, imp, a.size, Path(tmp)))
                 print(rows[-1], flush=True)
-    write_csv("regime_map", rows, {"object_size_spacings": a.size, "what": __doc__.splitlines()[0]})
-    import matplotlib
+    write_csv(NAME, rows, {"object_size_spacings": a.size, "what": __doc__.splitlines()[0]})
+    chart()
+    return 0
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
+def chart():
+    """results/regime_map.png from the committed CSV."""
+    rows = read_csv(NAME)
     colors = {"elastic": "tab:blue", "plastic": "tab:orange", "fragmentation": "tab:red"}
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    fig, ax = subplots(figsize=(6.4, 4.8))
     for kind, c in colors.items():
         sel = [r for r in rows if r["regime"] == kind]
         ax.scatter([r["load_ratio"] for r in sel], [r["impact_ratio"] for r in sel], c=c, s=120, label=kind)
@@ -82,10 +88,7 @@ def main(argv=None):
     ax.set_ylabel("impact energy per particle / pair binding energy")
     ax.set_title("drop regimes (labels: RMSD / size after release)", fontsize=10)
     ax.legend(loc="upper left", fontsize=8)
-    stamp(fig)
-    fig.tight_layout()
-    fig.savefig(RESULTS / "regime_map.png", dpi=120)
-    return 0
+    save_figure(fig, NAME)
 
 
 if __name__ == "__main__":

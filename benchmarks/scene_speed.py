@@ -9,7 +9,7 @@ without Python; noisy on a shared machine) and, within one scene-path run, the d
 execution's wall time / the whole call (prepare + run).  Parallel efficiency = T(1) / (2 T(2)).
 Medians over repeats; the 1-minute load average is recorded with every row.
 
-    python -m benchmarks.scene_speed [--size 25.6] [--steps 200] [--repeats 3]
+    python -m benchmarks.scene_speed [--size 25.6] [--steps 200] [--repeats 3] [--chart]
 """
 
 from __future__ import annotations
@@ -26,9 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import RESULTS, stamp, write_csv
+from benchmarks import read_csv, save_figure, subplots, write_csv
 from ljworkflow import _runtime, engine, scenes
 from ljworkflow.rundir import read_manifest
+
+NAME = "scene_speed"
 
 
 def _loop_time(log: Path) -> float:
@@ -40,7 +42,11 @@ def main(argv=None):
     ap.add_argument("--size", type=float, default=25.6, help="ball radius in spacings (25.6 -> ~100k particles)")
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--chart", action="store_true", help="redraw the PNG from the committed CSV, no measurement")
     a = ap.parse_args(argv)
+    if a.chart:
+        chart()
+        return 0
     base = scenes.BUILTIN["drop-elastic"]
     sc = replace(base, name="bench", minimize=False, release=0.0,
                  object=replace(base.object, size=a.size),
@@ -73,6 +79,15 @@ def main(argv=None):
                              "share_in_lammps": t_bare / t_scene,
                              "us_per_atom_step": 1e6 * loop_bare * k / (natoms * steps)})
                 print(rows[-1], flush=True)
+    summary = _summary(rows)[1]
+    print(summary)
+    write_csv(NAME, rows, {"summary": summary, "what": __doc__.splitlines()[0]})
+    chart()
+    return 0
+
+
+def _summary(rows) -> tuple[dict, dict]:
+    """Medians per rank count, and the shares and efficiencies from them."""
     med = {}
     for k in (1, 2):
         sel = [r for r in rows if r["ranks"] == k]
@@ -80,28 +95,27 @@ def main(argv=None):
                                                                              "scene_loop_s", "bare_loop_s",
                                                                              "share_in_lammps", "share_in_run",
                                                                              "loadavg_1min")}
-    summary = {"natoms": natoms, "steps": rows[0]["steps"],
+    summary = {"natoms": rows[0]["natoms"], "steps": rows[0]["steps"],
                "share_in_lammps_1": med[1]["share_in_lammps"], "share_in_lammps_2": med[2]["share_in_lammps"],
                "share_in_run_1": med[1]["share_in_run"], "share_in_run_2": med[2]["share_in_run"],
                "loadavg_1min": med[1]["loadavg_1min"],
                "efficiency_scene": med[1]["scene_wall_s"] / (2 * med[2]["scene_wall_s"]),
                "efficiency_bare": med[1]["bare_wall_s"] / (2 * med[2]["bare_wall_s"]),
                "efficiency_loop_bare": med[1]["bare_loop_s"] / (2 * med[2]["bare_loop_s"])}
-    print(summary)
-    write_csv("scene_speed", rows, {"summary": summary, "what": __doc__.splitlines()[0]})
-    import matplotlib
+    return med, summary
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 2, figsize=(9, 4))
+def chart():
+    """results/scene_speed.png from the committed CSV (medians recomputed from its rows)."""
+    med, summary = _summary(read_csv(NAME))
+    fig, ax = subplots(1, 2, figsize=(9, 4))
     x = np.arange(2)
     for off, key, lab in ((-0.2, "scene_wall_s", "scene path (ljworkflow)"), (0.2, "bare_wall_s", "bare lmp")):
         ax[0].bar(x + off, [med[k][key] for k in (1, 2)], width=0.4, label=lab)
     ax[0].set_xticks(x, ["1 rank", "2 ranks"])
     ax[0].set_ylabel("wall time, s (median)")
-    ax[0].set_title(f"{natoms} particles, {summary['steps']} steps, load avg {summary['loadavg_1min']:.1f}",
-                    fontsize=10)
+    ax[0].set_title(f"{int(summary['natoms'])} particles, {int(summary['steps'])} steps, "
+                    f"load avg {summary['loadavg_1min']:.1f}", fontsize=10)
     ax[0].legend(fontsize=8)
     ax[1].bar([0, 1, 2], [summary["share_in_run_1"], summary["share_in_run_2"], summary["efficiency_scene"]],
               color=["tab:blue", "tab:blue", "tab:green"])
@@ -111,10 +125,7 @@ def main(argv=None):
     ax[1].set_xticks([0, 1, 2, 3], ["in LAMMPS\n1 rank", "in LAMMPS\n2 ranks", "efficiency\nscene", "efficiency\nbare"])
     ax[1].set_ylim(0, 1.1)
     ax[1].set_title("targets: share >= 0.95 (--), efficiency >= 0.85 (:)", fontsize=10)
-    stamp(fig)
-    fig.tight_layout()
-    fig.savefig(RESULTS / "scene_speed.png", dpi=120)
-    return 0
+    save_figure(fig, NAME)
 
 
 if __name__ == "__main__":

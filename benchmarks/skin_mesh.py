@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import RESULTS, meta, read_csv, write_csv
+from benchmarks import RESULTS, read_csv, read_meta, save_figure, subplots, write_csv
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import reference_fills as rf  # noqa: E402  (the reference shapes and fills of the tests)
@@ -104,18 +104,15 @@ def mesh_rows(shape, gaps, voxels, cubes, samples) -> list[dict]:
     return rows
 
 
-def chart(rows, info, path):
-    import matplotlib
+def chart(name: str) -> None:
+    """results/<name>.png from the committed CSV; load and versions from its meta.json."""
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(16, 5))
+    rows, info = read_csv(name), read_meta(name)
+    fig, axes = subplots(1, 3, figsize=(16, 5))
     marks = {"triples": ("o", "tab:blue", "gap"), "implicit": ("s", "tab:orange", "voxel/r"),
              "pysplashsurf": ("^", "tab:green", "cube/r")}
     mesh = [r for r in rows if r["task"] == "mesh"]
-    from matplotlib.ticker import ScalarFormatter
-
     for ax, key, label in ((axes[0], "volume_error", "|volume error| (%)"), (axes[1], "hausdorff_r", "Hausdorff (r)")):
         for method, (mk, col, pname) in marks.items():
             rs = [r for r in mesh if r["method"] == method]
@@ -130,7 +127,7 @@ def chart(rows, info, path):
             ax.set_yscale("log")
         for axis in (ax.xaxis, ax.yaxis):
             axis.set_major_formatter(ScalarFormatter())
-            axis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+            axis.set_minor_formatter(NullFormatter())
         ax.set_xlabel("time, 1 core (s)")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
@@ -153,12 +150,11 @@ def chart(rows, info, path):
     ax.set_ylabel("%")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.suptitle(f"{info['cpu']} · {info['date']} · load {info.get('load', '?')} · numpy "
-                 f"{info['versions'].get('numpy')} · trimesh {info['versions'].get('trimesh')} · scikit-image "
-                 f"{info['versions'].get('scikit-image')} · pysplashsurf {info.get('pysplashsurf', '?')}", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    # machine and date are in the corner stamp
+    fig.suptitle(f"load {info.get('load', '?')} · numpy {info['versions'].get('numpy')} · trimesh "
+                 f"{info['versions'].get('trimesh')} · scikit-image {info['versions'].get('scikit-image')} · "
+                 f"pysplashsurf {info.get('pysplashsurf', '?')}", fontsize=8)
+    save_figure(fig, name)
 
 
 def _info() -> dict:
@@ -173,9 +169,7 @@ def main(argv=None) -> int:
     quick = "--quick" in argv
     name = "skin_mesh_quick" if quick else "skin_mesh"
     if "--chart" in argv:
-        from benchmarks import read_meta
-
-        chart(read_csv(name), read_meta(name), RESULTS / f"{name}.png")
+        chart(name)
         return 0
     scale = 0.35 if quick else 1.0
     rows = skin_rows(40.0 if quick else 110.0, (1.0,) if quick else (0.75, 1.0, 1.25))
@@ -185,9 +179,8 @@ def main(argv=None) -> int:
     rows += skin_accuracy_rows(shape, (0.75, 1.0, 1.25))
     rows += mesh_rows(shape, gaps=(0.5, 0.65, 0.8), voxels=(1.0, 0.75, 0.5, 0.35), cubes=(1.0, 0.75, 0.5, 0.35),
                       samples=10_000 if quick else 40_000)
-    info = _info()
-    write_csv(name, rows, info)
-    chart(rows, {**meta(), **info}, RESULTS / f"{name}.png")
+    write_csv(name, rows, _info())
+    chart(name)
     print(f"-> {RESULTS / (name + '.csv')}, {RESULTS / (name + '.png')}")
     return 0
 
