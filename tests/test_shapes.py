@@ -3,7 +3,9 @@ polygons, under-resolved regions, description files."""
 
 from __future__ import annotations
 
+import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -223,3 +225,147 @@ def test_scan_like_marching_cubes_mesh_inside_is_inside():
     d = m.depth(p)
     far = np.abs(d) > 1e-6  # ties on the surface aside
     assert np.array_equal((d > 0)[far], m.mesh.contains(p)[far])
+
+
+# --------------------------------------------------------------------------------------
+# self-intersections: triangle crossings (where), nesting, coincident overlaps
+
+_BOX = re.compile(r"inside the box (\[[^\]]*\]) \.\. (\[[^\]]*\]), the first near (\[[^\]]*\])")
+
+
+def _where(exc):
+    """(lo, hi, first point) named by a crossing error."""
+    return tuple(np.array(json.loads(s)) for s in _BOX.search(str(exc.value)).groups())
+
+
+def test_overlapping_spheres_refused_with_the_lens_as_location():
+    r, c2 = 1.0, np.array([1.2, 0.0, 0.0])
+    ball = trimesh.creation.icosphere(4, radius=r)
+    with pytest.raises(MeshDefect, match="self-intersecting: .* between different bodies") as exc:
+        S.check_mesh(trimesh.util.concatenate([ball, ball.copy().apply_translation(c2)]))
+    lo, hi, p = _where(exc)
+    # the lens: x in [c2 - r, r], |y|, |z| <= h; the surfaces meet on the circle x = 0.6, radius h
+    h = math.sqrt(r**2 - (c2[0] / 2) ** 2)
+    assert np.all(lo >= [c2[0] - r, -h, -h]) and np.all(hi <= [r, h, h])
+    assert np.linalg.norm(p) <= r and np.linalg.norm(p - c2) <= r
+    assert abs(p[0] - 0.6) < 1e-6 and math.hypot(p[1], p[2]) == pytest.approx(h, abs=0.01)
+    assert np.all(hi[1:] - lo[1:] > 1.9 * h - 0.02)  # the whole circle, not one spot
+
+
+def test_dent_through_a_thin_box_refused_though_the_volume_passes():
+    s, top, bottom, tip = 1 / 32, 0.05, -0.05, -0.08
+    box = trimesh.creation.box((1, 1, top - bottom))
+    m = trimesh.Trimesh(*trimesh.remesh.subdivide_to_size(box.vertices, box.faces, max_edge=0.05))
+    k = np.argmin(np.linalg.norm(m.vertices - [0, 0, top], axis=1))
+    m.vertices[k] = [0, 0, tip]  # a grid vertex of the top pushed through the bottom
+    S._check_enclosed_volume(S.Mesh(m), "dent", "")  # the volume check alone lets it through
+    with pytest.raises(MeshDefect, match="within one body: the surface passes through itself") as exc:
+        S.check_mesh(m)
+    lo, hi, p = _where(exc)
+    # the dent's pyramid (neighbours <= s away in x and y) meets the bottom plane this far from its axis
+    reach = s * (1 - (top - bottom) / (top - tip))
+    assert np.all(np.abs(np.r_[lo[:2], hi[:2]]) <= reach + 1e-6)  # the message rounds to 1e-6
+    assert lo[2] == pytest.approx(bottom, abs=1e-6) and hi[2] == pytest.approx(bottom, abs=1e-6)
+
+
+def _scan_like():
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from benchmarks.fill_speed import scan_like_mesh
+
+    return scan_like_mesh().mesh
+
+
+def _hollow_ball():
+    cavity = trimesh.creation.icosphere(3, radius=0.5)
+    cavity.invert()
+    return trimesh.util.concatenate([trimesh.creation.icosphere(4), cavity])
+
+
+@pytest.mark.parametrize("make", [lambda: trimesh.creation.icosphere(5),
+                                  lambda: trimesh.creation.torus(1.0, 0.4, major_sections=128, minor_sections=64),
+                                  _hollow_ball, _scan_like], ids=["icosphere", "torus", "hollow ball", "scan-like"])
+def test_clean_meshes_have_no_crossings_and_are_accepted(make):
+    mesh = make()
+    tol = 1e-6 * np.linalg.norm(mesh.extents)
+    pairs, _ = S._crossing_pairs(mesh.triangles, mesh.faces, tol)
+    assert len(pairs) == 0
+    assert S.check_mesh(mesh).volume == pytest.approx(mesh.volume)
+
+
+def test_nested_sphere_refused_and_located():
+    outer = trimesh.creation.icosphere(4)
+    inner = trimesh.creation.icosphere(3, radius=0.5).apply_translation((0.1, 0, 0))
+    with pytest.raises(MeshDefect, match="no triangles cross, but the body between .* lies .*inside another body "
+                                         "of the same orientation") as exc:
+        S.check_mesh(trimesh.util.concatenate([outer, inner]))
+    where = re.search(r"the body between (\[[^\]]*\]) and (\[[^\]]*\])", str(exc.value)).groups()
+    np.testing.assert_allclose([json.loads(g) for g in where], inner.bounds, atol=1e-6)
+
+
+def test_overlap_along_coincident_faces_refused_by_the_volume_check():
+    """Two boxes sharing part of the plane of a face: every contact is touching (no crossing),
+    and neither body's probe point is inside the other, so only the enclosed volume sees it."""
+    box = trimesh.creation.box((1, 1, 1))
+    with pytest.raises(MeshDefect, match="surface integral gives volume 2 .* touch or coincide"):
+        S.check_mesh(trimesh.util.concatenate([box, box.copy().apply_translation((0, 0.5, 0))]))
+
+
+def test_crossing_test_on_hand_made_pairs():
+    """Shared vertex and crossing: found; shared vertex and apart, coplanar overlap, an edge
+    lying on the other triangle, disjoint: not crossing."""
+    a = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    others = np.array([[[0, 0, 0], [0.3, 0.3, 1], [0.3, 0.3, -1]],        # fan folded through itself
+                       [[0, 0, 0], [-0.3, -0.3, 1], [-0.3, -0.3, -1]],    # shares the vertex only
+                       [[0.1, 0.1, 0], [0.8, 0.1, 0], [0.1, 0.8, 0]],     # coplanar, overlapping
+                       [[0.2, 0.2, 0], [0.6, 0.2, 0], [0.4, 0.2, 1]],     # edge on the face
+                       [[2, 2, -1], [2, 3, 1], [3, 2, 1]]], float)        # crosses the plane elsewhere
+    A = np.broadcast_to(a, others.shape)
+    hit, seg = S._triangles_cross(A, others, 1e-9)
+    assert hit.tolist() == [True, False, False, False, False]
+    np.testing.assert_allclose(np.sort(seg[0], axis=0), [[0, 0, 0], [0.3, 0.3, 0]], atol=1e-12)
+    assert S._triangles_cross(others, A, 1e-9)[0].tolist() == hit.tolist()
+    # through the broad phase: the pair sharing vertex 0 is tested, not skipped
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.3, 0.3, 1], [0.3, 0.3, -1]], float)
+    faces = np.array([[0, 1, 2], [0, 3, 4]])
+    assert S._crossing_pairs(v[faces], faces, 1e-9)[0].tolist() == [[0, 1]]
+
+
+def _segment_hits_triangle(p, q, t):
+    """Reference: does the segment p-q meet triangle t (generic position)?  Solves
+    p + s (q - p) = t0 + u (t1 - t0) + v (t2 - t0)."""
+    m = np.stack([q - p, t[:, 0] - t[:, 1], t[:, 0] - t[:, 2]], axis=-1)
+    s, u, v = np.linalg.solve(m, (t[:, 0] - p)[..., None])[..., 0].T
+    return (s >= 0) & (s <= 1) & (u >= 0) & (v >= 0) & (u + v <= 1)
+
+
+def test_crossing_test_agrees_with_edge_piercing_on_random_pairs():
+    """Two triangles in generic position intersect iff an edge of one pierces the other."""
+    g = np.random.default_rng(3)
+    A, B = g.random((20000, 3, 3)), g.random((20000, 3, 3))
+    ref = np.zeros(len(A), bool)
+    for T, U in ((A, B), (B, A)):
+        for e in range(3):
+            ref |= _segment_hits_triangle(T[:, e], T[:, (e + 1) % 3], U)
+    hit, seg = S._triangles_cross(A, B, 1e-12)
+    assert ref.sum() > 1000 and np.array_equal(hit, ref)
+    # the common segment lies on both triangles' planes
+    for T in (A, B):
+        n = np.cross(T[hit, 1] - T[hit, 0], T[hit, 2] - T[hit, 0])
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        np.testing.assert_allclose(np.einsum("kpj,kj->kp", seg - T[hit, :1], n), 0, atol=1e-9)
+
+
+def test_candidate_pairs_are_every_overlapping_box_pair():
+    """The KD-tree / R-tree split finds exactly the brute-force box overlaps on a mesh mixing
+    big flat faces, slivers and small triangles."""
+    mesh = trimesh.util.concatenate([trimesh.creation.box((3, 3, 3)), trimesh.creation.icosphere(2),
+                                     trimesh.creation.cylinder(0.5, 2.5, sections=64)])
+    tri = mesh.triangles
+    lo, hi = tri.min(axis=1), tri.max(axis=1)
+    i, j = np.triu_indices(len(tri), 1)
+    brute = np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
+    found = np.sort(S._candidate_pairs(tri), axis=1)
+    assert len(found) == brute.sum()
+    assert {tuple(p) for p in found} == set(zip(i[brute].tolist(), j[brute].tolist()))
