@@ -382,6 +382,19 @@ class Simulation:
         as_c = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_int))  # noqa: E731
         self._call(self.lmp.scatter_atoms_subset, f"i_{ident(name)}", 0, 1, len(ids), as_c(ids), as_c(values))
 
+    def set_positions(self, ids: np.ndarray, positions: np.ndarray):
+        """Move the atoms ``ids`` to ``positions`` (n, 3), reduced units (e.g. relaxed by another run)."""
+        import ctypes
+
+        ids = np.ascontiguousarray(ids, dtype=np.int32)
+        x = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1)
+        if len(x) != 3 * len(ids):
+            raise InvalidInput("positions", f"{len(x) // 3} positions for {len(ids)} atoms", "one (x, y, z) per atom id")
+        if len(ids) == 0:
+            return
+        self._call(self.lmp.scatter_atoms_subset, "x", 1, 3, len(ids), ids.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
+                   x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+
     def create_atoms(self, types: np.ndarray, positions: np.ndarray, radii: np.ndarray, masses: np.ndarray,
                      velocities: np.ndarray | None = None, group: str | None = None) -> int:
         """Add atoms in one batch (reduced units); returns how many LAMMPS kept.

@@ -18,15 +18,17 @@ Growth from seeds (the paper's algorithm), one layer at a time, kernel first::
                     (KD-tree, vectorised maximal independent set)
         create:     Simulation.create_atoms, one batch
         relax:      damped integration in LAMMPS (nve/limit + viscous) with the
-                    boundaries: fix wall/region (CSG) or wall particles (meshes); in a
-                    lattice fill only the particles within 2 spacings of the new ones
-                    move, the rest holds still and its pairs among themselves leave the
-                    neighbour lists (a round costs in proportion to the front)
-        when the front accepts nothing: relax the whole layer longer, then sweep
-                    (candidates around every particle, plus for the skin points of its
-                    contact surface kept down to 0.7 a from the sheet touching the
-                    surface, so that sheet is close-packed)
-    until two sweeps accept nothing
+                    boundaries: fix wall/region (CSG) or wall particles (meshes); only
+                    the particles within 2 spacings of the new ones move, the rest holds
+                    still and its pairs among themselves leave the neighbour lists (a
+                    round costs in proportion to the front, not to the layer)
+        when the front accepts nothing: relax the whole layer (a growth fill to a local
+                    energy minimum by CG: its random packing compacts and opens voids;
+                    a lattice fill by damped steps of its part near the walls), then
+                    sweep (candidates around every particle there, plus for the skin
+                    points of its contact surface kept down to 0.7 a from the sheet
+                    touching the surface, so that sheet is close-packed)
+    until two sweeps accept nothing (lattice fills: two quiet sweeps)
 
 Lattice fill: the seeds are an fcc (hexagonal in 2D) lattice at the equilibrium spacing,
 randomly oriented, clipped to the band; the same loop then fills the gaps the clipped
@@ -79,7 +81,8 @@ from .units import Scales
 METHODS = ("growth", "lattice")
 #: Refuse fills estimated above this many particles unless ``force=True``.
 MAX_PARTICLES = 1_000_000
-#: Fills estimated at this many particles or more run their final relaxation on every core.
+#: Fills estimated at this many particles or more run their final relaxation (and growth layers
+#: this big their sweep minimisations) on every core.
 PARALLEL_FROM = 20_000
 #: LAMMPS memory per particle (positions, neighbour lists at ~55 neighbours, ghosts), measured
 #: roughly from ``Per MPI rank memory`` of 30k-particle fills; Python side ~ the same again.
@@ -94,8 +97,24 @@ SHEET_GAP = 0.7
 DIRECTIONS = {2: 12, 3: 24}
 #: Candidates closer than SNAP radii to a wall are moved onto its contact surface (depth r).
 SNAP = 1.7
-#: A sweep over all particles first relaxes the layer this many rounds' worth of steps.
+#: A sweep over all particles first relaxes the layer: a lattice fill this many rounds' worth of
+#: damped steps, a growth fill by CG energy minimisation of at most SWEEP_ITERATIONS iterations,
+#: stopped when the energy changes by less than SWEEP_ETOL per iteration.  A random packing
+#: compacts for long under damped dynamics, reopening voids sweep after sweep; minimised, it
+#: shows them at once (sphere of 24 r: 59 -> 35 s, 30 r: 133 -> 94 s, the same figures).  The
+#: lattice, near its minimum already, relaxes as fast damped.
 SWEEP_RELAX = 8
+SWEEP_ITERATIONS = 400
+SWEEP_ETOL = 1e-6
+#: After the first, a sweep looks only around the atoms new or moved more than this many spacings
+#: since the sweep before (which looked around all): a void opens where atoms move.  The tail of a
+#: 95k growth fill was ~20 sweeps creating 1-3 particles each, at ~4 s of Python around every atom.
+SWEEP_MOVED = 0.05
+#: A growth sweep of a layer of PARALLEL_FROM atoms or more minimises on every core while the
+#: packing still compacts (the minimisation before took SWEEP_ITERATIONS / 4 iterations or more):
+#: the state goes out (write_data) to fill_sweep.lmp.j2 through mpirun and its positions come back,
+#: ~2 s of files at 100k atoms against a minimisation 1.7x faster on 2 cores.
+SWEEP_STATE, SWEEP_DECK, SWEEP_OUT, SWEEP_LOG = ".ljw_sweep.data", ".ljw_sweep.lmp", ".ljw_sweep.xyz", "log.sweep.lammps"
 #: A sweep creating at most this fraction of the layer (and at most TAIL_MAX particles) counts as
 #: quiet: its particles grow as a front but it does not restart the count; the layer ends after two
 #: quiet sweeps in a row (the original rule: two empty ones).  Without it the fill ends in
@@ -108,14 +127,15 @@ TAIL_FRACTION = 2e-3
 TAIL_MAX = 50
 #: Lattice points are kept this many radii away from the walls (the growth fills the rest).
 LATTICE_CLEARANCE = 2.5
-#: Lattice fills: while the front grows, atoms within this many spacings of the particles created
-#: last move while those relax; the rest of the layer holds still and its pairs with itself
-#: leave the neighbour lists, so a round costs in proportion to the front, not to the layer.
-#: Sweeps relax the whole layer: relaxing only around their creations left the packing strained
-#: (the final minimisation then took 2.4x the iterations, the outer-layer figure got worse).
-#: Growth fills relax the whole layer every round: their random packing compacts as it grows,
-#: and with local rounds the strain left for in.lmp opened a void (sphere of 30 r: deep hole
-#: 7.9 r after the final minimisation).
+#: While the front grows, atoms within this many spacings of the particles created last move
+#: while those relax; the rest of the layer holds still and its pairs with itself leave the
+#: neighbour lists, so a round costs in proportion to the front, not to the layer.  Sweeps
+#: relax the whole layer (a lattice fill: all within its clearance plus this range of the
+#: walls): relaxing only around their creations left the packing strained (the final
+#: minimisation then took 2.4x the iterations, the outer-layer figure got worse).  Growth fills
+#: relaxed by damped dynamics needed whole-layer rounds (local ones left a strain that opened a
+#: 7.9 r void in in.lmp); their CG-minimised sweeps now open any such void while it can still
+#: be filled.
 ACTIVE_RANGE = 2.0
 #: Wall attraction in units of the layer's pair epsilon.
 WALL_EPSILON = 2.0
@@ -127,6 +147,8 @@ WALL_CUT = 1.8
 #: up to 0.1 r per step, and a rebuild sorts every atom of the layer, still ones included; at
 #: 0.3 r the lists were rebuilt every 2-3 steps (60 % of a 100k-particle round).
 NEIGHBOR_SKIN = 0.6
+#: Final relaxation (in.lmp): CG stops when the energy changes by less than this fraction per iteration.
+FINAL_ETOL = 1e-6
 #: Fill time step as a multiple of the material's (damped, displacement-limited runs stay stable).
 DT_FACTOR = 3.0
 #: Acceptance figures of the issue (r = local particle radius).
@@ -416,8 +438,9 @@ def _lattice_points(lo, hi, spacing, dimension, rng) -> np.ndarray:
 
 
 def _clear(tree, pts, gap) -> np.ndarray:
-    """(n,) bool: no point of ``tree`` closer than ``gap`` to ``pts`` (n, 3)."""
-    dist, _ = tree.query(pts, distance_upper_bound=gap)
+    """(n,) bool: no point of ``tree`` closer than ``gap`` to ``pts`` (n, 3).  Every core: LAMMPS
+    (in this process) waits meanwhile."""
+    dist, _ = tree.query(pts, distance_upper_bound=gap, workers=-1)
     return dist >= gap
 
 
@@ -440,7 +463,10 @@ class _Grower:
         self.lammps_time = 0.0
         self.cores: dict[int, np.ndarray] = {}
         self.held = np.zeros(0, np.int64)  # ids of the lattice standing in for the cores
-        self.local_front = False
+        self._swept: dict[int, tuple] = {}  # layer -> (ids, positions) at its last sweep
+        self.parallel = None  # (ranks, fill_sweep deck) of the layer growing, or None: in-process only
+        self._compacting = True  # the last sweep's minimisation still took many iterations
+        self.lattice = False
         self._regroup = render("fill_mobile.lmp.j2")
 
     def _in_band(self, lay, p):
@@ -456,13 +482,39 @@ class _Grower:
         own = t == lay.k + 1
         return x[own], ids[own], [(p, g) for p, g in others if len(p)]
 
+    def _zone(self, lay, x):
+        """(n,) bool: the atoms a sweep moves and creates around.  A lattice fill's lattice is
+        whole beyond its clearance from the walls: only the atoms within the clearance plus
+        ACTIVE_RANGE spacings of a band edge (the growth's part and the lattice it touches)."""
+        if not self.lattice:
+            return np.ones(len(x), bool)
+        d = self.depth(x)
+        w = LATTICE_CLEARANCE * lay.radius + ACTIVE_RANGE * lay.spacing
+        return (d < lay.band[0] + w) | (d > lay.band[1] - w)
+
+    def _moved(self, lay, x, ids):
+        """(n,) bool: the atoms new or moved more than SWEEP_MOVED spacings since the last sweep (all,
+        at the first).  That sweep looked around every atom; a void opens only where atoms move."""
+        prev = self._swept.get(lay.k)
+        self._swept[lay.k] = (ids, x)
+        moved = np.ones(len(x), bool)
+        if prev is not None and len(prev[0]):
+            pid, px = prev
+            j = np.minimum(np.searchsorted(pid, ids), len(pid) - 1)
+            same = pid[j] == ids
+            moved[same] = np.linalg.norm(x[same] - px[j[same]], axis=1) > SWEEP_MOVED * lay.spacing
+        return moved
+
     def _mobilise(self, lay, centres=None, mine=None):
-        """Flag the layer's atoms within ACTIVE_RANGE spacings of ``centres`` (default: all) mobile,
-        the rest still; ``mine``: the layer's (positions, ids) if just gathered."""
+        """Flag the layer's atoms within ACTIVE_RANGE spacings of ``centres`` (default: the sweep
+        zone) mobile, the rest still; ``mine``: the layer's (positions, ids) if just gathered."""
         x, ids = mine if mine is not None else self._mine(lay)[:2]
         near = ~np.isin(ids, self.held)
-        if centres is not None:
-            near &= np.isfinite(cKDTree(centres).query(x, distance_upper_bound=ACTIVE_RANGE * lay.spacing)[0])
+        if centres is None:
+            near &= self._zone(lay, x)
+        else:
+            near &= np.isfinite(cKDTree(centres).query(x, distance_upper_bound=ACTIVE_RANGE * lay.spacing,
+                                                        workers=-1)[0])
         t0 = time.perf_counter()
         self.sim.set_flags("ljw_mobile", ids, near)
         self.sim.commands(self._regroup)
@@ -478,7 +530,7 @@ class _Grower:
         x, ids, _ = self._mine(lay)
         if held is not None and held.any():  # the newest ids, in creation order
             self.held = np.union1d(self.held, ids[-n:][held])
-        self._mobilise(lay, pts if self.local_front else None, (x, ids))
+        self._mobilise(lay, pts, (x, ids))
         self._relax(self.relax_steps)
         if self.progress is not None:
             self.progress.update(added)
@@ -488,6 +540,46 @@ class _Grower:
         t0 = time.perf_counter()
         self.sim.run(steps)
         self.lammps_time += time.perf_counter() - t0
+
+    def _settle(self, lay, method):
+        """Relax the whole layer before a sweep (SWEEP_RELAX, SWEEP_ITERATIONS)."""
+        self._mobilise(lay)
+        if method == "lattice":
+            self._relax(SWEEP_RELAX * self.relax_steps)
+            return
+        from .engine import render
+
+        t0 = time.perf_counter()
+        if self.parallel is not None and self._compacting and self.sim.natoms >= PARALLEL_FROM:
+            iterations = self._minimise_on_every_core()
+        else:
+            step = self.sim.step
+            self.sim.commands(render("fill_minimise.lmp.j2", dmax=0.1 * lay.radius, etol=SWEEP_ETOL,
+                                     iterations=SWEEP_ITERATIONS))
+            iterations = self.sim.step - step
+        self._compacting = iterations >= SWEEP_ITERATIONS // 4
+        self.lammps_time += time.perf_counter() - t0
+
+    def _minimise_on_every_core(self) -> int:
+        """The sweep's minimisation through mpirun (fill_sweep.lmp.j2); returns its iterations."""
+        import re
+
+        from .engine import path, run_mpirun
+
+        ranks, deck = self.parallel
+        d = self.sim.directory
+        (d / SWEEP_DECK).write_text(deck)
+        try:
+            self.sim.command(f"write_data {path(SWEEP_STATE)} nocoeff nofix")
+            run_mpirun(d, np=ranks, deck=SWEEP_DECK, log=SWEEP_LOG)
+            out = np.loadtxt(d / SWEEP_OUT, skiprows=9, ndmin=2)
+        finally:
+            for f in (SWEEP_DECK, SWEEP_STATE, SWEEP_OUT):
+                (d / f).unlink(missing_ok=True)
+        self.sim.set_positions(out[:, 0].astype(np.int64), out[:, 1:4])
+        self.sim.command("velocity ljw_mobile set 0.0 0.0 0.0")
+        found = re.search(r"Iterations, force evaluations = (\d+)", (d / SWEEP_LOG).read_text(errors="replace"))
+        return int(found.group(1)) if found else SWEEP_ITERATIONS
 
     def _snap(self, lay, cand):
         """Candidates within SNAP radii of a wall move onto the contact surface (depth = wall + r).
@@ -519,16 +611,17 @@ class _Grower:
             pts.append(S.surface_samples(target, n, seed=int(self.rng.integers(1 << 31))))
         return np.concatenate(pts) if pts else np.zeros((0, 3))
 
-    def _accept(self, lay, cand, mine, others=(), holes=None):
+    def _accept(self, lay, cand, mine, others=(), holes=()):
         """Candidates kept: in the band, >= MIN_GAP a from particles and each other.
 
-        ``holes`` (points on the contact surfaces) are kept down to SHEET_GAP a: the sheet
-        against a wall must be close-packed for the surface coverage, relaxation spreads it.
+        ``holes``: (points on the contact surfaces, gap) pairs, kept down to their gap (a
+        fraction of a) from the sheet: the sheet against a wall must be close-packed for the
+        surface coverage, relaxation spreads it.  Earlier sets win over later ones.
         """
         lo = lay.band[0]
         out = []
-        for pts, gap in ((holes, SHEET_GAP), (cand, MIN_GAP)):
-            if pts is None or len(pts) == 0:
+        for pts, gap in (*holes, (cand, MIN_GAP)):
+            if len(pts) == 0:
                 continue
             ref = mine
             if gap == MIN_GAP:
@@ -547,7 +640,7 @@ class _Grower:
                 if len(pts):
                     pts = pts[_clear(cKDTree(op), pts, og)]
             if out and len(pts):
-                pts = pts[_clear(cKDTree(out[0]), pts, g)]
+                pts = pts[_clear(cKDTree(np.concatenate(out)), pts, g)]
             out.append(pts[S.thin(pts, gap * lay.spacing, seed=int(self.rng.integers(1 << 31)))])
         return np.concatenate(out) if out else np.zeros((0, 3))
 
@@ -582,7 +675,7 @@ class _Grower:
 
     def grow(self, lay, method):
         """Seeds, then rounds of creation around the front; sweeps over all particles at the end."""
-        self.local_front = method == "lattice"
+        self.lattice = method == "lattice"
         seeds, buffer = self.seeds(lay, method)
         core = self.cores.get(lay.k, np.zeros((0, 3)))
         if len(seeds) and method != "lattice":
@@ -599,22 +692,21 @@ class _Grower:
         while True:
             if front is None:  # sweep: let the whole layer compact first, so the voids it opens get filled
                 if sweeps >= 2:  # two quiet sweeps in a row, their fronts grown out
-                    if not settled:  # settle the last particles as a sweep would (minimising them is slower)
-                        self._mobilise(lay)
-                        self._relax(SWEEP_RELAX * self.relax_steps)
+                    if not settled:  # settle the last particles as a sweep would
+                        self._settle(lay, method)
                     break
-                self._mobilise(lay)
-                self._relax(SWEEP_RELAX * self.relax_steps)
+                self._settle(lay, method)
                 settled = True
             t0 = time.perf_counter()
-            mine, _, others = self._mine(lay)
-            src = mine if front is None else front
+            mine, ids, others = self._mine(lay)
+            src = mine[self._zone(lay, mine) & self._moved(lay, mine, ids)] if front is None else front
             mult = m if front is not None else 2 * m
             cand = np.repeat(src, mult, axis=0) + _random_directions(len(src) * mult, self.dim, self.rng) * lay.spacing
             if front is None and contact is None:
                 contact = self._contact_points(lay)
+            holes = ((contact, SHEET_GAP),) if front is None else ()
             ref = np.concatenate([mine, core]) if len(core) else mine
-            new = self._accept(lay, cand, ref, others, contact if front is None else None)
+            new = self._accept(lay, cand, ref, others, holes)
             py = time.perf_counter() - t0
             self.rounds.append(dict(layer=lay.k, candidates=len(cand), created=len(new), python_s=py,
                                     sweep=front is None))
@@ -661,7 +753,8 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
     Prints the estimated particle count and memory first; refuses more than
     ``max_particles`` unless ``force``.  np : MPI ranks of the final relaxation (in.lmp
     through ``mpirun``; default: every core from PARALLEL_FROM estimated particles, else 1
-    in-process); the growth itself runs in this process.
+    in-process) and of the sweep minimisations of growth layers that big (fill_sweep.lmp.j2);
+    the rest of the growth runs in this process.
     """
     import tempfile
 
@@ -841,6 +934,12 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
             sim.commands(text)
             lammps_time += time.perf_counter() - t1
             active = [w["id"] for w in walls] + ["ljw_move", "ljw_damp"] + (["ljw_2d"] if dim == 2 else [])
+            grower.parallel = (ranks, render(
+                "fill_sweep.lmp.j2", title=f"ljworkflow fill: sweep minimisation of layer {k + 1}", scales=sc,
+                dimension=dim, boundary=boundary, state=SWEEP_STATE, tables=tab, walls=walls_info,
+                neighbor_skin=NEIGHBOR_SKIN * rmax, layer_type=k + 1, exclude=excl, region_cmds=region_cmds,
+                region_wall_fixes=walls, dmax=0.1 * lay.radius, etol=SWEEP_ETOL, iterations=SWEEP_ITERATIONS,
+                output=SWEEP_OUT)) if ranks > 1 and method == "growth" else None
             per_layer[k + 1] = grower.grow(lay, method)
         lammps_time += grower.lammps_time
         # grown.data: the object particles as grown, all types declared for in.lmp
@@ -874,7 +973,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
                   dimension=dim, boundary=boundary, grown="grown.data", nobject=K,
                   groups=[dict(id=f"ljw_t{k + 1}", type=k + 1) for k in range(K)], tables=tab, walls=final_walls,
                   neighbor_skin=NEIGHBOR_SKIN * rmax, exclude=excl, region_cmds=final_regions, region_wall_fixes=rw,
-                  dmax=0.1 * min(pr.radii), etol=1e-8, ftol=1e-6, thermo_every=max(final_steps // 10, 1), steps=final_steps,
+                  dmax=0.1 * min(pr.radii), etol=FINAL_ETOL, ftol=1e-6, thermo_every=max(final_steps // 10, 1), steps=final_steps,
                   output="object.data")
     from .rundir import atomic_write_text
 
