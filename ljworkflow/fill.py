@@ -110,10 +110,11 @@ SWEEP_ETOL = 1e-6
 #: since the sweep before (which looked around all): a void opens where atoms move.  The tail of a
 #: 95k growth fill was ~20 sweeps creating 1-3 particles each, at ~4 s of Python around every atom.
 SWEEP_MOVED = 0.05
-#: A growth sweep of a layer of PARALLEL_FROM atoms or more minimises on every core while the
-#: packing still compacts (the minimisation before took SWEEP_ITERATIONS / 4 iterations or more):
-#: the state goes out (write_data) to fill_sweep.lmp.j2 through mpirun and its positions come back,
-#: ~2 s of files at 100k atoms against a minimisation 1.7x faster on 2 cores.
+#: A sweep of a layer of PARALLEL_FROM atoms or more relaxes on every core (lattice fills always,
+#: growth fills while the packing still compacts: the minimisation before took SWEEP_ITERATIONS / 4
+#: iterations or more): the state goes out (write_data, mobile flags included) to
+#: fill_sweep.lmp.j2 through mpirun and the positions come back, ~2 s of files at 100k atoms
+#: against a relaxation 1.7x faster on 2 cores.
 SWEEP_STATE, SWEEP_DECK, SWEEP_OUT, SWEEP_LOG = ".ljw_sweep.data", ".ljw_sweep.lmp", ".ljw_sweep.xyz", "log.sweep.lammps"
 #: A sweep creating at most this fraction of the layer (and at most TAIL_MAX particles) counts as
 #: quiet: its particles grow as a front but it does not restart the count; the layer ends after two
@@ -464,7 +465,8 @@ class _Grower:
         self.cores: dict[int, np.ndarray] = {}
         self.held = np.zeros(0, np.int64)  # ids of the lattice standing in for the cores
         self._swept: dict[int, tuple] = {}  # layer -> (ids, positions) at its last sweep
-        self.parallel = None  # (ranks, fill_sweep deck) of the layer growing, or None: in-process only
+        self.parallel = None  # (ranks, fill_sweep.lmp.j2 context) of the layer growing; None: in-process only
+        self.minimisation: dict = {}  # fill_minimise.lmp.j2 context of the layer growing
         self._compacting = True  # the last sweep's minimisation still took many iterations
         self.lattice = False
         self._regroup = render("fill_mobile.lmp.j2")
@@ -542,35 +544,39 @@ class _Grower:
         self.lammps_time += time.perf_counter() - t0
 
     def _settle(self, lay, method):
-        """Relax the whole layer before a sweep (SWEEP_RELAX, SWEEP_ITERATIONS)."""
-        self._mobilise(lay)
-        if method == "lattice":
-            self._relax(SWEEP_RELAX * self.relax_steps)
-            return
+        """Relax the whole layer before a sweep (SWEEP_RELAX, SWEEP_ITERATIONS); a big one on
+        every core (SWEEP_DECK through mpirun) while it is worth the files."""
         from .engine import render
 
+        self._mobilise(lay)
         t0 = time.perf_counter()
-        if self.parallel is not None and self._compacting and self.sim.natoms >= PARALLEL_FROM:
-            iterations = self._minimise_on_every_core()
+        big = self.parallel is not None and self.sim.natoms >= PARALLEL_FROM
+        if method == "lattice":
+            steps = SWEEP_RELAX * self.relax_steps
+            if big:
+                self._on_every_core(steps=steps)
+            else:
+                self.sim.run(steps)
+        elif big and self._compacting:
+            self._compacting = self._on_every_core(steps=0) >= SWEEP_ITERATIONS // 4
         else:
             step = self.sim.step
-            self.sim.commands(render("fill_minimise.lmp.j2", dmax=0.1 * lay.radius, etol=SWEEP_ETOL,
-                                     iterations=SWEEP_ITERATIONS))
-            iterations = self.sim.step - step
-        self._compacting = iterations >= SWEEP_ITERATIONS // 4
+            self.sim.commands(render("fill_minimise.lmp.j2", **self.minimisation))
+            self._compacting = self.sim.step - step >= SWEEP_ITERATIONS // 4
         self.lammps_time += time.perf_counter() - t0
 
-    def _minimise_on_every_core(self) -> int:
-        """The sweep's minimisation through mpirun (fill_sweep.lmp.j2); returns its iterations."""
+    def _on_every_core(self, steps: int) -> int:
+        """The sweep's relaxation through mpirun (fill_sweep.lmp.j2): ``steps`` damped steps, or
+        (0) the minimisation; the mobile atoms' positions come back.  Returns the iterations."""
         import re
 
-        from .engine import path, run_mpirun
+        from .engine import path, render, run_mpirun
 
-        ranks, deck = self.parallel
+        ranks, context = self.parallel
         d = self.sim.directory
-        (d / SWEEP_DECK).write_text(deck)
+        (d / SWEEP_DECK).write_text(render("fill_sweep.lmp.j2", **context, steps=steps, **self.minimisation))
         try:
-            self.sim.command(f"write_data {path(SWEEP_STATE)} nocoeff nofix")
+            self.sim.command(f"write_data {path(SWEEP_STATE)} nocoeff")
             run_mpirun(d, np=ranks, deck=SWEEP_DECK, log=SWEEP_LOG)
             out = np.loadtxt(d / SWEEP_OUT, skiprows=9, ndmin=2)
         finally:
@@ -579,7 +585,7 @@ class _Grower:
         self.sim.set_positions(out[:, 0].astype(np.int64), out[:, 1:4])
         self.sim.command("velocity ljw_mobile set 0.0 0.0 0.0")
         found = re.search(r"Iterations, force evaluations = (\d+)", (d / SWEEP_LOG).read_text(errors="replace"))
-        return int(found.group(1)) if found else SWEEP_ITERATIONS
+        return int(found.group(1)) if found else steps
 
     def _snap(self, lay, cand):
         """Candidates within SNAP radii of a wall move onto the contact surface (depth = wall + r).
@@ -927,19 +933,18 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
             excl = _exclusions(K, nwall, active_layer=k, csg=csg)
             walls = [_region_wall(f"ljw_wall{k + 1}", "ljw_mobile", layer_regions[k], lay, outer=k == 0)] if csg else []
             omega = math.sqrt(lay.stiffness / lay.mass)
-            text = render("fill_layer.lmp.j2", unfix=active, exclude=excl, walls=walls,
-                          xmax=0.1 * lay.radius, gamma=lay.mass * omega, dimension=dim,
-                          dt=DT_FACTOR * 0.1 / omega)
+            damping = dict(xmax=0.1 * lay.radius, gamma=lay.mass * omega, dt=DT_FACTOR * 0.1 / omega)
+            text = render("fill_layer.lmp.j2", unfix=active, exclude=excl, walls=walls, dimension=dim, **damping)
             t1 = time.perf_counter()
             sim.commands(text)
             lammps_time += time.perf_counter() - t1
             active = [w["id"] for w in walls] + ["ljw_move", "ljw_damp"] + (["ljw_2d"] if dim == 2 else [])
-            grower.parallel = (ranks, render(
-                "fill_sweep.lmp.j2", title=f"ljworkflow fill: sweep minimisation of layer {k + 1}", scales=sc,
-                dimension=dim, boundary=boundary, state=SWEEP_STATE, tables=tab, walls=walls_info,
-                neighbor_skin=NEIGHBOR_SKIN * rmax, layer_type=k + 1, exclude=excl, region_cmds=region_cmds,
-                region_wall_fixes=walls, dmax=0.1 * lay.radius, etol=SWEEP_ETOL, iterations=SWEEP_ITERATIONS,
-                output=SWEEP_OUT)) if ranks > 1 and method == "growth" else None
+            grower.minimisation = dict(dmax=0.1 * lay.radius, etol=SWEEP_ETOL, iterations=SWEEP_ITERATIONS)
+            grower.parallel = (ranks, dict(
+                title=f"ljworkflow fill: sweep relaxation of layer {k + 1}", scales=sc, dimension=dim,
+                boundary=boundary, state=SWEEP_STATE, tables=tab, walls=walls_info, neighbor_skin=NEIGHBOR_SKIN * rmax,
+                exclude=excl, region_cmds=region_cmds, region_wall_fixes=walls, output=SWEEP_OUT, **damping)) \
+                if ranks > 1 else None
             per_layer[k + 1] = grower.grow(lay, method)
         lammps_time += grower.lammps_time
         # grown.data: the object particles as grown, all types declared for in.lmp

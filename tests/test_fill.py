@@ -329,17 +329,20 @@ def test_sweeps_after_the_first_look_only_where_atoms_moved():
     assert np.flatnonzero(moved).tolist() == [7, 50, 51, 52]
 
 
-def test_growth_sweeps_minimise_on_two_ranks_through_mpirun(tmp_path, monkeypatch):
-    """Big growth layers minimise their sweeps through mpirun (fill_sweep.lmp.j2): the state goes
-    out by write_data, the positions come back.  Forced here on a small sphere (PARALLEL_FROM
-    lowered): the fill must still meet the figures, the sweep log must show two MPI tasks and a
-    minimisation, and no scratch file may stay behind."""
+@pytest.mark.parametrize("method, relaxation", [("growth", "Minimization stats"),
+                                                 ("lattice", f"for {F.SWEEP_RELAX * 60} steps")])
+def test_big_sweeps_relax_on_two_ranks_through_mpirun(tmp_path, monkeypatch, method, relaxation):
+    """Sweeps of big layers relax through mpirun (fill_sweep.lmp.j2): the state goes out by
+    write_data with the mobile flags, the positions come back.  Forced here on a small sphere
+    (PARALLEL_FROM lowered): the fill must still meet the figures, the sweep log must show two
+    MPI tasks and the method's relaxation (a growth fill minimises, a lattice fill takes damped
+    steps), and no scratch file may stay behind."""
     monkeypatch.setattr(F, "PARALLEL_FROM", 100)
-    res = F.fill(S.Sphere((0, 0, 0), 10 * R_SKIN), R_SKIN, 1, "growth", out=tmp_path / "par", progress=False,
+    res = F.fill(S.Sphere((0, 0, 0), 10 * R_SKIN), R_SKIN, 1, method, out=tmp_path / "par", progress=False,
                  samples=4000, np=2)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
     log = (res.run_dir / F.SWEEP_LOG).read_text()
-    assert "with 2 MPI tasks" in log and "Minimization stats" in log
+    assert "with 2 MPI tasks" in log and relaxation in log
     assert not [f for f in (F.SWEEP_STATE, F.SWEEP_DECK, F.SWEEP_OUT) if (res.run_dir / f).exists()]
 
 
