@@ -467,6 +467,7 @@ class _Grower:
         self._swept: dict[int, tuple] = {}  # layer -> (ids, positions) at its last sweep
         self.parallel = None  # (ranks, fill_sweep.lmp.j2 context) of the layer growing; None: in-process only
         self.minimisation: dict = {}  # fill_minimise.lmp.j2 context of the layer growing
+        self._types_ids = (-1, None, None)  # (natoms, types, ids) gathered last
         self._compacting = True  # the last sweep's minimisation still took many iterations
         self.lattice = False
         self._regroup = render("fill_mobile.lmp.j2")
@@ -479,7 +480,11 @@ class _Grower:
     def _mine(self, lay):
         """The layer's positions and ids in LAMMPS (id order), and the grown inner layers'
         positions with their minimum distances."""
-        x, t, ids = self.sim.gather("x"), self.sim.gather("type"), self.sim.gather("id")
+        n = self.sim.natoms
+        if self._types_ids[0] != n:  # types and ids change only when atoms are added
+            self._types_ids = (n, self.sim.gather("type"), self.sim.gather("id"))
+        _, t, ids = self._types_ids
+        x = self.sim.gather("x")
         others = [(x[t == j], MIN_GAP * a) for j, a in lay.cross.items()]
         own = t == lay.k + 1
         return x[own], ids[own], [(p, g) for p, g in others if len(p)]
