@@ -284,6 +284,8 @@ def accuracy(shape: S.Shape, model: ParticleModel, plan: LayerPlan, samples: int
       wall 0.53);
     * ``outer_gap``: for the outermost particles (nearest sphere of some surface sample),
       sphere-to-surface distance / skin diameter: max and 99th percentile;
+    * for both: ``above_target`` (samples, particles) and ``worst``: where (``at``, shape
+      units) the worst, at most 5, at least 4 skin radii apart;
     * ``coordination``: histogram of neighbours within 1.2 (r_i + r_j).
     """
     d = shape.dimension
@@ -323,10 +325,13 @@ def accuracy(shape: S.Shape, model: ParticleModel, plan: LayerPlan, samples: int
     j = gap.argmin(axis=1)
     cov = gap[np.arange(len(sp)), j] / rskin
     out["coverage"] = dict(p99=float(np.percentile(cov, 99)), max=float(cov.max()), mean=float(cov.mean()),
-                           samples=len(sp))
+                           samples=len(sp), above_target=int(np.sum(cov > TARGETS["coverage_p99"])),
+                           worst=_worst(sp, cov, TARGETS["coverage_p99"], 4 * rskin))
     outer = np.unique(idx[np.arange(len(sp)), j])
     og = (depth_c[outer] - r[outer]) / (2 * rskin)
-    out["outer_gap"] = dict(max=float(og.max()), p99=float(np.percentile(og, 99)), particles=int(len(outer)))
+    out["outer_gap"] = dict(max=float(og.max()), p99=float(np.percentile(og, 99)), particles=int(len(outer)),
+                            above_target=int(np.sum(og > TARGETS["outer_gap"])),
+                            worst=_worst(x[outer], og, TARGETS["outer_gap"], 4 * rskin))
     # coordination
     pairs = tree.query_pairs(1.2 * 2 * float(r.max()), output_type="ndarray")
     if len(pairs):
@@ -339,6 +344,23 @@ def accuracy(shape: S.Shape, model: ParticleModel, plan: LayerPlan, samples: int
     return out
 
 
+def _worst(points, values, target, apart, count=5) -> list[dict]:
+    """Up to ``count`` points with the largest ``values`` above ``target``, ``apart`` from each
+    other (one per defect, not five samples of the same one): where a figure is missed."""
+    picked = []
+    for i in np.argsort(-values)[:1000]:
+        if values[i] <= target or len(picked) == count:
+            break
+        if all(np.linalg.norm(points[i] - points[k]) >= apart for k in picked):
+            picked.append(i)
+    return [dict(at=[float(v) for v in points[i]], value=float(values[i])) for i in picked]
+
+
+def _where(figure: dict) -> str:
+    w = figure.get("worst") or []
+    return f" ({figure['above_target']} above; worst at {[round(v, 6) for v in w[0]['at']]})" if w else ""
+
+
 def acceptance(acc: dict) -> list[str]:
     """The issue's figures a fill misses (empty list: all met)."""
     bad = []
@@ -347,9 +369,11 @@ def acceptance(acc: dict) -> list[str]:
     if acc["deep_hole"]["samples"] and acc["deep_hole"]["max"] > TARGETS["deep_hole"]:
         bad.append(f"deep hole {acc['deep_hole']['max']:.3f} r > {TARGETS['deep_hole']} r")
     if acc["coverage"]["p99"] > TARGETS["coverage_p99"]:
-        bad.append(f"surface coverage p99 {acc['coverage']['p99']:.3f} r > {TARGETS['coverage_p99']} r")
+        bad.append(f"surface coverage p99 {acc['coverage']['p99']:.3f} r > {TARGETS['coverage_p99']} r"
+                   + _where(acc["coverage"]))
     if acc["outer_gap"]["max"] > TARGETS["outer_gap"]:
-        bad.append(f"outer layer {acc['outer_gap']['max']:.3f} skin diameters from the surface > {TARGETS['outer_gap']}")
+        bad.append(f"outer layer {acc['outer_gap']['max']:.3f} skin diameters from the surface > {TARGETS['outer_gap']}"
+                   + _where(acc["outer_gap"]))
     return bad
 
 
@@ -601,7 +625,8 @@ class _Grower:
         lo = lay.band[0]
         near = self.depth(cand) < lo + SNAP * lay.radius
         if near.any():
-            cand[near] = S.project(self.shape, cand[near], lo + lay.radius, steps=2)
+            with np.errstate(invalid="ignore"):  # -inf depths beyond a mesh's field: dropped below
+                cand[near] = S.project(self.shape, cand[near], lo + lay.radius, steps=2)
         # a mesh's depth field ends a few spacings outside the surface (-inf beyond): a
         # candidate from there has no gradient to follow and is dropped
         return cand[np.isfinite(cand).all(axis=1)]

@@ -103,6 +103,26 @@ def test_lattice_fill_meets_the_figures(tmp_path):
     assert a["packing_fraction"] > 0.6  # fcc interior, growth only along the surface
 
 
+def test_a_missed_figure_says_where(tmp_path):
+    """A missed figure names where it is missed: sink the outermost particle of a fill by one
+    radius; the outer-layer figure must count it and point at it, and the message say where."""
+    import dataclasses
+
+    shape = S.Sphere((0, 0, 0), 8 * R_SKIN)
+    f = F.fill(shape, R_SKIN, 1, "lattice", out=tmp_path / "f", progress=False, samples=4000)
+    assert f.accuracy["outer_gap"]["worst"] == [] and f.accuracy["outer_gap"]["above_target"] == 0
+    x = f.model.positions.copy()
+    i = int(np.argmin(shape.depth(x)))
+    x[i] *= 1 - R_SKIN / np.linalg.norm(x[i])  # one radius deeper, under a hole in the sheet
+    a = F.accuracy(shape, dataclasses.replace(f.model, positions=x), f.plan, samples=8000)
+    worst = a["outer_gap"]["worst"]
+    assert a["outer_gap"]["above_target"] == 1 and len(worst) == 1
+    np.testing.assert_allclose(worst[0]["at"], x[i], atol=1e-12)
+    assert worst[0]["value"] > 0.4  # ~0.5 skin diameters: its sphere 1 r below the surface
+    miss = [m for m in F.acceptance(a) if m.startswith("outer layer")]
+    assert miss and "1 above; worst at" in miss[0], F.acceptance(a)
+
+
 def test_clipped_lattice_alone_misses_the_coverage():
     """The reference the issue quotes: an fcc lattice merely clipped leaves ~1.5 r at the surface."""
     shape = S.Sphere((0, 0, 0), 10.0)
@@ -306,8 +326,7 @@ def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
     grower = F._Grower(None, field, None, None, 3, np.random.default_rng(0), None, 0)
     lay = F._Layer(0, R_SKIN, 1.0, 2 * R_SKIN, (0.0, math.inf), 1.0, 1.0)
     cand = np.array([[10 * R_SKIN, 0, 3.5 * R_SKIN], [100 * R_SKIN, 0, 0], [10 * R_SKIN, 0, 0]])
-    with np.errstate(invalid="ignore"):
-        kept = grower._snap(lay, cand.copy())
+    kept = grower._snap(lay, cand.copy())
     assert len(kept) == 2 and np.isfinite(kept).all()
     np.testing.assert_allclose(torus.depth(kept[:1]), R_SKIN, atol=0.05 * R_SKIN)  # snapped onto depth r
 
