@@ -138,6 +138,11 @@ LATTICE_CLEARANCE = 2.5
 #: 7.9 r void in in.lmp); their CG-minimised sweeps now open any such void while it can still
 #: be filled.
 ACTIVE_RANGE = 2.0
+#: The skin's polish (_Grower._polish): passes at most, and the room a raised particle needs
+#: (fraction of the spacing) from every other.  Sphere of 52 r, growth: one particle 1.63 r deep
+#: under a sheet hole failed the outer-layer figure (0.315 d); raised, its nearest are 0.945 a away.
+POLISH_PASSES = 3
+POLISH_ROOM = 0.85
 #: Wall attraction in units of the layer's pair epsilon.
 WALL_EPSILON = 2.0
 #: Wall particles on mesh / polygon surfaces: spacing and lj/cut range (in sigma) of their pairs.
@@ -492,6 +497,8 @@ class _Grower:
         self.parallel = None  # (ranks, fill_sweep.lmp.j2 context) of the layer growing; None: in-process only
         self.minimisation: dict = {}  # fill_minimise.lmp.j2 context of the layer growing
         self._types_ids = (-1, None, None)  # (natoms, types, ids) gathered last
+        self._surface = None  # samples of the input surface, for the skin's polish
+        self.polished = 0  # sunk outer particles raised into the sheet
         self._compacting = True  # the last sweep's minimisation still took many iterations
         self.lattice = False
         self._regroup = render("fill_mobile.lmp.j2")
@@ -615,6 +622,39 @@ class _Grower:
         self.sim.command("velocity ljw_mobile set 0.0 0.0 0.0")
         found = re.search(r"Iterations, force evaluations = (\d+)", (d / SWEEP_LOG).read_text(errors="replace"))
         return int(found.group(1)) if found else steps
+
+    def _polish(self, lay):
+        """Raise the skin's sunk outer particles into the sheet: an outermost particle (the
+        nearest sphere of some surface sample) deeper than the outer-layer target sits in a
+        hole of the sheet too small for a new particle; it moves onto the contact surface
+        (depth r) where nothing is closer than POLISH_ROOM spacings, and the atoms around it
+        relax.  POLISH_PASSES at most: where the sheet is crowded (sharp edges) a raised
+        particle pushes another down, and the swap would not end.
+        """
+        if self._surface is None:
+            self._surface = S.surface_samples(self.shape, 20000, seed=int(self.rng.integers(1 << 31)))
+        limit = lay.band[0] + (1 + 2 * TARGETS["outer_gap"]) * lay.radius
+        for _ in range(POLISH_PASSES):
+            x, ids, _ = self._mine(lay)
+            outer = np.unique(cKDTree(x).query(self._surface, workers=-1)[1])
+            sunk = outer[self.depth(x[outer]) > limit]
+            if len(sunk) == 0:
+                return
+            raised = S.project(self.shape, x[sunk], lay.band[0] + lay.radius, steps=3)
+            near, _ = cKDTree(np.delete(x, sunk, axis=0)).query(raised, workers=-1)
+            room = np.isfinite(raised).all(axis=1) & (near >= POLISH_ROOM * lay.spacing)
+            apart = np.zeros(int(room.sum()), bool)
+            apart[S.thin(raised[room], POLISH_ROOM * lay.spacing)] = True
+            room[room] = apart
+            if not room.any():
+                return
+            t0 = time.perf_counter()
+            self.sim.set_positions(ids[sunk[room]], raised[room])
+            self.lammps_time += time.perf_counter() - t0
+            self.polished += int(room.sum())
+            x[sunk[room]] = raised[room]
+            self._mobilise(lay, raised[room], (x, ids))
+            self._relax(self.relax_steps)
 
     def _snap(self, lay, cand):
         """Candidates within SNAP radii of a wall move onto the contact surface (depth = wall + r).
@@ -759,6 +799,8 @@ class _Grower:
             total += len(new)
             # the new particles moved while relaxing: take their current positions as the front
             front = self._mine(lay)[0][-len(new):]
+        if lay.band[0] == 0:
+            self._polish(lay)
         # the layer is done: it holds still while the next one grows onto it
         _, ids, _ = self._mine(lay)
         self.sim.set_flags("ljw_mobile", ids, np.zeros(len(ids), int))
@@ -1028,7 +1070,8 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
                    final_ranks=ranks)
     return dict(timings=timings, rounds=dict(count=len(grower.rounds), per_layer=per_layer,
                                              created=[r["created"] for r in grower.rounds],
-                                             lattice_core={k + 1: len(c) for k, c in grower.cores.items()}),
+                                             lattice_core={k + 1: len(c) for k, c in grower.cores.items()},
+                                             polished=grower.polished),
                 boundary=boundary_info)
 
 

@@ -239,6 +239,21 @@ def test_standalone_deck_under_mpirun_two_ranks(sphere_fill, tmp_path):
 
 
 @pytest.mark.slow
+def test_polish_raises_the_sunk_outer_particle_into_the_sheet(tmp_path, monkeypatch):
+    """Sphere of 24 r, growth: one outer particle ends sunk under a sheet hole too small for a
+    new one (outer layer 0.354 skin diameters measured without the polish); the polish raises
+    it onto the contact surface and the figure is met.  Without the polish it must be missed,
+    else this case no longer tests it."""
+    shape = S.Sphere((0, 0, 0), 24 * R_SKIN)
+    res = F.fill(shape, R_SKIN, 1, "growth", out=tmp_path / "on", progress=False, samples=10000)
+    m = json.loads((res.run_dir / "manifest.json").read_text())
+    assert m["rounds"]["polished"] >= 1 and res.accuracy["misses"] == [], res.accuracy["misses"]
+    monkeypatch.setattr(F, "POLISH_PASSES", 0)
+    off = F.fill(shape, R_SKIN, 1, "growth", out=tmp_path / "off", progress=False, samples=10000)
+    assert off.accuracy["outer_gap"]["max"] > F.TARGETS["outer_gap"], off.accuracy["outer_gap"]
+
+
+@pytest.mark.slow
 def test_two_layer_fill_meets_the_figures(tmp_path):
     res = F.fill(S.Sphere((0, 0, 0), 12 * R_SKIN), R_SKIN / 1.5, 2, "growth", out=tmp_path / "two", progress=False)
     a = res.accuracy
