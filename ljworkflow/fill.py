@@ -24,7 +24,7 @@ Growth from seeds (the paper's algorithm), one layer at a time, kernel first::
                     round costs in proportion to the front, not to the layer)
         when the front accepts nothing: relax the whole layer (a growth fill to a local
                     energy minimum by CG: its random packing compacts and opens voids;
-                    a lattice fill by damped steps of its part near the walls), then
+                    a lattice fill by damped steps, by CG once its sweeps are quiet), then
                     sweep (candidates around every particle there, plus for the skin
                     points of its contact surface kept down to 0.7 a from the sheet
                     touching the surface, so that sheet is close-packed)
@@ -115,7 +115,8 @@ SWEEP_MOVED = 0.05
 #: iterations or more): the state goes out (write_data, mobile flags included) to
 #: fill_sweep.lmp.j2 through mpirun and the positions come back, ~2 s of files at 100k atoms
 #: against a relaxation 1.7x faster on 2 cores.
-SWEEP_STATE, SWEEP_DECK, SWEEP_OUT, SWEEP_LOG = ".ljw_sweep.data", ".ljw_sweep.lmp", ".ljw_sweep.xyz", "log.sweep.lammps"
+SWEEP_STATE, SWEEP_DECK, SWEEP_OUT, SWEEP_LOG = ".ljw_sweep.data", ".ljw_sweep.lmp", ".ljw_sweep.xyz", ".ljw_sweep.log"
+SWEEPS_LOG = "log.sweeps.lammps"  # every such sweep's log, one after the other
 #: A sweep creating at most this fraction of the layer (and at most TAIL_MAX particles) counts as
 #: quiet: its particles grow as a front but it does not restart the count; the layer ends after two
 #: quiet sweeps in a row (the original rule: two empty ones).  Without it the fill ends in
@@ -130,10 +131,11 @@ TAIL_MAX = 50
 LATTICE_CLEARANCE = 2.5
 #: While the front grows, atoms within this many spacings of the particles created last move
 #: while those relax; the rest of the layer holds still and its pairs with itself leave the
-#: neighbour lists, so a round costs in proportion to the front, not to the layer.  Sweeps
-#: relax the whole layer (a lattice fill: all within its clearance plus this range of the
-#: walls): relaxing only around their creations left the packing strained (the final
-#: minimisation then took 2.4x the iterations, the outer-layer figure got worse).  Growth fills
+#: neighbour lists, so a round costs in proportion to the front, not to the layer.  Sweeps relax
+#: the whole layer: relaxing only around their creations left the packing strained (the final
+#: minimisation then took 2.4x the iterations, the outer-layer figure got worse); relaxing only
+#: the part near the walls left the lattice beyond it mismatched, and in.lmp opened a void
+#: releasing it (2D rectangle: deep hole 1.86 -> 2.39 r).  Growth fills
 #: relaxed by damped dynamics needed whole-layer rounds (local ones left a strain that opened a
 #: 7.9 r void in in.lmp); their CG-minimised sweeps now open any such void while it can still
 #: be filled.
@@ -477,9 +479,8 @@ def _clear(tree, pts, gap) -> np.ndarray:
 class _Grower:
     """Candidate generation and acceptance for one in-process fill (reduced units).
 
-    In a lattice fill, while the front grows only the atoms near the latest creations move
-    (``ACTIVE_RANGE``); a sweep, and every round of a growth fill, relaxes the whole layer.
-    A lattice fill keeps its deep core, which no creation can reach, outside LAMMPS until
+    While the front grows only the atoms near the latest creations move (``ACTIVE_RANGE``);
+    a sweep relaxes the whole layer.  A lattice fill keeps its deep core, which no creation can reach, outside LAMMPS until
     the final relaxation (``cores``).
     """
 
@@ -500,7 +501,6 @@ class _Grower:
         self._surface = None  # samples of the input surface, for the skin's polish
         self.polished = 0  # sunk outer particles raised into the sheet
         self._compacting = True  # the last sweep's minimisation still took many iterations
-        self.lattice = False
         self._regroup = render("fill_mobile.lmp.j2")
 
     def _in_band(self, lay, p):
@@ -520,16 +520,6 @@ class _Grower:
         own = t == lay.k + 1
         return x[own], ids[own], [(p, g) for p, g in others if len(p)]
 
-    def _zone(self, lay, x):
-        """(n,) bool: the atoms a sweep moves and creates around.  A lattice fill's lattice is
-        whole beyond its clearance from the walls: only the atoms within the clearance plus
-        ACTIVE_RANGE spacings of a band edge (the growth's part and the lattice it touches)."""
-        if not self.lattice:
-            return np.ones(len(x), bool)
-        d = self.depth(x)
-        w = LATTICE_CLEARANCE * lay.radius + ACTIVE_RANGE * lay.spacing
-        return (d < lay.band[0] + w) | (d > lay.band[1] - w)
-
     def _moved(self, lay, x, ids):
         """(n,) bool: the atoms new or moved more than SWEEP_MOVED spacings since the last sweep (all,
         at the first).  That sweep looked around every atom; a void opens only where atoms move."""
@@ -544,13 +534,11 @@ class _Grower:
         return moved
 
     def _mobilise(self, lay, centres=None, mine=None):
-        """Flag the layer's atoms within ACTIVE_RANGE spacings of ``centres`` (default: the sweep
-        zone) mobile, the rest still; ``mine``: the layer's (positions, ids) if just gathered."""
+        """Flag the layer's atoms within ACTIVE_RANGE spacings of ``centres`` (default: all) mobile,
+        the rest still; ``mine``: the layer's (positions, ids) if just gathered."""
         x, ids = mine if mine is not None else self._mine(lay)[:2]
         near = ~np.isin(ids, self.held)
-        if centres is None:
-            near &= self._zone(lay, x)
-        else:
+        if centres is not None:
             near &= np.isfinite(cKDTree(centres).query(x, distance_upper_bound=ACTIVE_RANGE * lay.spacing,
                                                         workers=-1)[0])
         t0 = time.perf_counter()
@@ -579,15 +567,16 @@ class _Grower:
         self.sim.run(steps)
         self.lammps_time += time.perf_counter() - t0
 
-    def _settle(self, lay, method):
-        """Relax the whole layer before a sweep (SWEEP_RELAX, SWEEP_ITERATIONS); a big one on
-        every core (SWEEP_DECK through mpirun) while it is worth the files."""
+    def _settle(self, lay, minimise):
+        """Relax the whole layer before a sweep: ``minimise`` (SWEEP_ITERATIONS), else damped
+        steps (SWEEP_RELAX); a big one on every core (SWEEP_DECK through mpirun) while it is
+        worth the files."""
         from .engine import render
 
         self._mobilise(lay)
         t0 = time.perf_counter()
         big = self.parallel is not None and self.sim.natoms >= PARALLEL_FROM
-        if method == "lattice":
+        if not minimise:
             steps = SWEEP_RELAX * self.relax_steps
             if big:
                 self._on_every_core(steps=steps)
@@ -616,12 +605,24 @@ class _Grower:
             run_mpirun(d, np=ranks, deck=SWEEP_DECK, log=SWEEP_LOG)
             out = np.loadtxt(d / SWEEP_OUT, skiprows=9, ndmin=2)
         finally:
-            for f in (SWEEP_DECK, SWEEP_STATE, SWEEP_OUT):
+            log = (d / SWEEP_LOG).read_text(errors="replace") if (d / SWEEP_LOG).exists() else ""
+            with open(d / SWEEPS_LOG, "a") as f:
+                f.write(log)
+            for f in (SWEEP_DECK, SWEEP_STATE, SWEEP_OUT, SWEEP_LOG):
                 (d / f).unlink(missing_ok=True)
         self.sim.set_positions(out[:, 0].astype(np.int64), out[:, 1:4])
         self.sim.command("velocity ljw_mobile set 0.0 0.0 0.0")
-        found = re.search(r"Iterations, force evaluations = (\d+)", (d / SWEEP_LOG).read_text(errors="replace"))
+        found = re.search(r"Iterations, force evaluations = (\d+)", log)
         return int(found.group(1)) if found else steps
+
+    def _corner_sites(self, lay):
+        """The skin's seeds in the convex corners of a polygon, touching both walls: grown from
+        elsewhere, a corner's two neighbours can jam its site (a 24 x 16 r rectangle kept a bare
+        corner, coverage p99 1.2-1.3 r, in 2 to 3 seeds of 6)."""
+        if lay.band[0] != 0 or not isinstance(self.shape, S.Polygon):
+            return np.zeros((0, 3))
+        sites = self.shape.corner_sites(lay.radius)
+        return sites[S.thin(sites, MIN_GAP * lay.spacing)] if len(sites) else sites
 
     def _polish(self, lay):
         """Raise the skin's sunk outer particles into the sheet: an outermost particle (the
@@ -751,31 +752,38 @@ class _Grower:
 
     def grow(self, lay, method):
         """Seeds, then rounds of creation around the front; sweeps over all particles at the end."""
-        self.lattice = method == "lattice"
         seeds, buffer = self.seeds(lay, method)
         core = self.cores.get(lay.k, np.zeros((0, 3)))
+        corners = self._corner_sites(lay)
+        if len(corners) and len(seeds):
+            corners = corners[_clear(cKDTree(seeds), corners, MIN_GAP * lay.spacing)]
+        seeds, buffer = np.concatenate([corners, seeds]), np.concatenate([np.zeros(len(corners), bool), buffer])
         if len(seeds) and method != "lattice":
-            keep = S.thin(seeds, MIN_GAP * lay.spacing)
+            keep = S.thin(seeds, MIN_GAP * lay.spacing, priority=np.arange(len(seeds), 0, -1))
             seeds, buffer = seeds[keep], buffer[keep]
         if len(seeds) == 0:
             return len(core)
-        self._create(lay, seeds, buffer)
+        created = self._create(lay, seeds, buffer)
         if self.progress is not None:
             self.progress.update(len(core))
-        front = None if method == "lattice" else seeds
+        # the front: the newest atoms (the layer's last, in id order), as they relaxed
+        front = None if method == "lattice" else (created or None)
         total, m = len(seeds) + len(core), DIRECTIONS[self.dim]
         sweeps, contact, settled = 0, None, True
         while True:
             if front is None:  # sweep: let the whole layer compact first, so the voids it opens get filled
                 if sweeps >= 2:  # two quiet sweeps in a row, their fronts grown out
                     if not settled:  # settle the last particles as a sweep would
-                        self._settle(lay, method)
+                        self._settle(lay, minimise=True)
                     break
-                self._settle(lay, method)
+                # a lattice fill takes damped steps until a sweep is quiet, then minimises
+                # before the sweep that may end it: the final minimisation opened voids in its
+                # unminimised packing (2D rectangle: deep hole 1.86 -> 2.39 r in in.lmp)
+                self._settle(lay, minimise=method == "growth" or sweeps >= 1)
                 settled = True
             t0 = time.perf_counter()
             mine, ids, others = self._mine(lay)
-            src = mine[self._zone(lay, mine) & self._moved(lay, mine, ids)] if front is None else front
+            src = mine[self._moved(lay, mine, ids)] if front is None else mine[-front:]
             mult = m if front is not None else 2 * m
             cand = np.repeat(src, mult, axis=0) + _random_directions(len(src) * mult, self.dim, self.rng) * lay.spacing
             if front is None and contact is None:
@@ -794,11 +802,9 @@ class _Grower:
             if len(new) == 0:
                 front = None
                 continue
-            self._create(lay, new)
+            front = self._create(lay, new) or None  # none kept (outside the box): sweep
             settled = False
             total += len(new)
-            # the new particles moved while relaxing: take their current positions as the front
-            front = self._mine(lay)[0][-len(new):]
         if lay.band[0] == 0:
             self._polish(lay)
         # the layer is done: it holds still while the next one grows onto it

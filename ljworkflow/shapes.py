@@ -1202,6 +1202,24 @@ class Polygon(Shape):
     def rings(self):
         return (self.outer, *self.holes)
 
+    def corner_sites(self, inset: float, min_turn: float = math.radians(30)) -> np.ndarray:
+        """(k, 3) float: for every convex corner of the material turning by more than
+        ``min_turn``, the point ``inset`` from both of its edges (where a particle of radius
+        ``inset`` touches both walls).  Rings run with the material on their left, so a
+        left turn is a convex corner, outer ring and holes alike."""
+        out = []
+        for ring in self.rings:
+            d_in = ring - np.roll(ring, 1, axis=0)
+            d_out = np.roll(ring, -1, axis=0) - ring
+            d_in /= np.linalg.norm(d_in, axis=1, keepdims=True)
+            d_out /= np.linalg.norm(d_out, axis=1, keepdims=True)
+            turn = np.arctan2(d_in[:, 0] * d_out[:, 1] - d_in[:, 1] * d_out[:, 0], np.einsum("ij,ij->i", d_in, d_out))
+            n_in, n_out = d_in[:, ::-1] * [-1, 1], d_out[:, ::-1] * [-1, 1]  # left normals: inwards
+            site = ring + inset * (n_in + n_out) / (1 + np.einsum("ij,ij->i", n_in, n_out))[:, None]
+            out.append(site[turn > min_turn])
+        pts = np.concatenate(out) if out else np.zeros((0, 2))
+        return np.column_stack([pts, np.zeros(len(pts))])
+
     @cached_property
     def segments(self) -> np.ndarray:
         """(m, 2, 2) float: every edge of every ring."""

@@ -148,20 +148,32 @@ def test_polygon_fill_2d(tmp_path):
     assert (res.run_dir / "walls.data").exists()
 
 
-def test_sharp_corners_in_2d_are_reached(tmp_path):
-    """A 90-degree convex corner in 2D, where a particle must touch both walls.  Whether one
-    does depends on the packing the seed grows: sometimes the corner's two neighbours jam its
-    site (both ~0.7 a from it, inside the sheet's creation threshold), and the corner stays
-    bare (coverage p99 1.2 r here: the rectangle is small, 4 corners are 5 % of its
-    perimeter).  Over seeds 0-5: 5 meet every figure (the damped sweeps before the CG ones:
-    3), the worst point of those stays within 1 r, and none leaves a deep hole or a centre out."""
+@pytest.mark.parametrize("method", F.METHODS)
+def test_sharp_corners_in_2d_are_reached(tmp_path, method):
+    """A 90-degree convex corner in 2D, where a particle must touch both walls.  Grown from
+    elsewhere, the corner's two neighbours can jam its site (both ~0.7 a from it) and leave
+    the corner bare: coverage p99 1.2-1.3 r on this small rectangle in 2 or 3 seeds of 6, the
+    outcome moving with any change of the trajectory.  The skin is seeded in the corners
+    (Polygon.corner_sites): every seed of 0-5 must meet every figure, the worst covered
+    point within 0.75 r (measured 0.45-0.72 r).  The lattice fill, too (before: 2 of 3 seeds
+    missed the coverage; relaxing only the part near the walls opened a 2.39 r hole)."""
     pg = S.Polygon(np.array([[0, 0], [24, 0], [24, 16], [0, 16]]) * R_SKIN)
-    accs = [F.fill(pg, R_SKIN, 1, out=tmp_path / f"sq{seed}", progress=False, samples=4000, seed=seed).accuracy
-            for seed in range(6)]
-    met = [a for a in accs if not a["misses"]]
-    assert len(met) >= 5, [a["misses"] for a in accs]
-    assert all(a["coverage"]["max"] < 1.0 for a in met), [a["coverage"] for a in met]
-    assert all(a["centres_outside"] == 0 and a["deep_hole"]["max"] <= 2.2 for a in accs)
+    accs = [F.fill(pg, R_SKIN, 1, method, out=tmp_path / f"sq{seed}", progress=False, samples=4000,
+                   seed=seed).accuracy for seed in range(6)]
+    assert all(not a["misses"] for a in accs), [a["misses"] for a in accs]
+    assert max(a["coverage"]["max"] for a in accs) < 0.75, [a["coverage"]["max"] for a in accs]
+
+
+def test_polygon_corner_sites_touch_both_walls():
+    """Convex corners only (a hole's corners are reflex for the material), each site one inset
+    from both of its edges: depth = inset, and for a right angle the corner plus (r, r)."""
+    pg = S.Polygon(np.array([[0, 0], [24, 0], [24, 16], [0, 16]]),
+                   holes=(np.array([[8, 6], [8, 10], [12, 10], [12, 6]]),))
+    sites = pg.corner_sites(1.0)
+    np.testing.assert_allclose(sorted(map(tuple, sites)), [(1, 1, 0), (1, 15, 0), (23, 1, 0), (23, 15, 0)])
+    tri = S.Polygon(np.array([[0, 0], [10, 0], [0, 10]]))
+    np.testing.assert_allclose(tri.depth(tri.corner_sites(0.5)), 0.5, atol=1e-12)
+    assert len(S.Polygon(np.array([[0, 0], [10, 0], [10, 10], [5, 10.01], [0, 10]])).corner_sites(1.0)) == 4
 
 
 def test_estimate_refuses_big_fills(tmp_path):
@@ -363,21 +375,22 @@ def test_sweeps_after_the_first_look_only_where_atoms_moved():
     assert np.flatnonzero(moved).tolist() == [7, 50, 51, 52]
 
 
-@pytest.mark.parametrize("method, relaxation", [("growth", "Minimization stats"),
-                                                 ("lattice", f"for {F.SWEEP_RELAX * 60} steps")])
-def test_big_sweeps_relax_on_two_ranks_through_mpirun(tmp_path, monkeypatch, method, relaxation):
+@pytest.mark.parametrize("method, relaxations", [("growth", ["Minimization stats"]),
+                                                  ("lattice", [f"for {F.SWEEP_RELAX * 60} steps",
+                                                               "Minimization stats"])])
+def test_big_sweeps_relax_on_two_ranks_through_mpirun(tmp_path, monkeypatch, method, relaxations):
     """Sweeps of big layers relax through mpirun (fill_sweep.lmp.j2): the state goes out by
     write_data with the mobile flags, the positions come back.  Forced here on a small sphere
     (PARALLEL_FROM lowered): the fill must still meet the figures, the sweep log must show two
-    MPI tasks and the method's relaxation (a growth fill minimises, a lattice fill takes damped
-    steps), and no scratch file may stay behind."""
+    MPI tasks and the method's relaxations (a growth fill minimises, a lattice fill takes damped
+    steps, then minimises once its sweeps are quiet), and no scratch file may stay behind."""
     monkeypatch.setattr(F, "PARALLEL_FROM", 100)
     res = F.fill(S.Sphere((0, 0, 0), 10 * R_SKIN), R_SKIN, 1, method, out=tmp_path / "par", progress=False,
                  samples=4000, np=2)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
-    log = (res.run_dir / F.SWEEP_LOG).read_text()
-    assert "with 2 MPI tasks" in log and relaxation in log
-    assert not [f for f in (F.SWEEP_STATE, F.SWEEP_DECK, F.SWEEP_OUT) if (res.run_dir / f).exists()]
+    log = (res.run_dir / F.SWEEPS_LOG).read_text()
+    assert "with 2 MPI tasks" in log and all(r in log for r in relaxations)
+    assert not [f for f in (F.SWEEP_STATE, F.SWEEP_DECK, F.SWEEP_OUT, F.SWEEP_LOG) if (res.run_dir / f).exists()]
 
 
 def test_final_relaxation_through_mpirun_two_ranks(tmp_path):

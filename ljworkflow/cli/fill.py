@@ -20,7 +20,8 @@ def add_arguments(p):
     p.add_argument("--force", action="store_true", help="fill even above --max-particles")
     p.add_argument("--overwrite", action="store_true", help="replace a complete run directory")
     p.add_argument("--np", type=int, default=None,
-                   help="MPI ranks of the final relaxation (default: every core from 20k particles, else 1)")
+                   help="MPI ranks of the final relaxation and of the sweeps of layers of 20k particles or more "
+                        "(default: every core from 20k particles, else 1)")
     p.add_argument("--quiet", action="store_true", help="no estimate, warnings or progress bar")
 
 
