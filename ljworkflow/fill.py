@@ -67,7 +67,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -140,9 +140,11 @@ LATTICE_CLEARANCE = 2.5
 #: 7.9 r void in in.lmp); their CG-minimised sweeps now open any such void while it can still
 #: be filled.
 ACTIVE_RANGE = 2.0
-#: The skin's polish (_Grower._polish): passes at most, and the room a raised particle needs
-#: (fraction of the spacing) from every other.  Sphere of 52 r, growth: one particle 1.63 r deep
-#: under a sheet hole failed the outer-layer figure (0.315 d); raised, its nearest are 0.945 a away.
+#: The skin's polish after the final relaxation (_sunk_skin): passes at most (each runs in.lmp
+#: again), and the room a raised particle needs (fraction of the spacing) from every other.
+#: Sphere of 52 r, growth: one particle 1.63 r deep under a sheet hole failed the outer-layer
+#: figure (0.315 d); raised, its nearest are 0.945 a away.  Where the sheet is crowded (sharp
+#: edges) a raised particle pushes another down; the passes bound the swap.
 POLISH_PASSES = 3
 POLISH_ROOM = 0.85
 #: Wall attraction in units of the layer's pair epsilon.
@@ -498,8 +500,6 @@ class _Grower:
         self.parallel = None  # (ranks, fill_sweep.lmp.j2 context) of the layer growing; None: in-process only
         self.minimisation: dict = {}  # fill_minimise.lmp.j2 context of the layer growing
         self._types_ids = (-1, None, None)  # (natoms, types, ids) gathered last
-        self._surface = None  # samples of the input surface, for the skin's polish
-        self.polished = 0  # sunk outer particles raised into the sheet
         self._compacting = True  # the last sweep's minimisation still took many iterations
         self._regroup = render("fill_mobile.lmp.j2")
 
@@ -623,39 +623,6 @@ class _Grower:
             return np.zeros((0, 3))
         sites = self.shape.corner_sites(lay.radius)
         return sites[S.thin(sites, MIN_GAP * lay.spacing)] if len(sites) else sites
-
-    def _polish(self, lay):
-        """Raise the skin's sunk outer particles into the sheet: an outermost particle (the
-        nearest sphere of some surface sample) deeper than the outer-layer target sits in a
-        hole of the sheet too small for a new particle; it moves onto the contact surface
-        (depth r) where nothing is closer than POLISH_ROOM spacings, and the atoms around it
-        relax.  POLISH_PASSES at most: where the sheet is crowded (sharp edges) a raised
-        particle pushes another down, and the swap would not end.
-        """
-        if self._surface is None:
-            self._surface = S.surface_samples(self.shape, 20000, seed=int(self.rng.integers(1 << 31)))
-        limit = lay.band[0] + (1 + 2 * TARGETS["outer_gap"]) * lay.radius
-        for _ in range(POLISH_PASSES):
-            x, ids, _ = self._mine(lay)
-            outer = np.unique(cKDTree(x).query(self._surface, workers=-1)[1])
-            sunk = outer[self.depth(x[outer]) > limit]
-            if len(sunk) == 0:
-                return
-            raised = S.project(self.shape, x[sunk], lay.band[0] + lay.radius, steps=3)
-            near, _ = cKDTree(np.delete(x, sunk, axis=0)).query(raised, workers=-1)
-            room = np.isfinite(raised).all(axis=1) & (near >= POLISH_ROOM * lay.spacing)
-            apart = np.zeros(int(room.sum()), bool)
-            apart[S.thin(raised[room], POLISH_ROOM * lay.spacing)] = True
-            room[room] = apart
-            if not room.any():
-                return
-            t0 = time.perf_counter()
-            self.sim.set_positions(ids[sunk[room]], raised[room])
-            self.lammps_time += time.perf_counter() - t0
-            self.polished += int(room.sum())
-            x[sunk[room]] = raised[room]
-            self._mobilise(lay, raised[room], (x, ids))
-            self._relax(self.relax_steps)
 
     def _snap(self, lay, cand):
         """Candidates within SNAP radii of a wall move onto the contact surface (depth = wall + r).
@@ -805,8 +772,6 @@ class _Grower:
             front = self._create(lay, new) or None  # none kept (outside the box): sweep
             settled = False
             total += len(new)
-        if lay.band[0] == 0:
-            self._polish(lay)
         # the layer is done: it holds still while the next one grows onto it
         _, ids, _ = self._mine(lay)
         self.sim.set_flags("ljw_mobile", ids, np.zeros(len(ids), int))
@@ -1061,14 +1026,33 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     from .rundir import atomic_write_text
 
     atomic_write_text(rd.file("in.lmp"), deck)
-    t1 = time.perf_counter()
-    if ranks > 1:
-        from .engine import run_mpirun
 
-        run_mpirun(rd.path, np=ranks)
-    else:
-        with Simulation(rd.path) as sim:
-            sim.file("in.lmp")
+    def final_relaxation():
+        if ranks > 1:
+            from .engine import run_mpirun
+
+            run_mpirun(rd.path, np=ranks)
+        else:
+            with Simulation(rd.path) as sim:
+                sim.file("in.lmp")
+
+    t1 = time.perf_counter()
+    final_relaxation()
+    # the skin's polish: sunk outer particles raised in grown.data, in.lmp run again, so that
+    # in.lmp alone still turns grown.data into object.data
+    polished, surface = 0, S.surface_samples(rs, 20000, seed=int(rng.integers(1 << 31)))
+    for _ in range(POLISH_PASSES):
+        relaxed = read_data(rd.file("object.data"), Scales(dimension=dim))
+        sunk, raised = _sunk_skin(rs, relaxed.positions, relaxed.types == 1, lays[0].radius, lays[0].spacing, surface)
+        if len(sunk) == 0:
+            break
+        x = relaxed.positions.copy()
+        x[sunk] = raised
+        write_data(replace(relaxed, positions=x), rd.file("grown.data"), Scales(dimension=dim),
+                   ntypes=ntypes, title="ljworkflow fill: layers as grown and relaxed, sunk skin particles raised, "
+                                        "before the final relaxation")
+        polished += len(sunk)
+        final_relaxation()
     t_final = time.perf_counter() - t1
     lammps_time += t_final
     python_grow = sum(r["python_s"] for r in grower.rounds)
@@ -1077,8 +1061,26 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     return dict(timings=timings, rounds=dict(count=len(grower.rounds), per_layer=per_layer,
                                              created=[r["created"] for r in grower.rounds],
                                              lattice_core={k + 1: len(c) for k, c in grower.cores.items()},
-                                             polished=grower.polished),
+                                             polished=polished),
                 boundary=boundary_info)
+
+
+def _sunk_skin(shape, x, skin, radius, spacing, surface):
+    """The skin particles sunk under a hole of the sheet too small for a new particle, and where
+    they go: outermost (the nearest centre of some ``surface`` sample) yet deeper than the
+    outer-layer target, moved onto the contact surface (depth ``radius``) where every other
+    particle is POLISH_ROOM spacings away or more.  Returns (indices into ``x``, positions)."""
+    ids = np.flatnonzero(skin)
+    outer = ids[np.unique(cKDTree(x[ids]).query(surface, workers=-1)[1])]
+    sunk = outer[shape.depth(x[outer]) > (1 + 2 * TARGETS["outer_gap"]) * radius]
+    if len(sunk) == 0:
+        return sunk, np.zeros((0, 3))
+    with np.errstate(invalid="ignore"):
+        raised = S.project(shape, x[sunk], radius, steps=3)
+    near, _ = cKDTree(np.delete(x, sunk, axis=0)).query(raised, workers=-1)
+    room = np.flatnonzero(np.isfinite(raised).all(axis=1) & (near >= POLISH_ROOM * spacing))
+    room = room[S.thin(raised[room], POLISH_ROOM * spacing)]
+    return sunk[room], raised[room]
 
 
 def _region_wall(fix_id, group, region, lay, outer):

@@ -251,17 +251,19 @@ def test_standalone_deck_under_mpirun_two_ranks(sphere_fill, tmp_path):
 
 
 @pytest.mark.slow
-def test_polish_raises_the_sunk_outer_particle_into_the_sheet(tmp_path, monkeypatch):
-    """Sphere of 24 r, growth: one outer particle ends sunk under a sheet hole too small for a
-    new one (outer layer 0.354 skin diameters measured without the polish); the polish raises
-    it onto the contact surface and the figure is met.  Without the polish it must be missed,
-    else this case no longer tests it."""
-    shape = S.Sphere((0, 0, 0), 24 * R_SKIN)
-    res = F.fill(shape, R_SKIN, 1, "growth", out=tmp_path / "on", progress=False, samples=10000)
+def test_polish_raises_the_sunk_outer_particles_into_the_sheet(tmp_path, monkeypatch):
+    """Two layers, sphere of 48 skin radii: the final relaxation across the layers leaves a
+    few skin particles sunk under sheet holes too small for a new one (outer layer 0.40 skin
+    diameters, 5 particles, measured without the polish); the polish raises them in grown.data
+    and runs in.lmp again: every figure met, and in.lmp alone still turns grown.data into
+    object.data.  Without the polish the figure must be missed, else this case tests nothing."""
+    r = R_SKIN / 2
+    shape = S.Sphere((0, 0, 0), 24 * r)
+    res = F.fill(shape, r, 2, "growth", out=tmp_path / "on", progress=False, samples=10000)
     m = json.loads((res.run_dir / "manifest.json").read_text())
     assert m["rounds"]["polished"] >= 1 and res.accuracy["misses"] == [], res.accuracy["misses"]
     monkeypatch.setattr(F, "POLISH_PASSES", 0)
-    off = F.fill(shape, R_SKIN, 1, "growth", out=tmp_path / "off", progress=False, samples=10000)
+    off = F.fill(shape, r, 2, "growth", out=tmp_path / "off", progress=False, samples=10000)
     assert off.accuracy["outer_gap"]["max"] > F.TARGETS["outer_gap"], off.accuracy["outer_gap"]
 
 
