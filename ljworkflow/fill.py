@@ -1041,11 +1041,21 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     # the skin's polish: sunk outer particles raised in grown.data, in.lmp run again, so that
     # in.lmp alone still turns grown.data into object.data
     polished, surface = 0, S.surface_samples(rs, 20000, seed=int(rng.integers(1 << 31)))
-    for _ in range(POLISH_PASSES):
+    before = None  # (sunk count, files of the run, particles raised) before the last pass
+    for attempt in range(POLISH_PASSES + 1):
         relaxed = read_data(rd.file("object.data"), Scales(dimension=dim))
-        sunk, raised = _sunk_skin(rs, relaxed.positions, relaxed.types == 1, lays[0].radius, lays[0].spacing, surface)
-        if len(sunk) == 0:
+        count, sunk, raised = _sunk_skin(rs, relaxed.positions, relaxed.types == 1, lays[0].radius,
+                                         lays[0].spacing, surface)
+        if before is not None and count >= before[0]:  # the last pass made it no better (crowded
+            # sheet: a raised particle pushed another down): undo it
+            for name, text in before[1].items():
+                atomic_write_text(rd.file(name), text)
+            polished -= before[2]
             break
+        if len(sunk) == 0 or attempt == POLISH_PASSES:
+            break
+        before = (count, {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")},
+                  len(sunk))
         x = relaxed.positions.copy()
         x[sunk] = raised
         write_data(replace(relaxed, positions=x), rd.file("grown.data"), Scales(dimension=dim),
@@ -1069,18 +1079,19 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface):
     """The skin particles sunk under a hole of the sheet too small for a new particle, and where
     they go: outermost (the nearest centre of some ``surface`` sample) yet deeper than the
     outer-layer target, moved onto the contact surface (depth ``radius``) where every other
-    particle is POLISH_ROOM spacings away or more.  Returns (indices into ``x``, positions)."""
+    particle is POLISH_ROOM spacings away or more.  Returns (how many are sunk, indices into
+    ``x`` of those that move, their positions)."""
     ids = np.flatnonzero(skin)
     outer = ids[np.unique(cKDTree(x[ids]).query(surface, workers=-1)[1])]
     sunk = outer[shape.depth(x[outer]) > (1 + 2 * TARGETS["outer_gap"]) * radius]
     if len(sunk) == 0:
-        return sunk, np.zeros((0, 3))
+        return 0, sunk, np.zeros((0, 3))
     with np.errstate(invalid="ignore"):
         raised = S.project(shape, x[sunk], radius, steps=3)
     near, _ = cKDTree(np.delete(x, sunk, axis=0)).query(raised, workers=-1)
     room = np.flatnonzero(np.isfinite(raised).all(axis=1) & (near >= POLISH_ROOM * spacing))
     room = room[S.thin(raised[room], POLISH_ROOM * spacing)]
-    return sunk[room], raised[room]
+    return len(sunk), sunk[room], raised[room]
 
 
 def _region_wall(fix_id, group, region, lay, outer):
