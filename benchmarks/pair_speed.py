@@ -26,7 +26,6 @@ import numpy as np
 from benchmarks import read_csv, save_figure, subplots, write_csv
 
 NAME = "pair_speed"
-RC_OVER_R0 = None  # set from 12-6 at eta_c = 0.02
 
 
 def _material(n, m, rc=None, eta_c=0.02):
