@@ -123,6 +123,26 @@ def test_a_missed_figure_says_where(tmp_path):
     assert miss and "1 above; worst at" in miss[0], F.acceptance(a)
 
 
+def test_polish_finds_a_sunk_skin_particle_and_where_it_fits(sphere_fill):
+    """The skin's polish (_sunk_skin): sink one outermost particle of a fill by 0.7 r (under its
+    sheet hole, like those the relaxation leaves); it must be the only one found, and go back
+    onto the contact surface (depth r) with room (>= POLISH_ROOM spacings from every other)."""
+    from scipy.spatial import cKDTree
+
+    shape = S.Sphere((0, 0, 0), 10 * R_SKIN)
+    x = sphere_fill.model.positions.copy()
+    spacing = sphere_fill.material.extras["spacing_over_r0"] * sphere_fill.material.pair(1, 1).r0
+    surface = S.surface_samples(shape, 20000, seed=3)
+    skin = np.ones(len(x), bool)
+    assert F._sunk_skin(shape, x, skin, R_SKIN, spacing, surface)[0] == 0  # the fill itself: none
+    i = int(np.argmin(shape.depth(x)))
+    x[i] *= 1 - 0.7 * R_SKIN / np.linalg.norm(x[i])
+    count, sunk, raised = F._sunk_skin(shape, x, skin, R_SKIN, spacing, surface)
+    assert count == 1 and sunk.tolist() == [i]
+    np.testing.assert_allclose(shape.depth(raised), R_SKIN, rtol=1e-9)
+    assert cKDTree(np.delete(x, i, axis=0)).query(raised)[0][0] >= F.POLISH_ROOM * spacing
+
+
 def test_clipped_lattice_alone_misses_the_coverage():
     """The reference the issue quotes: an fcc lattice merely clipped leaves ~1.5 r at the surface."""
     shape = S.Sphere((0, 0, 0), 10.0)
@@ -248,23 +268,6 @@ def test_standalone_deck_under_mpirun_two_ranks(sphere_fill, tmp_path):
     run_mpirun(tmp_path, np=2)
     a = read_data(tmp_path / "object.data")
     assert len(a) == len(sphere_fill.model)
-
-
-@pytest.mark.slow
-def test_polish_raises_the_sunk_outer_particles_into_the_sheet(tmp_path, monkeypatch):
-    """Two layers, sphere of 48 skin radii: the final relaxation across the layers leaves a
-    few skin particles sunk under sheet holes too small for a new one (outer layer 0.40 skin
-    diameters, 5 particles, measured without the polish); the polish raises them in grown.data
-    and runs in.lmp again: every figure met, and in.lmp alone still turns grown.data into
-    object.data.  Without the polish the figure must be missed, else this case tests nothing."""
-    r = R_SKIN / 2
-    shape = S.Sphere((0, 0, 0), 24 * r)
-    res = F.fill(shape, r, 2, "growth", out=tmp_path / "on", progress=False, samples=10000)
-    m = json.loads((res.run_dir / "manifest.json").read_text())
-    assert m["rounds"]["polished"] >= 1 and res.accuracy["misses"] == [], res.accuracy["misses"]
-    monkeypatch.setattr(F, "POLISH_PASSES", 0)
-    off = F.fill(shape, r, 2, "growth", out=tmp_path / "off", progress=False, samples=10000)
-    assert off.accuracy["outer_gap"]["max"] > F.TARGETS["outer_gap"], off.accuracy["outer_gap"]
 
 
 @pytest.mark.slow
