@@ -123,8 +123,9 @@ SWEEPS_LOG = "log.sweeps.lammps"  # every such sweep's log, one after the other
 #: a long tail of sweeps (each SWEEP_RELAX rounds of steps) creating 1-6 particles each, as
 #: relaxation reopens single vacancies (measured: 20 of 22 sweeps, 80% of a lattice fill's time).
 #: Lattice fills only: a growth fill is still compacting in its tail (its random packing is under
-#: tension), and stopped early the final minimisation opens a void in it (sphere of 30 r:
-#: deep hole 8.7 r after minimisation, 1.9 r before).
+#: tension), and stopped early the final minimisation opened a void in it (sphere of 30 r:
+#: deep hole 8.7 r after minimisation, 1.9 r before; measured with damped sweeps, not re-tried
+#: since they minimise: their tail now costs little, its sweeps look only where atoms moved).
 TAIL_FRACTION = 2e-3
 TAIL_MAX = 50
 #: Lattice points are kept this many radii away from the walls (the growth fills the rest).
