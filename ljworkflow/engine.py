@@ -371,29 +371,25 @@ class Simulation:
         Decks turn such flags into groups (``group G variable``), so Python can choose which
         atoms move between run segments without a command line listing thousands of ids.
         """
-        import ctypes
-
-        ids = np.ascontiguousarray(ids, dtype=np.int32)
-        values = np.ascontiguousarray(values, dtype=np.int32)
-        if len(ids) != len(values):
-            raise InvalidInput("flags", f"{len(values)} values for {len(ids)} atoms", "one value per atom id")
-        if len(ids) == 0:
-            return
-        as_c = lambda a: a.ctypes.data_as(ctypes.POINTER(ctypes.c_int))  # noqa: E731
-        self._call(self.lmp.scatter_atoms_subset, f"i_{ident(name)}", 0, 1, len(ids), as_c(ids), as_c(values))
+        self._scatter(f"i_{ident(name)}", ids, values, np.int32, 1, "flags", "one value per atom id")
 
     def set_positions(self, ids: np.ndarray, positions: np.ndarray):
         """Move the atoms ``ids`` to ``positions`` (n, 3), reduced units (e.g. relaxed by another run)."""
+        self._scatter("x", ids, positions, np.float64, 3, "positions", "one (x, y, z) per atom id")
+
+    def _scatter(self, prop, ids, values, dtype, count, what, expect):
+        """``lammps_scatter_atoms_subset``: ``count`` values per atom of ``ids``."""
         import ctypes
 
         ids = np.ascontiguousarray(ids, dtype=np.int32)
-        x = np.ascontiguousarray(positions, dtype=np.float64).reshape(-1)
-        if len(x) != 3 * len(ids):
-            raise InvalidInput("positions", f"{len(x) // 3} positions for {len(ids)} atoms", "one (x, y, z) per atom id")
+        values = np.ascontiguousarray(values, dtype=dtype).reshape(-1)
+        if len(values) != count * len(ids):
+            raise InvalidInput(what, f"{len(values) // count} values for {len(ids)} atoms", expect)
         if len(ids) == 0:
             return
-        self._call(self.lmp.scatter_atoms_subset, "x", 1, 3, len(ids), ids.ctypes.data_as(ctypes.POINTER(ctypes.c_int)),
-                   x.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+        c_type = ctypes.c_int if dtype is np.int32 else ctypes.c_double
+        self._call(self.lmp.scatter_atoms_subset, prop, int(dtype is np.float64), count, len(ids),
+                   ids.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), values.ctypes.data_as(ctypes.POINTER(c_type)))
 
     def create_atoms(self, types: np.ndarray, positions: np.ndarray, radii: np.ndarray, masses: np.ndarray,
                      velocities: np.ndarray | None = None, group: str | None = None) -> int:

@@ -656,17 +656,16 @@ class _Grower:
             pts.append(S.surface_samples(target, n, seed=int(self.rng.integers(1 << 31))))
         return np.concatenate(pts) if pts else np.zeros((0, 3))
 
-    def _accept(self, lay, cand, mine, others=(), holes=()):
+    def _accept(self, lay, cand, mine, others=(), holes=None):
         """Candidates kept: in the band, >= MIN_GAP a from particles and each other.
 
-        ``holes``: (points on the contact surfaces, gap) pairs, kept down to their gap (a
-        fraction of a) from the sheet: the sheet against a wall must be close-packed for the
-        surface coverage, relaxation spreads it.  Earlier sets win over later ones.
+        ``holes`` (points on the contact surfaces) are kept down to SHEET_GAP a: the sheet
+        against a wall must be close-packed for the surface coverage, relaxation spreads it.
         """
         lo = lay.band[0]
         out = []
-        for pts, gap in (*holes, (cand, MIN_GAP)):
-            if len(pts) == 0:
+        for pts, gap in ((holes, SHEET_GAP), (cand, MIN_GAP)):
+            if pts is None or len(pts) == 0:
                 continue
             ref = mine
             if gap == MIN_GAP:
@@ -756,9 +755,8 @@ class _Grower:
             cand = np.repeat(src, mult, axis=0) + _random_directions(len(src) * mult, self.dim, self.rng) * lay.spacing
             if front is None and contact is None:
                 contact = self._contact_points(lay)
-            holes = ((contact, SHEET_GAP),) if front is None else ()
             ref = np.concatenate([mine, core]) if len(core) else mine
-            new = self._accept(lay, cand, ref, others, holes)
+            new = self._accept(lay, cand, ref, others, contact if front is None else None)
             py = time.perf_counter() - t0
             self.rounds.append(dict(layer=lay.k, candidates=len(cand), created=len(new), python_s=py,
                                     sweep=front is None))
@@ -803,8 +801,8 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
     Prints the estimated particle count and memory first; refuses more than
     ``max_particles`` unless ``force``.  np : MPI ranks of the final relaxation (in.lmp
     through ``mpirun``; default: every core from PARALLEL_FROM estimated particles, else 1
-    in-process) and of the sweep minimisations of growth layers that big (fill_sweep.lmp.j2);
-    the rest of the growth runs in this process.
+    in-process) and of the sweeps of layers that big (fill_sweep.lmp.j2); the rest of the
+    growth runs in this process.
     """
     import tempfile
 
