@@ -720,6 +720,7 @@ class _Grower:
     def grow(self, lay, method):
         """Seeds, then rounds of creation around the front; sweeps over all particles at the end."""
         seeds, buffer = self.seeds(lay, method)
+        self._compacting = True  # a new layer's packing has not been minimised yet
         core = self.cores.get(lay.k, np.zeros((0, 3)))
         corners = self._corner_sites(lay)
         if len(corners) and len(seeds):
