@@ -46,22 +46,24 @@ def save_figure(fig, name: str) -> None:
     ``results/<name>.png`` and close it.
 
     The stamp comes from the meta.json, not :func:`meta`, so a redraw (``--chart``) keeps the date
-    of the run that measured the CSV.  Written to a temporary file beside the PNG and renamed: a
-    reader never sees half a PNG, and an interrupted redraw keeps the old one.
+    of the run that measured the CSV.  Written atomically: a reader never sees half a PNG, and an
+    interrupted redraw keeps the old one.
     """
+    import io
+
     import matplotlib.pyplot as plt
+
+    from ljworkflow.rundir import atomic_write_bytes
 
     info = read_meta(name)
     fig.text(0.01, 0.01, f"{info['host']} {info['date'][:10]} {info['cpu'][:40]} {info['cores']} cores", fontsize=6)
     fig.tight_layout()
-    path = RESULTS / f"{name}.png"
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    buf = io.BytesIO()
     try:
-        fig.savefig(tmp, dpi=120, format="png")
-        os.replace(tmp, path)
+        fig.savefig(buf, dpi=120, format="png")
     finally:
-        tmp.unlink(missing_ok=True)
         plt.close(fig)
+    atomic_write_bytes(RESULTS / f"{name}.png", buf.getvalue())
 
 
 def write_csv(name: str, rows: list[dict], info: dict | None = None) -> Path:
