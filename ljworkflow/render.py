@@ -3,10 +3,14 @@
 
 Camera: ``elev`` / ``azim`` in degrees (matplotlib 3D view); image ``size`` in pixels;
 ``colors``: one colour per type (layer), matplotlib names or RGB.
+
+Every image is written atomically (encoded in memory, then :func:`~ljworkflow.rundir.atomic_write_bytes`):
+a killed or failed render leaves the old file or none, never a half-written PNG or GIF.
 """
 
 from __future__ import annotations
 
+import io
 import os
 from pathlib import Path
 
@@ -16,6 +20,21 @@ from .errors import InvalidInput
 
 STYLES = ("spheres", "mesh", "shaded")
 _LAYER_COLORS = ("tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple", "tab:brown")
+
+
+def _write_image(path, save) -> Path:
+    """Encode an image with ``save(file_object)`` into memory, then write it to ``path`` atomically."""
+    from .rundir import atomic_write_bytes
+
+    buf = io.BytesIO()
+    save(buf)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def _savefig(fig, path, dpi) -> Path:
+    """``fig`` to ``path`` (format from the extension, PNG without one), atomically."""
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    return _write_image(path, lambda f: fig.savefig(f, dpi=dpi, format=fmt))
 
 
 def _figure(size, dpi):
@@ -104,11 +123,9 @@ def render(path: str | os.PathLike, model=None, mesh=None, style: str = "shaded"
     fig, ax = _figure(size, dpi)
     try:
         draw(ax, model=model, mesh=mesh, style=style, **kw)
-        path = Path(path)
-        fig.savefig(path, dpi=dpi)
+        return _savefig(fig, path, dpi)
     finally:
         plt.close(fig)
-    return path
 
 
 def figure5(path, model, mesh, size=(1500, 500), dpi: int = 100, **kw) -> Path:
@@ -127,10 +144,9 @@ def figure5(path, model, mesh, size=(1500, 500), dpi: int = 100, **kw) -> Path:
             ax = fig.add_subplot(1, 3, k + 1, projection="3d")
             draw(ax, model=model, mesh=mesh, style=style, bounds=(lo, hi), **kw)
             ax.set_title(title)
-        fig.savefig(path, dpi=dpi)
+        return _savefig(fig, path, dpi)
     finally:
         plt.close(fig)
-    return Path(path)
 
 
 def render_frames(trajectory, out_dir, style: str = "shaded", method: str = "triples", frames=None,
@@ -155,5 +171,6 @@ def render_frames(trajectory, out_dir, style: str = "shaded", method: str = "tri
         from PIL import Image
 
         images = [Image.open(p).convert("RGB") for p in paths]
-        images[0].save(gif, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+        _write_image(gif, lambda f: images[0].save(f, format="GIF", save_all=True, append_images=images[1:],
+                                                   duration=int(1000 / fps), loop=0))
     return paths

@@ -78,3 +78,73 @@ def test_bad_options(ball, tmp_path):
         R.render(tmp_path / "x.png", model=ball, style="shaded")
     with pytest.raises(InvalidInput, match="size"):
         R.render(tmp_path / "x.png", model=ball, style="spheres", size=(4, 4))
+
+
+PNG_MAGIC, GIF_MAGIC = b"\x89PNG\r\n\x1a\n", b"GIF8"
+
+
+def _frames(model, n=2):
+    from types import SimpleNamespace
+
+    return [SimpleNamespace(model=ParticleModel(model.positions + [2.0 * k, 0, 0], 1.0, model.types, 1.0))
+            for k in range(n)]
+
+
+def _leftovers(d):
+    return sorted(p.name for p in d.iterdir() if p.name.startswith(".") or p.name.endswith(".tmp"))
+
+
+def test_images_written_whole(ball, tmp_path):
+    """The normal path still writes valid images of the asked size (PNG and GIF)."""
+    out = R.render(tmp_path / "a.png", model=ball, style="spheres", size=(200, 120))
+    assert out == tmp_path / "a.png" and out.read_bytes()[:8] == PNG_MAGIC
+    assert Image.open(out).size == (200, 120)
+    out = R.figure5(str(tmp_path / "f5.png"), ball, dilated_mesh(ball), size=(300, 100))
+    assert out == tmp_path / "f5.png" and out.read_bytes()[:8] == PNG_MAGIC
+    assert Image.open(out).size == (300, 100)
+    R.render_frames(_frames(ball), tmp_path / "fr", style="spheres", gif=tmp_path / "d.gif", size=(64, 48))
+    gif = Image.open(tmp_path / "d.gif")
+    assert (tmp_path / "d.gif").read_bytes()[:4] == GIF_MAGIC and gif.size == (64, 48) and gif.n_frames == 2
+    assert _leftovers(tmp_path) == [] and _leftovers(tmp_path / "fr") == []
+
+
+def test_failed_image_write_keeps_old_file(ball, tmp_path, monkeypatch):
+    """An encoder that dies after writing part of the file (as a killed run would) leaves the old
+    figure5.png / drop.gif untouched and no temp file; so does a failure in the final write."""
+    import os
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import GifImagePlugin  # noqa: F401 - registers the GIF writer before it is replaced
+
+    def half(fp, magic):
+        f = open(fp, "wb") if isinstance(fp, (str, os.PathLike)) else fp
+        f.write(magic + b" half an image")
+        if f is not fp:
+            f.close()
+        raise OSError("encoder died midway")
+
+    png, gif = tmp_path / "figure5.png", tmp_path / "drop.gif"
+    png.write_bytes(b"old png")
+    gif.write_bytes(b"old gif")
+    with monkeypatch.context() as m:
+        m.setattr(FigureCanvasAgg, "print_png", lambda self, fp, **kw: half(fp, PNG_MAGIC))
+        for call in (lambda: R.render(png, model=ball, style="spheres", size=(64, 64)),
+                     lambda: R.figure5(png, ball, dilated_mesh(ball), size=(192, 64))):
+            with pytest.raises(OSError, match="midway"):
+                call()
+            assert png.read_bytes() == b"old png"
+        fresh = tmp_path / "new.png"
+        with pytest.raises(OSError, match="midway"):
+            R.render(fresh, model=ball, style="spheres", size=(64, 64))
+        assert not fresh.exists()
+    with monkeypatch.context() as m:
+        m.setitem(Image.SAVE_ALL, "GIF", lambda im, fp, filename: half(fp, GIF_MAGIC))
+        with pytest.raises(OSError, match="midway"):
+            R.render_frames(_frames(ball), tmp_path / "fr", style="spheres", gif=gif, size=(64, 64))
+        assert gif.read_bytes() == b"old gif"
+    with monkeypatch.context() as m:  # encoded fine, the write itself fails before the rename
+        m.setattr(os, "fsync", lambda fd: (_ for _ in ()).throw(OSError("disk full")))
+        with pytest.raises(OSError, match="disk full"):
+            R.render(png, model=ball, style="spheres", size=(64, 64))
+        assert png.read_bytes() == b"old png"
+    assert _leftovers(tmp_path) == [] and _leftovers(tmp_path / "fr") == []
