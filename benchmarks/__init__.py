@@ -27,8 +27,17 @@ def meta() -> dict:
                 break
     except OSError:
         pass
-    return {"date": now(), "host": platform.node(), "cpu": cpu, "cores": os.cpu_count(),
+    return {"date": now(), "host": platform.node(), "cpu": cpu, "cores": available_cores(),
             "machine": platform.machine(), "versions": software_versions()}
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its CPU affinity, e.g. a SLURM or taskset allocation), else the
+    machine's count.  What a benchmark itself uses (threads, MPI ranks) goes in its own info keys."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
 
 
 def subplots(*args, **kwargs):
@@ -67,9 +76,19 @@ def save_figure(fig, name: str) -> None:
 
 
 def write_csv(name: str, rows: list[dict], info: dict | None = None) -> Path:
-    """``results/<name>.csv`` from dict rows, and ``results/<name>.meta.json`` beside it."""
+    """``results/<name>.csv`` from dict rows, and ``results/<name>.meta.json`` beside it.
+
+    ``info`` adds the run's own keys to :func:`meta`; it may not replace a machine key (``cores``,
+    ``host``, ...): the chart stamp reads them, so what the run used needs a key of its own
+    (e.g. ``threads``).
+    """
     from ljworkflow.rundir import atomic_write_json, atomic_write_text
 
+    machine = meta()
+    clash = sorted(set(machine) & set(info or {}))
+    if clash:
+        raise ValueError(f"info keys {clash} would replace the machine's meta; name what the run used "
+                         "differently (e.g. threads, ntasks)")
     RESULTS.mkdir(parents=True, exist_ok=True)
     path = RESULTS / f"{name}.csv"
     keys = list(dict.fromkeys(k for r in rows for k in r))
@@ -80,7 +99,7 @@ def write_csv(name: str, rows: list[dict], info: dict | None = None) -> Path:
     w.writeheader()
     w.writerows(rows)
     atomic_write_text(path, buf.getvalue())
-    atomic_write_json(RESULTS / f"{name}.meta.json", {**meta(), **(info or {})})
+    atomic_write_json(RESULTS / f"{name}.meta.json", {**machine, **(info or {})})
     return path
 
 

@@ -220,7 +220,8 @@ def main(argv=None):
     work.mkdir(parents=True, exist_ok=True)
     if "speed" in parts:
         write_csv(NAME, speed(args.cells, args.steps, args.repeats, work),
-                  dict(cells=args.cells, steps=args.steps, repeats=args.repeats, cores=1, timer="process CPU time"))
+                  dict(cells=args.cells, steps=args.steps, repeats=args.repeats, threads=1,
+                       timer="process CPU time"))
     if "eta" in parts:
         write_csv(f"{NAME}_eta", eta_sweep(work, 8, 200))
     if "dt" in parts:
