@@ -104,20 +104,33 @@ def write_csv(name: str, rows: list[dict], info: dict | None = None) -> Path:
 
 
 def read_csv(name: str) -> list[dict]:
-    """Rows of ``results/<name>.csv`` with numbers and booleans converted (empty -> None)."""
+    """Rows of ``results/<name>.csv``, each column typed as a whole (empty cells -> None).
 
-    def value(v):
-        if v in ("", None):
-            return None
-        if v in ("True", "False"):
-            return v == "True"
+    A column whose filled cells are all ``True``/``False`` gives booleans, one whose cells all
+    parse as numbers gives floats, any other stays strings in every row: a list column
+    (``per_layer`` "9364" / "5102 576") or a sentinel ("max" among edges) never comes back
+    as a float in some rows and a string in others.
+    """
+
+    def number(v):
         try:
-            return float(v)
+            float(v)
         except ValueError:
-            return v
+            return False
+        return True
 
     with open(RESULTS / f"{name}.csv") as f:
-        return [{k: value(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        rows = list(csv.DictReader(f))
+    convert = {}
+    for k in dict.fromkeys(k for r in rows for k in r):
+        filled = [r[k] for r in rows if r.get(k) not in ("", None)]
+        if filled and all(v in ("True", "False") for v in filled):
+            convert[k] = lambda v: v == "True"
+        elif all(number(v) for v in filled):
+            convert[k] = float
+        else:
+            convert[k] = str
+    return [{k: None if v in ("", None) else convert[k](v) for k, v in r.items()} for r in rows]
 
 
 def read_meta(name: str) -> dict:

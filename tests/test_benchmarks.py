@@ -39,3 +39,16 @@ def test_pair_speed_records_machine_cores_and_its_threads(results, monkeypatch):
     pair_speed.main(["--parts", "speed", "--repeats", "1"])
     m = B.read_meta("pair_speed")
     assert m["cores"] == B.meta()["cores"] and m.get("threads") == 1  # was cores: 1 on a 2-core machine
+
+
+def test_read_csv_types_each_column_as_a_whole(results):
+    B.write_csv("t", [dict(n=1, per_layer="9364", edge="max", ok=True, note=""),
+                      dict(n=2.5, per_layer="5102 576", edge=10.0, ok=False, note="x"),
+                      dict(n="", per_layer="5367 495 8", edge=14.0, ok="", note="")])
+    rows = B.read_csv("t")
+    assert [r["per_layer"] for r in rows] == ["9364", "5102 576", "5367 495 8"]  # one layer: not 9364.0
+    assert [r["edge"] for r in rows] == ["max", "10.0", "14.0"]
+    assert [r["n"] for r in rows] == [1.0, 2.5, None] and isinstance(rows[0]["n"], float)
+    assert [r["ok"] for r in rows] == [True, False, None]
+    assert [r["note"] for r in rows] == [None, "x", None]
+
