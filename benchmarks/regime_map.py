@@ -71,7 +71,7 @@ def chart():
     """results/regime_map.png from the committed CSV."""
     rows = read_csv(NAME)
     colors = {"elastic": "tab:blue", "plastic": "tab:orange", "fragmentation": "tab:red"}
-    fig, ax = subplots(figsize=(6.4, 4.8))
+    fig, ax = subplots(figsize=(7.6, 4.8))  # wider: the legend sits right of the axes
     for kind, c in colors.items():
         sel = [r for r in rows if r["regime"] == kind]
         ax.scatter([r["load_ratio"] for r in sel], [r["impact_ratio"] for r in sel], c=c, s=120, label=kind)
@@ -87,7 +87,7 @@ def chart():
     ax.set_xlabel(r"$\rho g H / E$")
     ax.set_ylabel("impact energy per particle / pair binding energy")
     ax.set_title("drop regimes (labels: RMSD / size after release)", fontsize=10)
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)  # covers no point
     save_figure(fig, NAME)
 
 

@@ -52,3 +52,33 @@ def test_read_csv_types_each_column_as_a_whole(results):
     assert [r["ok"] for r in rows] == [True, False, None]
     assert [r["note"] for r in rows] == [None, "x", None]
 
+
+
+def test_regime_map_legend_covers_no_point_or_label(monkeypatch):
+    import numpy as np
+    from matplotlib.transforms import Bbox
+
+    from benchmarks import regime_map
+
+    figs = []
+    monkeypatch.setattr(regime_map, "save_figure", lambda fig, name: figs.append(fig))
+    regime_map.chart()
+    fig = figs[0]
+    try:
+        fig.tight_layout()
+        fig.canvas.draw()
+        (ax,) = fig.axes
+        box = ax.get_legend().get_window_extent()
+        marks = []  # each marker's square in pixels (scatter size s is the area in points^2)
+        for c in ax.collections:
+            half = np.sqrt(c.get_sizes()[0]) / 2 * fig.dpi / 72
+            marks += [Bbox.from_extents(x - half, y - half, x + half, y + half)
+                      for x, y in ax.transData.transform(c.get_offsets())]
+        assert len(marks) == 25 + 2  # the map and the two built-in scenes
+        assert [m.bounds for m in marks if box.overlaps(m)] == []
+        labels = [t for t in ax.texts if box.overlaps(t.get_window_extent())]
+        assert [t.get_text() for t in labels] == []
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
