@@ -41,9 +41,15 @@ minimisation (damped dynamics would let the small skin particles flow into the k
 surface pockets: with ``eps_ij ~ r0_ij^D`` the cross bonds are the strongest), ``object.data``
 written.  The deck is standalone (``mpirun -np N lmp -in in.lmp`` redoes it).
 
-Boundaries.  The input surface attracts like two bonds (``WALL_EPSILON`` times the layer's
-pair ``epsilon``) with the minimum one particle radius from it, so the outer particles
-settle touching it: a purely repulsive wall leaves them wherever the growth put them.
+Boundaries.  The input surface stands in for the material beyond it: its minimum, one
+particle radius from it, is as deep as the bonds a particle of a close-packed surface misses
+(bulk minus surface extraction energy of the layer's own pair, :func:`_wall_depth`: 4.2 eps
+for 12-6 at eta_c = 0.02 in 3D, 2.2 eps in 2D), so a skin particle at the wall is bound as in
+the bulk and the skin has no surface energy to lower by sinking particles below it.  A
+weaker wall (two bonds) let crowded sheets sink particles (cube with holes 24 r: 2-11
+outer particles 0.33-0.38 d deep) and squeezed the packing under the sheet (median nearest
+neighbour 0.87-0.92 r0, vs 0.93-0.96 with the missing bonds); a purely repulsive wall leaves
+the outer particles wherever the growth put them.
 Virtual separations only repel (zero force beyond one radius): an attractive one would
 hold the inner layer in tension, which snaps into the outer layer once it is removed.
 Each layer grows inside its separation onto the inner layers grown before it, with the
@@ -73,6 +79,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import lattice
 from . import shapes as S
 from .errors import InvalidInput, UnderResolved
 from .particles import ParticleModel, read_data, write_data
@@ -146,10 +153,13 @@ ACTIVE_RANGE = 2.0
 #: Sphere of 52 r, growth: one particle 1.63 r deep under a sheet hole failed the outer-layer
 #: figure (0.315 d); raised, its nearest are 0.945 a away.  Where the sheet is crowded (sharp
 #: edges) a raised particle pushes another down; the passes bound the swap.
+# random points on the contact surface where the sweeps look for holes in the sheet, drawn once
+# per layer: at 8 per particle a hole's window (where a new particle keeps SHEET_GAP) went
+# unsampled in ~1 of 7 (2D rectangle, seed 3: a 3.2 r gap in the edge row, coverage max 0.87 r)
+CONTACT_SAMPLES = 32
 POLISH_PASSES = 3
 POLISH_ROOM = 0.85
 #: Wall attraction in units of the layer's pair epsilon.
-WALL_EPSILON = 2.0
 #: Wall particles on mesh / polygon surfaces: spacing and lj/cut range (in sigma) of their pairs.
 #: At 0.8 r spacing the corrugation of the summed wall is ~1e-4 of its depth.
 WALL_SPACING = 0.8
@@ -296,7 +306,11 @@ def accuracy(shape: S.Shape, model: ParticleModel, plan: LayerPlan, samples: int
       sphere-to-surface distance / skin diameter: max and 99th percentile;
     * for both: ``above_target`` (samples, particles) and ``worst``: where (``at``, shape
       units) the worst, at most 5, at least 4 skin radii apart;
-    * ``coordination``: histogram of neighbours within 1.2 (r_i + r_j).
+    * ``coordination``: histogram of neighbours within 1.2 (r_i + r_j);
+    * ``nearest_neighbour``: median distance to the nearest particle over r_i + r_j (= r0) of
+      the outermost particles and of the rest: how squeezed the packing is (zero-pressure fcc
+      of 12-6 at eta_c = 0.02: 0.978; relaxed random packings here 0.95-0.97; the sheet
+      against the surface, packed close for the coverage: ~0.90).
     """
     d = shape.dimension
     x, r, t = model.positions, model.radii, model.types
@@ -342,6 +356,12 @@ def accuracy(shape: S.Shape, model: ParticleModel, plan: LayerPlan, samples: int
     out["outer_gap"] = dict(max=float(og.max()), p99=float(np.percentile(og, 99)), particles=int(len(outer)),
                             above_target=int(np.sum(og > TARGETS["outer_gap"])),
                             worst=_worst(x[outer], og, TARGETS["outer_gap"], 4 * rskin))
+    dd, ii = tree.query(x[:, :d], k=2)
+    nn = dd[:, 1] / (r + r[ii[:, 1]])
+    inner = np.ones(len(x), bool)
+    inner[outer] = False
+    out["nearest_neighbour"] = dict(outer=float(np.median(nn[outer])),
+                                    inner=float(np.median(nn[inner])) if inner.any() else float("nan"))
     # coordination
     pairs = tree.query_pairs(1.2 * 2 * float(r.max()), output_type="ndarray")
     if len(pairs):
@@ -439,6 +459,7 @@ class _Layer:
     deepest: float = math.inf   # deepest centre: the inner layer's contact plane
     cross: dict = field(default_factory=dict)  # inner type -> equilibrium spacing to it
     reach: float = 0.0          # pair cutoff plus neighbour skin
+    wall_depth: float = 0.0     # the input surface's well depth (skin layer): _wall_depth
 
 
 def _random_directions(n: int, dimension: int, rng) -> np.ndarray:
@@ -641,7 +662,8 @@ class _Grower:
         return cand[np.isfinite(cand).all(axis=1)]
 
     def _contact_points(self, lay):
-        """(n, 3) points on the contact surface one radius inside the input surface, ~8 per particle.
+        """(n, 3) points on the contact surface one radius inside the input surface, CONTACT_SAMPLES
+        per particle.
 
         Only the skin layer against the input surface: packing a sheet close compresses it
         against its wall, which is harmless there (the wall stays) but would push a layer
@@ -652,7 +674,7 @@ class _Grower:
         for level in (lo + lay.radius,) if lo == 0 else ():
             target = S.Offset(self.shape, level)
             m = _surface_measure(target, self.dim)
-            n = int(min(4e5, max(100, 8 * m / lay.spacing ** (self.dim - 1))))
+            n = int(min(1e6, max(100, CONTACT_SAMPLES * m / lay.spacing ** (self.dim - 1))))
             pts.append(S.surface_samples(target, n, seed=int(self.rng.integers(1 << 31))))
         return np.concatenate(pts) if pts else np.zeros((0, 3))
 
@@ -901,7 +923,8 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
         deepest = pr.band(k)[1] + pr.radii[k + 1] if k + 1 < K else math.inf
         cross = {j: spacing_ratio * material.pair(k + 1, j).r0 / L for j in range(k + 2, K + 1)}
         lays.append(_Layer(k, pr.radii[k], material.masses[k] / sc.mass, spacing_ratio * r0, pr.band(k), eps,
-                           p.potential.stiffness * L**2 / sc.energy, deepest, cross, rc_max + NEIGHBOR_SKIN * rmax))
+                           p.potential.stiffness * L**2 / sc.energy, deepest, cross, rc_max + NEIGHBOR_SKIN * rmax,
+                           _wall_depth(p, material.extras.get("packing", lattice.default_packing(dim))) / sc.energy))
     lo, hi = rs.bounds
     pad = 2 * rmax + rc_max
     box = np.array([lo - pad, hi + pad])
@@ -1100,10 +1123,17 @@ def _region_wall(fix_id, group, region, lay, outer):
     layer is not held in tension by it and stays put when it is removed."""
     if outer:
         sigma = lay.radius / 2 ** (1 / 6)
-        return dict(id=fix_id, group=group, region=region, style="lj126", epsilon=WALL_EPSILON * lay.epsilon,
+        return dict(id=fix_id, group=group, region=region, style="lj126", epsilon=lay.wall_depth,
                     sigma=sigma, cutoff=2.5 * sigma)
     return dict(id=fix_id, group=group, region=region, style="harmonic", epsilon=lay.stiffness / 2,
                 sigma=lay.radius, cutoff=lay.radius)
+
+
+def _wall_depth(pair, packing) -> float:
+    """The input surface's well depth for a layer of ``pair``: the binding a particle of a
+    close-packed surface misses, unrelaxed (lattice.extraction_energy bulk minus surface), SI."""
+    return (lattice.extraction_energy(pair.potential, pair.rc, packing, "bulk")
+            - lattice.extraction_energy(pair.potential, pair.rc, packing, "surface"))
 
 
 def _iso_points(field_, shape, level, spacing, dim):
@@ -1141,7 +1171,7 @@ def _wall_pairs(lays, surf_pts, shape, plan, dim, ntypes):
             if k == s and rho > 0:
                 h_min, depth1 = _wall_integral(dim, WALL_CUT)
                 sigma = lay.radius / h_min
-                eps = WALL_EPSILON * lay.epsilon / (depth1 * rho * sigma ** (dim - 1))
+                eps = lay.wall_depth / (depth1 * rho * sigma ** (dim - 1))
                 rc = WALL_CUT * sigma
                 if s > 0:  # a separation only repels (WCA cut): no force beyond one radius
                     sigma = lay.radius / 2 ** (1 / 6)

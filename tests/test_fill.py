@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 import trimesh
+from scipy.spatial import cKDTree
 
 from ljworkflow import fill as F
 from ljworkflow import shapes as S
@@ -275,15 +276,7 @@ def test_two_layer_fill_meets_the_figures(tmp_path):
     res = F.fill(S.Sphere((0, 0, 0), 12 * R_SKIN), R_SKIN / 1.5, 2, "growth", out=tmp_path / "two", progress=False)
     a = res.accuracy
     assert set(a["per_layer"]) == {1, 2}
-    _all_but_outlying_outer_particles(a)
-
-
-def _all_but_outlying_outer_particles(a):
-    """Every figure met, except that the strict max of the outer-layer gap can be missed by a
-    few deeper particles seen through holes in the sheet (measured 0.37-0.39 skin diameters
-    here); 99 % of the outermost particles touch the surface."""
-    assert [m for m in a["misses"] if not m.startswith("outer layer")] == [], a["misses"]
-    assert a["outer_gap"]["p99"] <= F.TARGETS["outer_gap"]
+    assert a["misses"] == [], a["misses"]  # with a two-bond wall: outer layer 0.37-0.39 d
 
 
 @pytest.mark.slow
@@ -300,11 +293,41 @@ def test_cube_with_holes_fill(tmp_path):
     shape = S.read_shape(__import__("pathlib").Path(__file__).resolve().parent.parent
                          / "examples/shapes/cube_with_holes.toml")
     res = F.fill(shape, 0.0008, 1, "growth", out=tmp_path / "cube", progress=False)
+    assert res.accuracy["misses"] == [], res.accuracy["misses"]
+
+
+@pytest.mark.parametrize("method", F.METHODS)
+def test_crowded_edges_hug_the_surface(tmp_path, method):
+    """The cube with holes' edges and bore rims crowd the sheet.  With the input surface as deep
+    as the bonds a surface particle misses (4.2 eps), every figure is met and the packing under
+    the sheet is not squeezed; with a two-bond wall 2-4 outer particles sank 0.33-0.34 d below
+    the sheet and the median nearest neighbour under it was 0.87-0.88 r0 (0.934-0.963 now)."""
+    res = F.fill(S.cube_with_holes(24 * R_SKIN, 6 * R_SKIN), R_SKIN, 1, method, out=tmp_path / method,
+                 progress=False, samples=10000)
     a = res.accuracy
-    # sharp edges (cube edges, bore rims) are where the outer layer does not hug: measured p99
-    # 0.27 skin diameters (target 0.25); every other figure is met
-    assert [m for m in a["misses"] if not m.startswith("outer layer")] == [], a["misses"]
-    assert a["outer_gap"]["p99"] < 0.35
+    assert a["misses"] == [], a["misses"]
+    assert a["outer_gap"]["max"] < 0.1
+    x = res.model.positions
+    nn = cKDTree(x).query(x, k=2)[0][:, 1] / (2 * R_SKIN)
+    deep = S.cube_with_holes(24 * R_SKIN, 6 * R_SKIN).depth(x) > 1.5 * R_SKIN
+    assert np.median(nn[deep]) > 0.925, np.median(nn[deep])
+    # the manifest's figure: the sheet is packed closer than the rest, the rest near zero pressure
+    assert 0.85 < a["nearest_neighbour"]["outer"] < a["nearest_neighbour"]["inner"] < 0.99
+
+
+def test_wall_depth_is_the_binding_a_surface_particle_misses():
+    """12-6 cut at 2.5 sigma, unrelaxed fcc: extracting a particle costs 14.93 eps in the bulk
+    and 10.60 eps from a (111) face (paper section 3.2 corrected): the wall makes up 4.32 eps.
+    In 2D (hexagonal, close-packed edge row) 2 of 6 nearest bonds and their tails."""
+    from ljworkflow.potentials import LJnm
+    from ljworkflow.targets import PairParams
+
+    sigma = 1e-3
+    pair = PairParams(epsilon=2e-5, r0=2 ** (1 / 6) * sigma, n=12.0, m=6.0, rc=2.5 * sigma)
+    assert F._wall_depth(pair, "fcc") / pair.epsilon == pytest.approx(14.9265 - 10.6025, abs=2e-3)
+    hex_ = F._wall_depth(pair, "hex") / pair.epsilon
+    nearest = -LJnm(n=12.0, m=6.0, epsilon=1.0, r0=1.0).energy(1.0)  # one bond at the minimum
+    assert 2 * nearest < hex_ < 2.3 * nearest
 
 
 def test_wall_integral_matches_the_analytic_walls():
