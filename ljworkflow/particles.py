@@ -7,8 +7,10 @@ units, converted with the :class:`~ljworkflow.units.Scales` recorded beside the 
 
 from __future__ import annotations
 
+import io
 import math
 import os
+import re
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -121,46 +123,55 @@ def read_data(path: str | os.PathLike, scales: Scales | None = None) -> Particle
     path = Path(path)
     scales = scales or Scales()
     try:
-        text = path.read_text().splitlines()
+        text = path.read_text()
     except OSError as exc:
         raise InvalidInput("data file", str(path), f"cannot be read ({exc.strerror})") from exc
+    # sections by their header lines, each body parsed by numpy at once (a Python loop over
+    # the lines took 0.7 s per read of a 95k-atom file)
+    first = text.find("\n") + 1  # the first line is the title, whatever it says
+    heads = [h for h in re.finditer(r"^[ \t]*(Atoms|Velocities|Masses|Bonds|PairIJ|Pair)\b(.*)$", text, re.M)
+             if h.start() >= first]
     box = np.zeros((2, 3))
-    natoms, section, atoms, vels = None, None, [], []
-    for raw in text[1:]:
+    natoms = None
+    for raw in text[first: heads[0].start() if heads else len(text)].splitlines():
         line = raw.split("#", 1)[0].strip()
-        if not line:
-            head = raw.strip()
-            if head.startswith("Atoms") and "sphere" not in head and "#" in head:
-                raise InvalidInput("data file", str(path), f"atom style must be sphere, got {head!r}")
-            continue
         words = line.split()
-        if words[0] in ("Atoms", "Velocities", "Masses", "Bonds", "PairIJ", "Pair"):
-            section = words[0]
+        if line.endswith("atoms"):
+            natoms = int(words[0])
+        for k, ax in enumerate("xyz"):
+            if line.endswith(f"{ax}lo {ax}hi"):
+                box[:, k] = float(words[0]), float(words[1])
+    body = {}
+    for h, nxt in zip(heads, heads[1:] + [None]):
+        if h.group(1) == "Atoms" and "#" in h.group(2) and "sphere" not in h.group(2):
+            raise InvalidInput("data file", str(path), f"atom style must be sphere, got {h.group(0).strip()!r}")
+        if h.group(1) not in ("Atoms", "Velocities"):
             continue
-        if section is None:
-            if line.endswith("atoms"):
-                natoms = int(words[0])
-            for k, ax in enumerate("xyz"):
-                if line.endswith(f"{ax}lo {ax}hi"):
-                    box[:, k] = float(words[0]), float(words[1])
-        elif section == "Atoms":
-            atoms.append(words[:7])
-        elif section == "Velocities":
-            vels.append(words[:4])
+        chunk = text[h.end(): nxt.start() if nxt else len(text)]
+        try:
+            body[h.group(1)] = np.loadtxt(io.StringIO(chunk), comments="#", ndmin=2) if chunk.strip() \
+                else np.zeros((0, 7))
+        except ValueError as exc:
+            raise InvalidInput("data file", str(path), f"unreadable {h.group(1)} section ({exc})") from exc
+    atoms = body.get("Atoms", np.zeros((0, 7)))
     if natoms is None or len(atoms) != natoms:
         raise InvalidInput("data file", str(path), f"declares {natoms} atoms but lists {len(atoms)}")
-    a = np.array(atoms, dtype=float).reshape(-1, 7)
+    if atoms.shape[1] < 7:
+        raise InvalidInput("data file", str(path), f"Atoms rows have {atoms.shape[1]} columns, atom style sphere has 7")
+    vels = body.get("Velocities", np.zeros((0, 4)))
+    a = atoms[:, :7]
     order = np.argsort(a[:, 0], kind="stable")
     a = a[order]
     ids, types, r, dens = a[:, 0].astype(np.int64), a[:, 1].astype(np.int64), a[:, 2] / 2, a[:, 3]
     dim = scales.dimension
     masses = dens * _sphere_volume(r, dim) * scales.mass
     v = np.zeros((len(a), 3))
-    if vels:
-        vv = np.array(vels, dtype=float)
-        index = {int(i): k for k, i in enumerate(ids)}
-        for row in vv:
-            v[index[int(row[0])]] = row[1:4]
+    if len(vels):
+        vid = vels[:, 0].astype(np.int64)
+        k = np.minimum(np.searchsorted(ids, vid), len(ids) - 1)
+        if len(ids) == 0 or np.any(ids[k] != vid):
+            raise InvalidInput("data file", str(path), "lists velocities of atoms it does not have")
+        v[k] = vels[:, 1:4]
     L = scales.length
     return ParticleModel(positions=a[:, 4:7] * L, radii=r * L, types=types, masses=masses, ids=ids,
                          velocities=v * scales.velocity, box=box * L, dimension=dim)

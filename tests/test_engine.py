@@ -76,6 +76,27 @@ def test_numpy_access_between_segments(run_dir):
         assert sim.natoms == 0
 
 
+def test_read_data_reads_lammps_write_data_exactly(run_dir):
+    """LAMMPS's own write_data (image flags after the 7 sphere columns, Velocities, Pair
+    Coeffs) read back: every value as LAMMPS holds it, velocities matched by id."""
+    from ljworkflow.particles import read_data
+    from ljworkflow.units import Scales
+
+    write_block(run_dir, steps=20)
+    with engine.Simulation(run_dir.path) as sim:
+        sim.file("in.lmp")
+        sim.command("write_data out.data")
+        ids, x, v, r = sim.gather("id"), sim.gather("x"), sim.gather("v"), sim.gather("radius")
+    m = read_data(run_dir.path / "out.data", Scales())
+    assert "Pair Coeffs" in (run_dir.path / "out.data").read_text()
+    o = np.argsort(ids)
+    assert (m.ids == ids[o]).all()
+    np.testing.assert_allclose(m.positions, x[o], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(m.velocities, v[o], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(m.radii, r[o], rtol=1e-15)
+    assert np.abs(v).max() > 0.1  # the velocities really were read, not left zero
+
+
 def test_injected_identifier_refused_and_odd_paths_work(tmp_path):
     with pytest.raises(errors.InvalidInput, match="identifier"):
         engine.render("lj_block.lmp.j2", **BLOCK) and engine.ident("x\nshell touch pwned")
