@@ -462,11 +462,24 @@ class _Layer:
     wall_depth: float = 0.0     # the input surface's well depth (skin layer): _wall_depth
 
 
-def _random_directions(n: int, dimension: int, rng) -> np.ndarray:
-    v = rng.normal(size=(n, 3))
-    if dimension == 2:
-        v[:, 2] = 0.0
-    return v / np.linalg.norm(v, axis=1, keepdims=True)
+_DIRECTION_POOL: dict[int, np.ndarray] = {}
+
+
+def _candidates(src: np.ndarray, mult: int, spacing: float, dimension: int, rng) -> np.ndarray:
+    """(len(src) * mult, 3): ``mult`` points one ``spacing`` from each of ``src`` in random
+    directions (in the xy plane in 2D).  The directions come from a fixed pool of 2^16, picked
+    at random: a normal draw and its norm per candidate, and np.repeat of the sources, took
+    6 s of the 27 s of Python of a 95k-particle growth fill (4.6M candidates in its first sweep)."""
+    pool = _DIRECTION_POOL.get(dimension)
+    if pool is None:
+        v = np.random.default_rng(0).normal(size=(1 << 16, 3))
+        if dimension == 2:
+            v[:, 2] = 0.0
+        pool = _DIRECTION_POOL[dimension] = v / np.linalg.norm(v, axis=1, keepdims=True)
+    out = np.take(pool, rng.integers(len(pool), size=len(src) * mult), axis=0).reshape(len(src), mult, 3)
+    out *= spacing
+    out += src[:, None, :]
+    return out.reshape(-1, 3)
 
 
 def _lattice_points(lo, hi, spacing, dimension, rng) -> np.ndarray:
@@ -745,8 +758,11 @@ class _Grower:
         self._compacting = True  # a new layer's packing has not been minimised yet
         core = self.cores.get(lay.k, np.zeros((0, 3)))
         corners = self._corner_sites(lay)
+        # the corner sites come first: dropped for a random seed near them, they left a
+        # 24 x 16 r rectangle a bare corner (coverage p99 1.2 r) in 1 seed of 6
         if len(corners) and len(seeds):
-            corners = corners[_clear(cKDTree(seeds), corners, MIN_GAP * lay.spacing)]
+            keep = _clear(cKDTree(corners), seeds, MIN_GAP * lay.spacing)
+            seeds, buffer = seeds[keep], buffer[keep]
         seeds, buffer = np.concatenate([corners, seeds]), np.concatenate([np.zeros(len(corners), bool), buffer])
         if len(seeds) and method != "lattice":
             keep = S.thin(seeds, MIN_GAP * lay.spacing, priority=np.arange(len(seeds), 0, -1))
@@ -775,7 +791,7 @@ class _Grower:
             mine, ids, others = self._mine(lay)
             src = mine[self._moved(lay, mine, ids)] if front is None else mine[-front:]
             mult = m if front is not None else 2 * m
-            cand = np.repeat(src, mult, axis=0) + _random_directions(len(src) * mult, self.dim, self.rng) * lay.spacing
+            cand = _candidates(src, mult, lay.spacing, self.dim, self.rng)
             if front is None and contact is None:
                 contact = self._contact_points(lay)
             ref = np.concatenate([mine, core]) if len(core) else mine
