@@ -59,9 +59,11 @@ def chart():
     ax.plot(n, [r["coverage_p99"] for r in rows_], "o-", label="surface coverage p99 / r")
     ax.plot(n, [r["outer_gap_max"] for r in rows_], "s-", label="outer layer gap / skin d")
     for r in rows_:
-        ax.annotate(f"{r['layers']:g} layer(s)", (r["particles"], r["coverage_p99"]), fontsize=8)
+        ax.annotate(f"{r['layers']:g} layer{'s' if r['layers'] > 1 else ''}", (r["particles"], r["coverage_p99"]),
+                    xytext=(0, 8), textcoords="offset points", ha="center", fontsize=8)
     ax.axhline(0.75, color="C0", ls="--", lw=0.8)
     ax.axhline(0.25, color="C1", ls="--", lw=0.8)
+    ax.margins(x=0.12)  # room for the labels of the end points
     ax.set_xlabel("particles")
     ax.set_ylabel("surface error")
     ax.set_title("same skin radius, 1-3 layers (dashed: targets)")

@@ -565,14 +565,14 @@ class _Grower:
             pid, px = prev
             j = np.minimum(np.searchsorted(pid, ids), len(pid) - 1)
             same = pid[j] == ids
-            moved[same] = np.linalg.norm(x[same] - px[j[same]], axis=1) > SWEEP_MOVED * lay.spacing
+            moved[same] = S.row_norm(x[same] - px[j[same]]) > SWEEP_MOVED * lay.spacing
         return moved
 
     def _mobilise(self, lay, centres=None, mine=None):
         """Flag the layer's atoms within ACTIVE_RANGE spacings of ``centres`` (default: all) mobile,
         the rest still; ``mine``: the layer's (positions, ids) if just gathered."""
         x, ids = mine if mine is not None else self._mine(lay)[:2]
-        near = ~np.isin(ids, self.held)
+        near = ~np.isin(ids, self.held) if len(self.held) else np.ones(len(ids), bool)
         if centres is not None:
             near &= np.isfinite(cKDTree(centres).query(x, distance_upper_bound=ACTIVE_RANGE * lay.spacing,
                                                         workers=-1)[0])
