@@ -60,7 +60,8 @@ def chart():
     ax.plot(n, [r["outer_gap_max"] for r in rows_], "s-", label="outer layer gap / skin d")
     for r in rows_:
         ax.annotate(f"{r['layers']:g} layer{'s' if r['layers'] > 1 else ''}", (r["particles"], r["coverage_p99"]),
-                    xytext=(0, 8), textcoords="offset points", ha="center", fontsize=8)
+                    xytext=(0, 8 if r["layers"] % 2 else -14), textcoords="offset points", ha="center",
+                    fontsize=8)  # alternately above and below: 2 and 3 layers need about as many
     ax.axhline(0.75, color="C0", ls="--", lw=0.8)
     ax.axhline(0.25, color="C1", ls="--", lw=0.8)
     ax.margins(x=0.12)  # room for the labels of the end points

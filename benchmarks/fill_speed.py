@@ -80,22 +80,29 @@ def rows(quick=False, big=False, only=None):
         for method in F.METHODS:
             if only and (name, size, method) not in only:
                 continue
-            with tempfile.TemporaryDirectory() as d:
-                t = time.perf_counter()
-                res = F.fill(shape, R, 1, method, out=d + "/f", progress=False, samples=10000)
-                wall = time.perf_counter() - t
-            a = res.accuracy
-            row = dict(shape=name, size_over_r=size, method=method, particles=len(res.model), wall_s=round(wall, 2),
-                       final_relax_ranks=res.timings.get("final_ranks", 1),
-                       lammps_s=round(res.timings["lammps_s"], 2),
-                       lammps_fraction_of_fill=round(res.timings["lammps_s"] / (res.timings["total_s"]
-                                                                                  - res.timings["accuracy_s"]), 3),
-                       packing_fraction=round(a["packing_fraction"], 4), deep_hole_max=round(a["deep_hole"]["max"], 3),
-                       coverage_p99=round(a["coverage"]["p99"], 3), outer_gap_max=round(a["outer_gap"]["max"], 3),
-                       centres_outside=a["centres_outside"], misses="; ".join(a["misses"]))
-            print(row, flush=True)
-            out.append(row)
+            out.append(measure(name, size, shape, method, R))
     return out
+
+
+def measure(name, size, shape, method, radius, np_=None) -> dict:
+    """One fill of ``shape`` at skin ``radius``, timed, its figures as a CSV row."""
+    from ljworkflow import fill as F
+
+    with tempfile.TemporaryDirectory() as d:
+        t = time.perf_counter()
+        res = F.fill(shape, radius, 1, method, out=d + "/f", progress=False, samples=10000, np=np_)
+        wall = time.perf_counter() - t
+    a = res.accuracy
+    row = dict(shape=name, size_over_r=size, method=method, particles=len(res.model), wall_s=round(wall, 2),
+               final_relax_ranks=res.timings.get("final_ranks", 1),
+               lammps_s=round(res.timings["lammps_s"], 2),
+               lammps_fraction_of_fill=round(res.timings["lammps_s"] / (res.timings["total_s"]
+                                                                          - res.timings["accuracy_s"]), 3),
+               packing_fraction=round(a["packing_fraction"], 4), deep_hole_max=round(a["deep_hole"]["max"], 3),
+               coverage_p99=round(a["coverage"]["p99"], 3), outer_gap_max=round(a["outer_gap"]["max"], 3),
+               centres_outside=a["centres_outside"], misses="; ".join(a["misses"]))
+    print(row, flush=True)
+    return row
 
 
 def chart():
