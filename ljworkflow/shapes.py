@@ -105,6 +105,17 @@ def _as_points(points) -> np.ndarray:
     return p.reshape(-1, 3)
 
 
+#: relative erosion that staggers the flush faces of a union's or intersection's children in a deck
+SEAM = 1e-9
+
+
+def _size(shape) -> float:
+    """A length scale of ``shape``: the largest finite coordinate of its bounds (1 if none)."""
+    b = np.asarray(shape.bounds, dtype=float)
+    b = np.abs(b[np.isfinite(b)])
+    return float(b.max()) if b.size and b.max() > 0 else 1.0
+
+
 def row_norm(v: np.ndarray) -> np.ndarray:
     """Euclidean norm of each row: np.linalg.norm(v, axis=1), 5x faster (the depth of millions of
     fill candidates goes through it)."""
@@ -671,7 +682,13 @@ class Union(CSG):
         return Union(tuple(s.scaled(f) for s in self.shapes))
 
     def _emit(self, prefix, cmds, counter):
-        subs = [s._emit(prefix, cmds, counter).id for s in self.shapes]
+        # LAMMPS keeps a child's wall contact only if the contact point lies inside every other
+        # child of a union (outside, for an intersection), boundaries counted as inside: two
+        # children with flush faces (a fin flush with the slab it stands on) cancel each
+        # other's wall there, and particles walked out through it.  Child i is eroded by
+        # i * SEAM of the shape's size, so no two faces are flush in the deck.
+        seam = SEAM * _size(self)
+        subs = [(s.offset(i * seam) if i else s)._emit(prefix, cmds, counter).id for i, s in enumerate(self.shapes)]
         counter[0] += 1
         c = RegionCommand(f"{prefix}_{counter[0]}", self._style, (("int", len(subs)), *(("ident", s) for s in subs)))
         cmds.append(c)

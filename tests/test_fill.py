@@ -315,6 +315,18 @@ def test_crowded_edges_hug_the_surface(tmp_path, method):
     assert 0.85 < a["nearest_neighbour"]["outer"] < a["nearest_neighbour"]["inner"] < 0.99
 
 
+def test_fin_flush_with_its_slab_fills(tmp_path):
+    """A union whose children have flush faces (a fin along a slab, both ending at x = 0 and
+    x = 30 r): before the deck's children were staggered (shapes.SEAM) the wall vanished on
+    the flush faces and both methods stopped with "Particle outside surface of region"."""
+    slab = S.Block((0, 0, 0), (30 * R_SKIN, 30 * R_SKIN, 8 * R_SKIN))
+    fin = S.Block((0, 12 * R_SKIN, 8 * R_SKIN), (30 * R_SKIN, 18 * R_SKIN, 20 * R_SKIN))
+    res = F.fill(S.Union((slab, fin)), R_SKIN, 1, "lattice", out=tmp_path / "fin", progress=False, samples=10000)
+    a = res.accuracy
+    assert a["centres_outside"] == 0 and a["max_crossing"] < 0.1
+    assert [m for m in a["misses"] if not m.startswith("outer layer")] == [], a["misses"]
+
+
 def test_wall_depth_is_the_binding_a_surface_particle_misses():
     """12-6 cut at 2.5 sigma, unrelaxed fcc: extracting a particle costs 14.93 eps in the bulk
     and 10.60 eps from a (111) face (paper section 3.2 corrected): the wall makes up 4.32 eps.

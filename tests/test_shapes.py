@@ -80,6 +80,31 @@ def test_lammps_regions_match_python_inside_test(tmp_path):
     assert n == int(np.sum(shape.contains(p)))
 
 
+def test_flush_faces_of_a_union_keep_their_wall(tmp_path):
+    """A fin flush with the slab it stands on (both end at x = 0): LAMMPS keeps a child's wall
+    contact only outside the other children, boundary counted inside, so the flush faces
+    cancelled each other's wall and a particle 0.3 from x = 0 in the overlap felt nothing
+    (fills of such a union crashed, "Particle outside surface of region").  The emitted
+    children are staggered by SEAM: exactly one harmonic contact, energy (0.3 - 1)^2."""
+    from ljworkflow.engine import Simulation, render
+
+    shape = S.Union((S.Block((0, 0, 0), (4, 4, 2)), S.Block((0, 1.5, 1), (4, 2.5, 4))))
+    cmds = shape.region_commands("t")
+    assert cmds[1].args[0] == ("num", pytest.approx(4 * S.SEAM, rel=1e-6))  # the fin's x lo, eroded
+    text = render("fill_grow.lmp.j2", title="flush faces", scales=__import__("ljworkflow.units").units.Scales(),
+                  dimension=3, boundary="f f f", box=np.array([[-1.0, -1, -1], [5, 5, 5]]), ntypes=1, groups=[],
+                  tables=_dummy_tables(), walls=None, separations=None, neighbor_skin=0.3, region_cmds=cmds,
+                  thermo_every=1)
+    with Simulation(tmp_path, log=None) as sim:
+        sim.commands(text)
+        sim.create_atoms(np.ones(1, int), np.array([[0.3, 2.0, 1.5]]), np.full(1, 0.01), np.ones(1))
+        sim.command(f"fix w all wall/region {cmds[-1].id} harmonic 1.0 1.0 1.0")
+        sim.command("fix_modify w energy yes")
+        sim.command("run 0")
+        e = sim.lmp.get_thermo("pe")
+    assert e == pytest.approx(0.49, rel=1e-6)
+
+
 def _dummy_tables():
     from ljworkflow.tables import PairTables, TableSection
 
