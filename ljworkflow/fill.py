@@ -1079,7 +1079,10 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     final_relaxation()
     # the skin's polish: sunk outer particles raised in grown.data, in.lmp run again, so that
     # in.lmp alone still turns grown.data into object.data
-    polished, surface = 0, S.surface_samples(rs, 20000, seed=int(rng.integers(1 << 31)))
+    # as many surface samples as the sweeps' contact points: a sunk particle is outermost only
+    # under its small sheet hole, which 20,000 samples missed on a 20k-particle cube with holes
+    n_surface = int(min(1e6, max(20000, CONTACT_SAMPLES * _surface_measure(rs, dim) / lays[0].spacing ** (dim - 1))))
+    polished, surface = 0, S.surface_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
     before = None  # (sunk count, files of the run, particles raised) before the last pass
     for attempt in range(POLISH_PASSES + 1):
         relaxed = read_data(rd.file("object.data"), Scales(dimension=dim))

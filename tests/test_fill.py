@@ -327,6 +327,18 @@ def test_fin_flush_with_its_slab_fills(tmp_path):
     assert [m for m in a["misses"] if not m.startswith("outer layer")] == [], a["misses"]
 
 
+@pytest.mark.slow
+def test_polish_samples_the_surface_densely_enough(tmp_path):
+    """Cube with holes of 60 r, lattice (20,648 particles): one particle sinks 0.34 d under a
+    small sheet hole (room 0.93 a above it).  It is the nearest of a surface sample only under
+    that hole: 20,000 polish samples missed it (polished 0, the figure missed); samples as
+    dense as the sweeps' contact points find it and raise it."""
+    res = F.fill(S.cube_with_holes(60 * R_SKIN, 15 * R_SKIN), R_SKIN, 1, "lattice", out=tmp_path / "c",
+                 progress=False, samples=10000)
+    assert res.accuracy["misses"] == [], res.accuracy["misses"]
+    assert json.loads((tmp_path / "c" / "manifest.json").read_text())["rounds"]["polished"] >= 1
+
+
 def test_wall_depth_is_the_binding_a_surface_particle_misses():
     """12-6 cut at 2.5 sigma, unrelaxed fcc: extracting a particle costs 14.93 eps in the bulk
     and 10.60 eps from a (111) face (paper section 3.2 corrected): the wall makes up 4.32 eps.
