@@ -1,0 +1,88 @@
+"""The issue-4 figures at scale: every reference shape filled with ~20k particles, both methods,
+side by side in one run (2 cores: the final relaxation and the sweeps of layers from 20k
+particles on both, the growth in-process on one).
+
+Shapes (skin radius r): the paper's cube with holes (side 60 r, bores 15 r), a torus mesh
+(major radius 32 r, minor 14 r), a slab with a thin fin (80 x 80 x 14 r slab, fin 6 r = three
+particle diameters thick and 24 r high: a thin feature the fill must still resolve), and the
+scan-like mesh of ``fill_speed`` (marching cubes of a segmented, noisy 3D image) at r = 0.41 mm.
+The sphere of 30 and 52 r (20k and 100k) is ``fill_speed --big``.  Writes
+benchmarks/results/fill_targets.csv (+ .meta.json) and fill_targets.png.
+Run: ``.venv/bin/python -m benchmarks.fill_targets`` (``--chart``: redraw from the CSV).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import sys
+
+from benchmarks import read_csv, save_figure, subplots, write_csv
+from benchmarks.fill_speed import measure, scan_like_mesh, torus_mesh
+
+NAME = "fill_targets"
+R = 0.001
+SCAN_R = 0.00041  # the scan-like mesh (16 mm) at ~20k particles
+
+
+def finned_slab(r=R):
+    from ljworkflow import shapes as S
+
+    slab = S.Block((0, 0, 0), (80 * r, 80 * r, 14 * r))
+    fin = S.Block((0, 37 * r, 14 * r), (80 * r, 43 * r, 38 * r))
+    return S.Union((slab, fin))
+
+
+def cases():
+    from ljworkflow import shapes as S
+
+    return [("cube_with_holes", 60.0, S.cube_with_holes(60 * R, 15 * R), R),
+            ("torus_mesh", 46.0, torus_mesh(32 * R, 14 * R), R),
+            ("finned_slab", 80.0, finned_slab(), R),
+            ("scan_like_mesh", 16e-3 / SCAN_R, scan_like_mesh(), SCAN_R)]
+
+
+def rows():
+    from ljworkflow import fill as F
+
+    return [measure(name, round(size, 1), shape, method, r) for name, size, shape, r in cases() for method in F.METHODS]
+
+
+def chart():
+    """results/fill_targets.png from the committed CSV: each figure over its target, per shape."""
+    rows_ = read_csv(NAME)
+    fig, axes = subplots(1, 2, figsize=(12, 4))
+    keys = (("deep_hole_max", 2.2, "deepest hole"), ("coverage_p99", 0.75, "coverage p99"),
+            ("outer_gap_max", 0.25, "outer layer max"))
+    width = 0.13
+    for ax, method in zip(axes, ("growth", "lattice")):
+        pts = [r for r in rows_ if r["method"] == method]
+        for k, (key, target, label) in enumerate(keys):
+            ax.bar([i + (k - 1) * width for i in range(len(pts))], [r[key] / target for r in pts], width,
+                   label=f"{label} / target {target:g}")
+        ax.axhline(1.0, color="k", ls="--", lw=0.8)
+        ax.set_xticks(range(len(pts)))
+        ax.set_xticklabels([f"{r['shape']}\n{int(r['particles']):,} in {r['wall_s']:.0f} s" for r in pts], fontsize=8)
+        ax.set_ylabel("figure / target (below 1: met)")
+        ax.set_title(f"{method}: ~20k particles per shape")
+        ax.set_ylim(0, max(1.2, 1.05 * max(r[k] / t for r in pts for k, t, _ in keys)))
+    axes[0].legend(fontsize=7, loc="upper left")
+    fig.suptitle("ljw fill: the issue's figures at scale (dashed: target)")
+    save_figure(fig, NAME)
+
+
+def main(argv=None):
+    argv = sys.argv[1:] if argv is None else argv
+    if "--chart" in argv:
+        chart()
+        return
+    write_csv(NAME, rows(), {"skin_radius_m": R, "scan_like_skin_radius_m": SCAN_R,
+                             "note": "growth in-process on one core; sweeps from 20k particles and the final "
+                                     "relaxation on both; machine shared: compare within one run"})
+    chart()
+
+
+if __name__ == "__main__":
+    main()
