@@ -1083,21 +1083,16 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     # under its small sheet hole, which 20,000 samples missed on a 20k-particle cube with holes
     n_surface = int(min(1e6, max(20000, CONTACT_SAMPLES * _surface_measure(rs, dim) / lays[0].spacing ** (dim - 1))))
     polished, surface = 0, S.surface_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
-    before = None  # (sunk count, files of the run, particles raised) before the last pass
+    best = None  # (sunk count, files of the run, particles raised so far) of the best state
     for attempt in range(POLISH_PASSES + 1):
         relaxed = read_data(rd.file("object.data"), Scales(dimension=dim))
         count, sunk, raised = _sunk_skin(rs, relaxed.positions, relaxed.types == 1, lays[0].radius,
                                          lays[0].spacing, surface)
-        if before is not None and count >= before[0]:  # the last pass made it no better (crowded
-            # sheet: a raised particle pushed another down): undo it
-            for name, text in before[1].items():
-                atomic_write_text(rd.file(name), text)
-            polished -= before[2]
-            break
+        if best is None or count < best[0]:
+            best = (count, {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}
+                    if attempt < POLISH_PASSES and len(sunk) else None, polished)
         if len(sunk) == 0 or attempt == POLISH_PASSES:
             break
-        before = (count, {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")},
-                  len(sunk))
         x = relaxed.positions.copy()
         x[sunk] = raised
         write_data(replace(relaxed, positions=x), rd.file("grown.data"), Scales(dimension=dim),
@@ -1105,6 +1100,13 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
                                         "before the final relaxation")
         polished += len(sunk)
         final_relaxation()
+    if best[1] is not None and count > best[0]:
+        # a crowded sheet: a raised particle pushed another down, and later passes did not win
+        # it back (the 2-layer sphere of 48 r gained nothing in its first pass but 0.399 ->
+        # 0.056 d in three): the best state the passes reached is kept
+        for name, text in best[1].items():
+            atomic_write_text(rd.file(name), text)
+        polished = best[2]
     t_final = time.perf_counter() - t1
     lammps_time += t_final
     python_grow = sum(r["python_s"] for r in grower.rounds)
