@@ -152,14 +152,14 @@ ACTIVE_RANGE = 2.0
 #: again), and the room a raised particle needs (fraction of the spacing) from every other.
 #: Sphere of 52 r, growth: one particle 1.63 r deep under a sheet hole failed the outer-layer
 #: figure (0.315 d); raised, its nearest are 0.945 a away.  Where the sheet is crowded (sharp
-#: edges) a raised particle pushes another down; the passes bound the swap.
-# random points on the contact surface where the sweeps look for holes in the sheet, drawn once
-# per layer: at 8 per particle a hole's window (where a new particle keeps SHEET_GAP) went
-# unsampled in ~1 of 7 (2D rectangle, seed 3: a 3.2 r gap in the edge row, coverage max 0.87 r)
-CONTACT_SAMPLES = 32
+#: edges) a raised particle pushes another down; the best state of the passes is kept.
 POLISH_PASSES = 3
 POLISH_ROOM = 0.85
-#: Wall attraction in units of the layer's pair epsilon.
+#: Random points per particle on the contact surface where the sweeps look for holes in the
+#: sheet (drawn once per layer), and on the surface where the polish looks for sunk particles:
+#: at 8 per particle a hole's window (where a new particle keeps SHEET_GAP) went unsampled in
+#: ~1 of 7 (2D rectangle, seed 3: a 3.2 r gap in the edge row, coverage max 0.87 r).
+CONTACT_SAMPLES = 32
 #: Wall particles on mesh / polygon surfaces: spacing and lj/cut range (in sigma) of their pairs.
 #: At 0.8 r spacing the corrugation of the summed wall is ~1e-4 of its depth.
 WALL_SPACING = 0.8
