@@ -135,6 +135,13 @@ SWEEPS_LOG = "log.sweeps.lammps"  # every such sweep's log, one after the other
 #: since they minimise: their tail now costs little, its sweeps look only where atoms moved).
 TAIL_FRACTION = 2e-3
 TAIL_MAX = 50
+#: A sweep offers the sheet's holes (SHEET_GAP windows) only while the sheet still gains at least
+#: this fraction of the hole particles the sweep before placed.  Where the surface is bumpy at the
+#: particle's scale no sheet packs so close that no such window is left: a new particle there
+#: pushes one under the sheet and the window reopens.  Scan-like mesh, r = 0.6 mm, growth: the
+#: sheet gained 70, 50, 23 % of its holes' particles, then 0-10 % for 90 sweeps (2,000 particles
+#: pumped under the sheet, the rest squeezed to 0.91 r0, 93 % of the fill's 465 s).
+SHEET_YIELD = 0.25
 #: Lattice points are kept this many radii away from the walls (the growth fills the rest).
 LATTICE_CLEARANCE = 2.5
 #: While the front grows, atoms within this many spacings of the particles created last move
@@ -691,11 +698,16 @@ class _Grower:
             pts.append(S.surface_samples(target, n, seed=int(self.rng.integers(1 << 31))))
         return np.concatenate(pts) if pts else np.zeros((0, 3))
 
+    def _sheet(self, lay, x):
+        """(n,) bool: the particles at ``x`` in the layer's sheet (within SNAP radii of its outer wall)."""
+        return self.depth(x) < lay.band[0] + SNAP * lay.radius
+
     def _accept(self, lay, cand, mine, others=(), holes=None):
-        """Candidates kept: in the band, >= MIN_GAP a from particles and each other.
+        """Candidates kept, holes' first: in the band, >= MIN_GAP a from particles and each other.
 
         ``holes`` (points on the contact surfaces) are kept down to SHEET_GAP a: the sheet
         against a wall must be close-packed for the surface coverage, relaxation spreads it.
+        Returns (positions, how many of them fill holes).
         """
         lo = lay.band[0]
         out = []
@@ -708,7 +720,7 @@ class _Grower:
             elif len(mine):
                 # a hole in the sheet counts only the sheet: a deeper particle under it is
                 # pushed in by the new one, it does not cover the surface
-                ref = mine[self.depth(mine) < lo + SNAP * lay.radius]
+                ref = mine[self._sheet(lay, mine)]
             # the layer's own particles reject most candidates: that filter first, the depth
             # after; queries bounded by the gap (only "is anything closer" is needed)
             g = gap * lay.spacing
@@ -721,7 +733,8 @@ class _Grower:
             if out and len(pts):
                 pts = pts[_clear(cKDTree(np.concatenate(out)), pts, g)]
             out.append(pts[S.thin(pts, gap * lay.spacing, seed=int(self.rng.integers(1 << 31)))])
-        return np.concatenate(out) if out else np.zeros((0, 3))
+        n_holes = len(out[0]) if holes is not None and len(holes) else 0
+        return (np.concatenate(out) if out else np.zeros((0, 3))), n_holes
 
     def seeds(self, lay, method):
         """Seed positions (a lattice's without its deep core, kept in ``cores``) and which of them
@@ -776,6 +789,7 @@ class _Grower:
         front = None if method == "lattice" else (created or None)
         total, m = len(seeds) + len(core), DIRECTIONS[self.dim]
         sweeps, contact, settled = 0, None, True
+        sheet, placed = 0, 0  # the sheet's size at the last sweep, and the holes that sweep filled
         while True:
             if front is None:  # sweep: let the whole layer compact first, so the voids it opens get filled
                 if sweeps >= 2:  # two quiet sweeps in a row, their fronts grown out
@@ -792,10 +806,16 @@ class _Grower:
             src = mine[self._moved(lay, mine, ids)] if front is None else mine[-front:]
             mult = m if front is not None else 2 * m
             cand = _candidates(src, mult, lay.spacing, self.dim, self.rng)
-            if front is None and contact is None:
-                contact = self._contact_points(lay)
+            if front is None:
+                contact = self._contact_points(lay) if contact is None else contact
+                now = int(self._sheet(lay, mine).sum())
+                if placed and now - sheet < SHEET_YIELD * placed:
+                    contact = contact[:0]  # the sheet is as close as this surface lets it pack
+                sheet = now
             ref = np.concatenate([mine, core]) if len(core) else mine
-            new = self._accept(lay, cand, ref, others, contact if front is None else None)
+            new, holes = self._accept(lay, cand, ref, others, contact if front is None else None)
+            if front is None:
+                placed = holes
             py = time.perf_counter() - t0
             self.rounds.append(dict(layer=lay.k, candidates=len(cand), created=len(new), python_s=py,
                                     sweep=front is None))

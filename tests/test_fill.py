@@ -315,6 +315,24 @@ def test_crowded_edges_hug_the_surface(tmp_path, method):
     assert 0.85 < a["nearest_neighbour"]["outer"] < a["nearest_neighbour"]["inner"] < 0.99
 
 
+def test_a_bumpy_sheet_is_not_pumped_under(tmp_path):
+    """The scan-like mesh (marching cubes of a noisy image: bumps at the particle's scale), 16 r.
+    No sheet packs so close there that no SHEET_GAP window is left; filled sweep after sweep,
+    each new sheet particle pushed another under it (the sheet gained 0-10 % of them): 50 rounds,
+    1,535 particles, median nearest neighbour under the sheet 0.92 r0.  The holes stop once the
+    sheet stops gaining (SHEET_YIELD): 22 rounds, 1,415 particles, 0.95 r0, every figure met."""
+    import json
+
+    from benchmarks.fill_speed import scan_like_mesh
+
+    res = F.fill(scan_like_mesh(), 0.001, 1, "growth", out=tmp_path / "scan", progress=False, samples=10000)
+    a = res.accuracy
+    assert a["misses"] == [], a["misses"]
+    assert a["nearest_neighbour"]["inner"] > 0.94, a["nearest_neighbour"]
+    rounds = json.loads((res.run_dir / "manifest.json").read_text())["rounds"]["count"]
+    assert rounds < 35, rounds
+
+
 def test_fin_flush_with_its_slab_fills(tmp_path):
     """A union whose children have flush faces (a fin along a slab, both ending at x = 0 and
     x = 30 r): before the deck's children were staggered (shapes.SEAM) the wall vanished on
