@@ -1102,23 +1102,26 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     # as many surface samples as the sweeps' contact points: a sunk particle is outermost only
     # under its small sheet hole, which 20,000 samples missed on a 20k-particle cube with holes
     n_surface = int(min(1e6, max(20000, CONTACT_SAMPLES * _surface_measure(rs, dim) / lays[0].spacing ** (dim - 1))))
-    polished, surface = 0, S.surface_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
-    best = None  # (sunk count, files of the run, particles raised so far) of the best state
+    polished = (0, 0)  # particles raised, removed
+    surface = S.surface_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
+    best = None  # (sunk count, files of the run, polished so far) of the best state
     for attempt in range(POLISH_PASSES + 1):
         relaxed = read_data(rd.file("object.data"), Scales(dimension=dim))
-        count, sunk, raised = _sunk_skin(rs, relaxed.positions, relaxed.types == 1, lays[0].radius,
-                                         lays[0].spacing, surface)
+        count, up, raised, gone = _sunk_skin(rs, relaxed.positions, relaxed.types == 1, lays[0].radius,
+                                             lays[0].spacing, surface)
         if best is None or count < best[0]:
             best = (count, {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}
-                    if attempt < POLISH_PASSES and len(sunk) else None, polished)
-        if len(sunk) == 0 or attempt == POLISH_PASSES:
+                    if attempt < POLISH_PASSES and count else None, polished)
+        if count == 0 or attempt == POLISH_PASSES:
             break
         x = relaxed.positions.copy()
-        x[sunk] = raised
-        write_data(replace(relaxed, positions=x), rd.file("grown.data"), Scales(dimension=dim),
-                   ntypes=ntypes, title="ljworkflow fill: layers as grown and relaxed, sunk skin particles raised, "
-                                        "before the final relaxation")
-        polished += len(sunk)
+        x[up] = raised
+        keep = np.ones(len(x), bool)
+        keep[gone] = False
+        write_data(replace(relaxed, positions=x).select(keep), rd.file("grown.data"), Scales(dimension=dim),
+                   ntypes=ntypes, title="ljworkflow fill: layers as grown and relaxed, sunk skin particles raised "
+                                        "or removed, before the final relaxation")
+        polished = (polished[0] + len(up), polished[1] + len(gone))
         final_relaxation()
     if best[1] is not None and count > best[0]:
         # a crowded sheet: a raised particle pushed another down, and later passes did not win
@@ -1135,27 +1138,34 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     return dict(timings=timings, rounds=dict(count=len(grower.rounds), per_layer=per_layer,
                                              created=[r["created"] for r in grower.rounds],
                                              lattice_core={k + 1: len(c) for k, c in grower.cores.items()},
-                                             polished=polished),
+                                             polished=dict(raised=polished[0], removed=polished[1])),
                 boundary=boundary_info)
 
 
 def _sunk_skin(shape, x, skin, radius, spacing, surface):
-    """The skin particles sunk under a hole of the sheet too small for a new particle, and where
-    they go: outermost (the nearest centre of some ``surface`` sample) yet deeper than the
-    outer-layer target, moved onto the contact surface (depth ``radius``) where every other
-    particle is POLISH_ROOM spacings away or more.  Returns (how many are sunk, indices into
-    ``x`` of those that move, their positions)."""
+    """The skin particles sunk under a hole of the sheet, and what becomes of them.
+
+    Sunk: outermost (the nearest centre of some ``surface`` sample) yet deeper than the
+    outer-layer target.  Where every other particle is POLISH_ROOM spacings away or more on the
+    contact surface (depth ``radius``) above it, a sunk particle moves there; else the hole is a
+    window the ring of sheet particles around it leaves, too small for a particle, and the one
+    under it goes: it sits in a site the final relaxation keeps (scan-like mesh: 0.85 a of room
+    above, five ring neighbours at 0.94-0.99 a; raised onto the contact surface, with the ring
+    pushed out to MIN_GAP or not, it sank back into the same site), and the ring covers the
+    surface there.  Returns (how many are sunk, indices into ``x`` of those that move, their
+    positions, indices of those that go)."""
     ids = np.flatnonzero(skin)
     outer = ids[np.unique(cKDTree(x[ids]).query(surface, workers=-1)[1])]
     sunk = outer[shape.depth(x[outer]) > (1 + 2 * TARGETS["outer_gap"]) * radius]
     if len(sunk) == 0:
-        return 0, sunk, np.zeros((0, 3))
+        return 0, sunk, np.zeros((0, 3)), sunk
     with np.errstate(invalid="ignore"):
         raised = S.project(shape, x[sunk], radius, steps=3)
     near, _ = cKDTree(np.delete(x, sunk, axis=0)).query(raised, workers=-1)
-    room = np.flatnonzero(np.isfinite(raised).all(axis=1) & (near >= POLISH_ROOM * spacing))
-    room = room[S.thin(raised[room], POLISH_ROOM * spacing)]
-    return len(sunk), sunk[room], raised[room]
+    room = np.isfinite(raised).all(axis=1) & (near >= POLISH_ROOM * spacing)
+    up = np.flatnonzero(room)
+    up = up[S.thin(raised[up], POLISH_ROOM * spacing)]
+    return len(sunk), sunk[up], raised[up], sunk[~room]
 
 
 def _region_wall(fix_id, group, region, lay, outer):

@@ -138,8 +138,8 @@ def test_polish_finds_a_sunk_skin_particle_and_where_it_fits(sphere_fill):
     assert F._sunk_skin(shape, x, skin, R_SKIN, spacing, surface)[0] == 0  # the fill itself: none
     i = int(np.argmin(shape.depth(x)))
     x[i] *= 1 - 0.7 * R_SKIN / np.linalg.norm(x[i])
-    count, sunk, raised = F._sunk_skin(shape, x, skin, R_SKIN, spacing, surface)
-    assert count == 1 and sunk.tolist() == [i]
+    count, up, raised, gone = F._sunk_skin(shape, x, skin, R_SKIN, spacing, surface)
+    assert count == 1 and up.tolist() == [i] and len(gone) == 0
     np.testing.assert_allclose(shape.depth(raised), R_SKIN, rtol=1e-9)
     assert cKDTree(np.delete(x, i, axis=0)).query(raised)[0][0] >= F.POLISH_ROOM * spacing
 
@@ -354,7 +354,44 @@ def test_polish_samples_the_surface_densely_enough(tmp_path):
     res = F.fill(S.cube_with_holes(60 * R_SKIN, 15 * R_SKIN), R_SKIN, 1, "lattice", out=tmp_path / "c",
                  progress=False, samples=10000)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
-    assert json.loads((tmp_path / "c" / "manifest.json").read_text())["rounds"]["polished"] >= 1
+    assert json.loads((tmp_path / "c" / "manifest.json").read_text())["rounds"]["polished"]["raised"] >= 1
+
+
+def test_sunk_skin_in_a_window_too_small_goes_one_with_room_rises():
+    """A flat sheet (square lattice at the spacing a, one radius under the top face of a block)
+    with two windows: one where a sheet particle is missing (room a above the particle sunk
+    1.6 r under it: raised onto the contact surface) and one where the ring around it is
+    squeezed to 0.8 a of room (the particle under it is removed)."""
+    r, a = 1.0, 2 * 0.978
+    box = S.Block((-20, -20, -20), (20, 20, 0))
+    g = np.arange(-8, 9) * a
+    sheet = np.array([(x, y, -r) for x in g for y in g], float)
+    hole, tight = np.array([0.0, 0.0]), np.array([4 * a, 4 * a])
+    from_tight = np.linalg.norm(sheet[:, :2] - tight, axis=1)
+    ring = (from_tight > 0.1) & (from_tight < 1.5 * a)
+    sheet[ring, :2] = tight + 0.8 * (sheet[ring, :2] - tight)  # squeezed towards the window
+    keep = (np.linalg.norm(sheet[:, :2] - hole, axis=1) > 0.1) & (from_tight > 0.1)  # the windows
+    sunk = np.array([[*hole, -1.6 * r], [*tight, -1.6 * r]])
+    x = np.concatenate([sheet[keep], sunk])
+    surface = np.array([[*hole, 0.0], [*tight, 0.0]])
+    count, up, raised, gone = F._sunk_skin(box, x, np.ones(len(x), bool), r, a, surface)
+    assert count == 2
+    assert list(up) == [len(x) - 2] and np.allclose(raised, [[*hole, -r]], atol=1e-9)
+    assert list(gone) == [len(x) - 1]
+
+
+@pytest.mark.slow
+def test_polish_removes_a_particle_trapped_under_a_small_window(tmp_path):
+    """Scan-like mesh at r = 0.6 mm, lattice: two skin particles sit 1.50 and 1.56 r deep
+    (target 1.5 r) under windows of the sheet with 0.80-0.85 a of room, bonded to five ring
+    particles at 0.94-0.99 a.  Raised onto the contact surface, with or without the ring
+    pushed out, they sank back into the same sites (outer layer 0.28-0.29 d); removed, the
+    ring covers the surface there and every figure is met."""
+    from benchmarks.fill_speed import scan_like_mesh
+
+    res = F.fill(scan_like_mesh(), 0.0006, 1, "lattice", out=tmp_path / "scan", progress=False, samples=10000)
+    assert res.accuracy["misses"] == [], res.accuracy["misses"]
+    assert json.loads((tmp_path / "scan" / "manifest.json").read_text())["rounds"]["polished"]["removed"] >= 1
 
 
 def test_wall_depth_is_the_binding_a_surface_particle_misses():
