@@ -6,6 +6,7 @@ Run all with ``make bench`` (``python -m benchmarks``) or one with ``python -m b
 
 from __future__ import annotations
 
+import argparse
 import csv
 import json
 import os
@@ -38,6 +39,16 @@ def available_cores() -> int:
         return len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
         return os.cpu_count() or 1
+
+
+def command_line(doc: str, argv: list[str] | None = None, *options: tuple[str, dict]) -> argparse.Namespace:
+    """A benchmark's command line: ``options`` as (flag, ``add_argument`` keywords) pairs, and
+    ``--chart``: redraw the PNG from the committed CSV, no measurement."""
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    for flag, kwargs in options:
+        ap.add_argument(flag, **kwargs)
+    ap.add_argument("--chart", action="store_true", help="redraw the PNG from the committed CSV, no measurement")
+    return ap.parse_args(argv)
 
 
 def subplots(*args, **kwargs):

@@ -19,7 +19,6 @@ to the scheduler reporting it ended).  Parallel efficiency = t(1) / (2 t(2)).
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import os
 import re
@@ -30,7 +29,7 @@ import sys
 import time
 from pathlib import Path
 
-from benchmarks import read_csv, read_meta, save_figure, subplots, write_csv
+from benchmarks import command_line, read_csv, read_meta, save_figure, subplots, write_csv
 
 NAME = "cluster_speed"
 DROP_TOML = """kind = "drop"
@@ -122,14 +121,10 @@ def _sbatch(rd, np_: int) -> dict:
 
 
 def main(argv: list[str] | None = None) -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--steps", type=int, default=200)
-    ap.add_argument("--cells", type=int, default=29)
-    ap.add_argument("--deck", choices=("drop", "block"),
-                    default="drop" if importlib.util.find_spec("ljworkflow.cli.run") else "block")
-    ap.add_argument("--chart", action="store_true", help="redraw the PNG from the committed CSV, no measurement")
-    args = ap.parse_args(argv)
+    args = command_line(__doc__, argv, ("--repeats", dict(type=int, default=3)), ("--steps", dict(type=int, default=200)),
+                        ("--cells", dict(type=int, default=29)),
+                        ("--deck", dict(choices=("drop", "block"),
+                                        default="drop" if importlib.util.find_spec("ljworkflow.cli.run") else "block")))
     if args.chart:
         chart()
         return

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import read_csv, save_figure, subplots, write_csv
+from benchmarks import command_line, read_csv, save_figure, subplots, write_csv
 from ljworkflow import analysis, scenes
 from ljworkflow.errors import UnstableSimulation
 
@@ -58,17 +58,14 @@ def one(n, m, factor, work: Path) -> dict:
 
 
 def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    if "--chart" in argv:
-        chart()
-        return 0
-    rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for n, m in EXPONENTS:
-            for f in FACTORS:
-                rows.append(one(n, m, f, Path(tmp)))
-                print(rows[-1], flush=True)
-    write_csv(NAME, rows, {"drift_limit": DRIFT_LIMIT, "what": __doc__.splitlines()[0]})
+    if not command_line(__doc__, argv).chart:
+        rows = []
+        with tempfile.TemporaryDirectory() as tmp:
+            for n, m in EXPONENTS:
+                for f in FACTORS:
+                    rows.append(one(n, m, f, Path(tmp)))
+                    print(rows[-1], flush=True)
+        write_csv(NAME, rows, {"drift_limit": DRIFT_LIMIT, "what": __doc__.splitlines()[0]})
     chart()
     return 0
 

@@ -19,12 +19,11 @@ E is the VRH average; ratios E/E_fcc side by side in one run.
 
 from __future__ import annotations
 
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-from benchmarks import read_csv, save_figure, subplots, write_csv
+from benchmarks import command_line, read_csv, save_figure, subplots, write_csv
 from ljworkflow import elasticity, fill, lattice, shapes
 from ljworkflow.errors import LjwError
 
@@ -46,8 +45,7 @@ def _measure(f, work: Path, edge, fcc) -> dict:
 
 
 def main(argv=None) -> None:
-    argv = sys.argv[1:] if argv is None else argv
-    if "--chart" in argv:
+    if command_line(__doc__, argv).chart:
         chart()
         return
     work = Path(tempfile.mkdtemp(prefix="ljw_bench_elastic_"))

@@ -15,11 +15,10 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import sys
 import tempfile
 import time
 
-from benchmarks import read_csv, save_figure, subplots, write_csv
+from benchmarks import command_line, read_csv, save_figure, subplots, write_csv
 
 NAME = "fill_layers"
 R = 0.0005
@@ -73,11 +72,9 @@ def chart():
 
 
 def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    if "--chart" in argv:
-        chart()
-        return
-    write_csv(NAME, rows(quick="--quick" in argv), {"skin_radius_m": R, "note": "one core, machine shared"})
+    args = command_line(__doc__, argv, ("--quick", dict(action="store_true", help="a smaller, faster set")))
+    if not args.chart:
+        write_csv(NAME, rows(quick=args.quick), {"skin_radius_m": R, "note": "one core, machine shared"})
     chart()
 
 

@@ -17,13 +17,12 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import sys
 import tempfile
 import time
 
 import numpy as np
 
-from benchmarks import read_csv, save_figure, subplots, write_csv
+from benchmarks import command_line, read_csv, save_figure, subplots, write_csv
 
 NAME = "fill_speed"
 SPHERE_RADII = (8.0, 12.0, 18.0)  # sphere radius in skin radii
@@ -127,13 +126,12 @@ def chart():
 
 
 def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    if "--chart" in argv:
-        chart()
-        return
-    r = rows(quick="--quick" in argv, big="--big" in argv)
-    write_csv(NAME, r, {"skin_radius_m": R, "note": "growth on one core; final relaxation on both from 20k "
-                        "particles; machine shared: compare within one run"})
+    args = command_line(__doc__, argv, ("--quick", dict(action="store_true", help="a smaller, faster set")),
+                        ("--big", dict(action="store_true", help="add the 100k-particle spheres")))
+    if not args.chart:
+        write_csv(NAME, rows(quick=args.quick, big=args.big),
+                  {"skin_radius_m": R, "note": "growth on one core; final relaxation on both from 20k "
+                                              "particles; machine shared: compare within one run"})
     chart()
 
 

@@ -17,9 +17,7 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import sys
-
-from benchmarks import read_csv, save_figure, subplots, write_csv
+from benchmarks import command_line, read_csv, save_figure, subplots, write_csv
 from benchmarks.fill_speed import measure, scan_like_mesh, torus_mesh
 
 NAME = "fill_targets"
@@ -74,13 +72,10 @@ def chart():
 
 
 def main(argv=None):
-    argv = sys.argv[1:] if argv is None else argv
-    if "--chart" in argv:
-        chart()
-        return
-    write_csv(NAME, rows(), {"skin_radius_m": R, "scan_like_skin_radius_m": SCAN_R,
-                             "note": "growth in-process on one core; sweeps from 20k particles and the final "
-                                     "relaxation on both; machine shared: compare within one run"})
+    if not command_line(__doc__, argv).chart:
+        write_csv(NAME, rows(), {"skin_radius_m": R, "scan_like_skin_radius_m": SCAN_R,
+                                 "note": "growth in-process on one core; sweeps from 20k particles and the final "
+                                         "relaxation on both; machine shared: compare within one run"})
     chart()
 
 

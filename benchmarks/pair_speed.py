@@ -16,14 +16,13 @@
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import time
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks import read_csv, save_figure, subplots, write_csv
+from benchmarks import command_line, read_csv, save_figure, subplots, write_csv
 
 NAME = "pair_speed"
 
@@ -204,14 +203,10 @@ def chart():
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cells", type=int, default=13)
-    ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--parts", default="speed,eta,dt", help="comma list of speed, eta, dt (others are read "
-                    "back from results/ for the chart)")
-    ap.add_argument("--chart", action="store_true", help="redraw the PNG from the committed CSVs, no measurement")
-    args = ap.parse_args(argv)
+    args = command_line(__doc__, argv, ("--cells", dict(type=int, default=13)), ("--steps", dict(type=int, default=300)),
+                        ("--repeats", dict(type=int, default=5)),
+                        ("--parts", dict(default="speed,eta,dt", help="comma list of speed, eta, dt (others are read "
+                                                                      "back from results/ for the chart)")))
     if args.chart:
         chart()
         return

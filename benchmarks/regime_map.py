@@ -11,14 +11,13 @@ particles).  The chart picks the defaults of the built-in drop-elastic / drop-pl
 
 from __future__ import annotations
 
-import argparse
 import sys
 import tempfile
 import time
 from dataclasses import replace
 from pathlib import Path
 
-from benchmarks import read_csv, save_figure, subplots, write_csv
+from benchmarks import command_line, read_csv, save_figure, subplots, write_csv
 from ljworkflow import analysis, scenes
 from ljworkflow.errors import UnstableSimulation
 from ljworkflow.particles import read_data
@@ -49,10 +48,7 @@ def one(load: float, impact: float, size: float, work: Path) -> dict:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--size", type=float, default=4.0)
-    ap.add_argument("--chart", action="store_true", help="redraw the PNG from the committed CSV, no measurement")
-    a = ap.parse_args(argv)
+    a = command_line(__doc__, argv, ("--size", dict(type=float, default=4.0)))
     if a.chart:
         chart()
         return 0

@@ -14,7 +14,6 @@ Medians over repeats; the 1-minute load average is recorded with every row.
 
 from __future__ import annotations
 
-import argparse
 import os
 import re
 import subprocess
@@ -26,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import read_csv, save_figure, subplots, write_csv
+from benchmarks import command_line, read_csv, save_figure, subplots, write_csv
 from ljworkflow import _runtime, engine, scenes
 from ljworkflow.rundir import read_manifest
 
@@ -38,12 +37,9 @@ def _loop_time(log: Path) -> float:
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--size", type=float, default=25.6, help="ball radius in spacings (25.6 -> ~100k particles)")
-    ap.add_argument("--steps", type=int, default=200)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--chart", action="store_true", help="redraw the PNG from the committed CSV, no measurement")
-    a = ap.parse_args(argv)
+    a = command_line(__doc__, argv,
+                     ("--size", dict(type=float, default=25.6, help="ball radius in spacings (25.6 -> ~100k particles)")),
+                     ("--steps", dict(type=int, default=200)), ("--repeats", dict(type=int, default=3)))
     if a.chart:
         chart()
         return 0

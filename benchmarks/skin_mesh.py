@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks import RESULTS, read_csv, read_meta, save_figure, subplots, write_csv
+from benchmarks import RESULTS, command_line, read_csv, read_meta, save_figure, subplots, write_csv
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import reference_fills as rf  # noqa: E402  (the reference shapes and fills of the tests)
@@ -165,10 +165,10 @@ def _info() -> dict:
 
 
 def main(argv=None) -> int:
-    argv = argv if argv is not None else sys.argv[1:]
-    quick = "--quick" in argv
+    args = command_line(__doc__, argv, ("--quick", dict(action="store_true", help="a smaller, faster set")))
+    quick = args.quick
     name = "skin_mesh_quick" if quick else "skin_mesh"
-    if "--chart" in argv:
+    if args.chart:
         chart(name)
         return 0
     scale = 0.35 if quick else 1.0
