@@ -100,6 +100,15 @@ BYTES_PER_PARTICLE = 2000
 MIN_GAP = 0.95
 #: Creation threshold on the contact surfaces (the sheet touching a wall), fraction of the spacing.
 SHEET_GAP = 0.7
+#: The fill's pair table reaches down to this many binding energies above the minimum (scenes:
+#: tables.INNER_BARRIER = 50, 0.71 r0 for 12-6).  Sheet holes are filled SHEET_GAP = 0.7 a =
+#: 0.68 r0 from the sheet, ~50 binding energies up already, and the relaxation pushes such pairs
+#: apart: at 50 every fill with a table (any pair not 12-6) stopped at once with "Pair distance
+#: < table inner cutoff".  4000 puts the limit at 0.5 r0 for 12-6, and costs the table ~6 % more
+#: points (its error is controlled from 0.85 r0 out).  No particle is created closer to another
+#: than INNER_MARGIN times that limit.
+TABLE_BARRIER = 4000.0
+INNER_MARGIN = 1.1
 #: Candidate directions per front particle (final sweeps use twice as many).
 DIRECTIONS = {2: 12, 3: 24}
 #: Candidates closer than SNAP radii to a wall are moved onto its contact surface (depth r).
@@ -467,6 +476,7 @@ class _Layer:
     cross: dict = field(default_factory=dict)  # inner type -> equilibrium spacing to it
     reach: float = 0.0          # pair cutoff plus neighbour skin
     wall_depth: float = 0.0     # the input surface's well depth (skin layer): _wall_depth
+    inner: float = 0.0          # the pair table's inner limit: LAMMPS stops on a pair closer
 
 
 _DIRECTION_POOL: dict[int, np.ndarray] = {}
@@ -719,7 +729,10 @@ class _Grower:
                 pts = self._snap(lay, pts)
             elif len(mine):
                 # a hole in the sheet counts only the sheet: a deeper particle under it is
-                # pushed in by the new one, it does not cover the surface
+                # pushed in by the new one, it does not cover the surface; none comes closer
+                # than INNER_MARGIN times the table's inner limit (a hole over a particle
+                # sunk 1.7 r deep is 0.36 a from it)
+                pts = pts[_clear(cKDTree(mine), pts, INNER_MARGIN * lay.inner)]
                 ref = mine[self._sheet(lay, mine)]
             # the layer's own particles reject most candidates: that filter first, the depth
             # after; queries bounded by the gap (only "is anything closer" is needed)
@@ -947,7 +960,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     rs = shape.scaled(1.0 / L)
     pr = plan.scaled(1.0 / L)
     rng = np.random.default_rng(seed)
-    tab = tables.write_tables(material, rd.path)
+    tab = tables.write_tables(material, rd.path, barrier=TABLE_BARRIER)
     spacing_ratio = float(material.extras.get("spacing_over_r0", 1.0))
     rmax = max(pr.radii)
     rc_max = max(p.rc for _, _, p in material.pairs) / L
@@ -960,7 +973,8 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
         cross = {j: spacing_ratio * material.pair(k + 1, j).r0 / L for j in range(k + 2, K + 1)}
         lays.append(_Layer(k, pr.radii[k], material.masses[k] / sc.mass, spacing_ratio * r0, pr.band(k), eps,
                            p.potential.stiffness * L**2 / sc.energy, deepest, cross, rc_max + NEIGHBOR_SKIN * rmax,
-                           _wall_depth(p, material.extras.get("packing", lattice.default_packing(dim))) / sc.energy))
+                           _wall_depth(p, material.extras.get("packing", lattice.default_packing(dim))) / sc.energy,
+                           next(t.inner for t in tab.sections if t.i == t.j == k + 1)))
     lo, hi = rs.bounds
     pad = 2 * rmax + rc_max
     box = np.array([lo - pad, hi + pad])

@@ -248,16 +248,18 @@ def _section_text(s: TableSection, pot, n: int) -> str:
 
 def write_table_file(path, pots, tol: float = DEFAULT_FORCE_TOLERANCE, native: bool = True,
                      length_scale: float = 1.0, energy_scale: float = 1.0, header: str = "",
-                     style: str | None = None, n: int | None = None) -> PairTables:
+                     style: str | None = None, n: int | None = None,
+                     barrier: float = INNER_BARRIER) -> PairTables:
     """Tabulate ``pots``: ((i, j, potential, rc), ...) in the units of the file; any potential with
     energy/force/dforce/r0/depth (LJnm, Morse, Murrell).  Written atomically.
 
-    ``style`` and ``n`` fix the table instead of choosing it from ``tol`` (benchmarks, edge tests).
+    ``style`` and ``n`` fix the table instead of choosing it from ``tol`` (benchmarks, edge tests);
+    ``barrier`` sets the inner limit (:func:`inner_limit`).
     """
     path = Path(path)
     secs, plist = [], []
     for i, j, pot, rc in pots:
-        inner = inner_limit(pot)
+        inner = inner_limit(pot, barrier)
         lj = isinstance(pot, LJnm)
         secs.append(TableSection(int(i), int(j), f"PAIR_{int(i)}_{int(j)}", inner, float(rc),
                                  pot.epsilon if lj else pot.depth, pot.r0, pot.n if lj else 0.0, pot.m if lj else 0.0))
@@ -286,7 +288,7 @@ def write_table_file(path, pots, tol: float = DEFAULT_FORCE_TOLERANCE, native: b
 
 def write_tables(material, directory, filename: str = "pair.table",
                  force_tolerance: float = DEFAULT_FORCE_TOLERANCE, native: bool = True,
-                 style: str | None = None, n: int | None = None) -> PairTables:
+                 style: str | None = None, n: int | None = None, barrier: float = INNER_BARRIER) -> PairTables:
     """Write ``directory/filename`` for every type pair of ``material`` in its reduced units.
 
     ``native=False`` keeps ``pair_style table`` even for 12-6 (which otherwise runs as ``lj/cut/opt``
@@ -297,7 +299,7 @@ def write_tables(material, directory, filename: str = "pair.table",
     sc = material.scales
     pots = [(i, j, p.potential.scaled(sc.length, sc.energy), p.rc / sc.length) for i, j, p in material.pairs]
     return write_table_file(Path(directory) / filename, pots, force_tolerance, native, sc.length, sc.energy,
-                            style=style, n=n)
+                            style=style, n=n, barrier=barrier)
 
 
 def read_table_file(path) -> dict:

@@ -333,6 +333,25 @@ def test_a_bumpy_sheet_is_not_pumped_under(tmp_path):
     assert rounds < 35, rounds
 
 
+@pytest.mark.parametrize("kind, method", [("sphere", "growth"), ("sphere", "lattice"), ("mesh", "growth")])
+def test_a_table_pair_fills(tmp_path, kind, method):
+    """Exponents other than 12-6 run as ``pair_style table``, and LAMMPS stops on a pair closer
+    than a table's inner limit.  The sweeps put sheet particles 0.7 a from the sheet (0.68 r0,
+    ~50 binding energies up), and a hole over a particle sunk 1.7 r deep is 0.36 a from it:
+    with the scenes' limit (50 binding energies, 0.69 r0 here) every such fill stopped at the
+    first sweep with "Pair distance < table inner cutoff".  The fill's table reaches down to
+    TABLE_BARRIER, and no particle is created within INNER_MARGIN of its limit."""
+    from ljworkflow.targets import derive
+
+    shape = S.Sphere((0, 0, 0), 6 * R_SKIN) if kind == "sphere" else \
+        S.check_mesh(trimesh.creation.icosphere(3, radius=6 * R_SKIN))
+    res = F.fill(shape, R_SKIN, 1, method, material=derive(R_SKIN, young=2e5, n=11.3, m=5.7),
+                 out=tmp_path / "f", progress=False, samples=4000)
+    assert res.accuracy["misses"] == [], res.accuracy["misses"]
+    deck = (tmp_path / "f" / "in.lmp").read_text()
+    assert " table linear " in deck or " table spline " in deck
+
+
 def test_fin_flush_with_its_slab_fills(tmp_path):
     """A union whose children have flush faces (a fin along a slab, both ending at x = 0 and
     x = 30 r): before the deck's children were staggered (shapes.SEAM) the wall vanished on
