@@ -561,8 +561,8 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
         phases.append(dict(name="grow", steps=nsteps(settle), begin=["r0"]))
         ctx_extra["scaled_radii"] = [float(r) / S.length * s for r in material.radii]
         ctx_extra["length_scale"] = s
-        if d.kind == "friction":
-            ctx_extra["scaled_damping"] = [dict(x, rc=x["rc"] * s) for x in damping["pairs"]]
+        ctx_extra["scaled_damping"] = dict(damping, pairs=[dict(x, rc=x["rc"] * s) for x in damping["pairs"]]) \
+            if d.kind == "friction" else damping
     elif scene.kind == "relax":
         duration = scene.duration if scene.duration is not None else 30 * t_wave
         phases.append(dict(name="relax", steps=nsteps(duration), begin=[]))
@@ -653,7 +653,7 @@ def prepare(scene: Scene, out: str | os.PathLike, model: ParticleModel | None = 
                                                                       "pair_scaled.table")):
         if mat is not None:
             t = write_tables(mat, rd.path, name)
-            c["deck"][key] = {**t.to_dict(), "cut": t.global_cut}
+            c["deck"][key] = t.deck_dict()
             if t.style == "table":
                 files.append(name)
             else:  # lj/cut/opt: the deck does not read the file

@@ -229,6 +229,15 @@ class PairTables:
         d["sections"] = [asdict(s) for s in self.sections]
         return d
 
+    def deck_dict(self) -> dict:
+        """:meth:`to_dict` plus what ``_pair.j2`` reads of the properties (global_cut, each
+        section's sigma): the JSON form a stored deck context renders from."""
+        d = self.to_dict()
+        d["global_cut"] = self.global_cut
+        for s, sec in zip(d["sections"], self.sections):
+            s["sigma"] = sec.sigma
+        return d
+
     @classmethod
     def from_dict(cls, d: dict) -> "PairTables":
         d = dict(d)
