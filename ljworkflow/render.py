@@ -170,7 +170,11 @@ def render_frames(trajectory, out_dir, style: str = "shaded", method: str = "tri
     if gif is not None:
         from PIL import Image
 
-        images = [Image.open(p).convert("RGB") for p in paths]
+        def rgb(p):  # closes each frame's file once its pixels are read
+            with Image.open(p) as im:
+                return im.convert("RGB")
+
+        images = [rgb(p) for p in paths]
         _write_image(gif, lambda f: images[0].save(f, format="GIF", save_all=True, append_images=images[1:],
                                                    duration=int(1000 / fps), loop=0))
     return paths

@@ -13,6 +13,12 @@ from ljworkflow.surface import dilated_mesh
 from ljworkflow.units import Scales
 
 
+def _image(path, mode=None):
+    """(size, frames, pixels as float array in ``mode``) of an image file, closed again."""
+    with Image.open(path) as im:
+        return im.size, getattr(im, "n_frames", 1), np.asarray(im.convert(mode), float) if mode else None
+
+
 @pytest.fixture(scope="module")
 def ball():
     p = rf.dense_fill(rf.sphere(6.0), 1.0)
@@ -24,7 +30,7 @@ def test_styles_size_and_light(ball, tmp_path):
     mesh = dilated_mesh(ball)
     for style in ("spheres", "mesh", "shaded"):
         out = R.render(tmp_path / f"{style}.png", model=ball, mesh=mesh, style=style, size=(320, 240))
-        img = np.asarray(Image.open(out).convert("RGB"), float)
+        img = _image(out, "RGB")[2]
         assert img.shape == (240, 320, 3)
         assert (img.sum(axis=2) < 700).mean() > 0.03  # something drawn on the white background
     # shaded (Lambert): lit from the camera the visible faces are bright, lit from behind dark
@@ -32,11 +38,11 @@ def test_styles_size_and_light(ball, tmp_path):
     grey = []
     for name, light in (("front", cam), ("back", -cam)):
         R.render(tmp_path / f"{name}.png", mesh=mesh, style="shaded", size=(200, 200), light=light)
-        img = np.asarray(Image.open(tmp_path / f"{name}.png").convert("L"), float)
+        img = _image(tmp_path / f"{name}.png", "L")[2]
         grey.append(img[img < 250].mean())
     assert grey[0] > grey[1] + 60
     # spheres, depth-sorted: the outer layer (type 2, tab:blue) hides the inner one (type 1, tab:orange)
-    sp = np.asarray(Image.open(tmp_path / "spheres.png").convert("RGB"), float)
+    sp = _image(tmp_path / "spheres.png", "RGB")[2]
     blue = (sp[..., 2] > sp[..., 0] + 40).mean()
     orange = (sp[..., 0] > sp[..., 2] + 40).mean()
     assert blue > 0.05 and blue > 5 * orange
@@ -44,12 +50,12 @@ def test_styles_size_and_light(ball, tmp_path):
 
 def test_figure5_and_frames_gif(ball, tmp_path):
     out = R.figure5(tmp_path / "fig5.png", ball, dilated_mesh(ball), size=(900, 300))
-    assert Image.open(out).size == (900, 300)
+    assert _image(out)[0] == (900, 300)
     for k in range(3):
         write_data(ParticleModel(ball.positions + [2.0 * k, 0, 0], 1.0, ball.types, 1.0), tmp_path / f"f{k}.data", Scales())
     assert main(["render", str(tmp_path / "f0.data"), "--style", "shaded", "--size", "200", "200",
                  "--out", str(tmp_path / "one.png")]) == 0
-    assert Image.open(tmp_path / "one.png").size == (200, 200)
+    assert _image(tmp_path / "one.png")[0] == (200, 200)
     from ljworkflow.trajectory import Trajectory
 
     class Seq:  # three data files as one trajectory
@@ -64,10 +70,9 @@ def test_figure5_and_frames_gif(ball, tmp_path):
 
     paths = R.render_frames(Seq(), tmp_path / "frames", style="spheres", gif=tmp_path / "a.gif", size=(160, 160))
     assert len(paths) == 3
-    gif = Image.open(tmp_path / "a.gif")
-    assert gif.n_frames == 3
+    assert _image(tmp_path / "a.gif")[1] == 3
     # same camera and bounds: the ball moves right between frames
-    cols = [np.nonzero((np.asarray(Image.open(p).convert("L")) < 200).any(axis=0))[0].mean() for p in paths]
+    cols = [np.nonzero((_image(p, "L")[2] < 200).any(axis=0))[0].mean() for p in paths]
     assert cols[0] < cols[1] < cols[2]
 
 
@@ -98,13 +103,12 @@ def test_images_written_whole(ball, tmp_path):
     """The normal path still writes valid images of the asked size (PNG and GIF)."""
     out = R.render(tmp_path / "a.png", model=ball, style="spheres", size=(200, 120))
     assert out == tmp_path / "a.png" and out.read_bytes()[:8] == PNG_MAGIC
-    assert Image.open(out).size == (200, 120)
+    assert _image(out)[0] == (200, 120)
     out = R.figure5(str(tmp_path / "f5.png"), ball, dilated_mesh(ball), size=(300, 100))
     assert out == tmp_path / "f5.png" and out.read_bytes()[:8] == PNG_MAGIC
-    assert Image.open(out).size == (300, 100)
+    assert _image(out)[0] == (300, 100)
     R.render_frames(_frames(ball), tmp_path / "fr", style="spheres", gif=tmp_path / "d.gif", size=(64, 48))
-    gif = Image.open(tmp_path / "d.gif")
-    assert (tmp_path / "d.gif").read_bytes()[:4] == GIF_MAGIC and gif.size == (64, 48) and gif.n_frames == 2
+    assert (tmp_path / "d.gif").read_bytes()[:4] == GIF_MAGIC and _image(tmp_path / "d.gif")[:2] == ((64, 48), 2)
     assert _leftovers(tmp_path) == [] and _leftovers(tmp_path / "fr") == []
 
 

@@ -30,7 +30,7 @@ def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth"
 
     from .. import fill as fill_mod
     from .. import render, scenes, shapes, skin, surface
-    from ..rundir import RunDirectory, atomic_write_json
+    from ..rundir import RunDirectory, atomic_write_json, atomic_write_text
 
     rd = RunDirectory.create(out, overwrite=overwrite)
     inputs = dict(radius=radius, size=size, layers=layers, method=method, np=np)
@@ -51,7 +51,7 @@ def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth"
         ids = skin.skin_ids(final)
         mesh = surface.dilated_mesh(final, method="triples")
         mesh.export(rd.path / "final_mesh.ply")
-        (rd.path / "skin_ids.txt").write_text("\n".join(map(str, ids)) + "\n")
+        atomic_write_text(rd.path / "skin_ids.txt", "\n".join(map(str, ids)) + "\n")
         render.figure5(rd.path / "figure5.png", final, mesh)
         from ..trajectory import Trajectory
 
