@@ -172,10 +172,17 @@ ACTIVE_RANGE = 2.0
 POLISH_PASSES = 3
 POLISH_ROOM = 0.85
 #: Random points per particle on the contact surface where the sweeps look for holes in the
-#: sheet (drawn once per layer), and on the surface where the polish looks for sunk particles:
-#: at 8 per particle a hole's window (where a new particle keeps SHEET_GAP) went unsampled in
-#: ~1 of 7 (2D rectangle, seed 3: a 3.2 r gap in the edge row, coverage max 0.87 r).
+#: sheet (drawn once per layer): at 8 per particle a hole's window (where a new particle keeps
+#: SHEET_GAP) went unsampled in ~1 of 7 (2D rectangle, seed 3: a 3.2 r gap in the edge row,
+#: coverage max 0.87 r).
 CONTACT_SAMPLES = 32
+#: Random points on the surface where the polish looks for sunk particles: per skin particle
+#: of the surface (at least POLISH_MIN_SAMPLES), far denser than the accuracy figure's 10-20k.
+#: A sunk particle is outermost only under its small sheet window: on the scan-like mesh at 16 r
+#: one 1.68 r deep was the nearest of 4 in 200,000 samples; the polish's 20,000 missed it and the
+#: figure's 10,000 caught it (outer layer 0.339 d).
+POLISH_SAMPLES = 128
+POLISH_MIN_SAMPLES = 200_000
 #: Wall particles on mesh / polygon surfaces: spacing and lj/cut range (in sigma) of their pairs.
 #: At 0.8 r spacing the corrugation of the summed wall is ~1e-4 of its depth.
 WALL_SPACING = 0.8
@@ -1113,9 +1120,8 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     final_relaxation()
     # the skin's polish: sunk outer particles raised in grown.data, in.lmp run again, so that
     # in.lmp alone still turns grown.data into object.data
-    # as many surface samples as the sweeps' contact points: a sunk particle is outermost only
-    # under its small sheet hole, which 20,000 samples missed on a 20k-particle cube with holes
-    n_surface = int(min(1e6, max(20000, CONTACT_SAMPLES * _surface_measure(rs, dim) / lays[0].spacing ** (dim - 1))))
+    n_surface = int(min(4e6, max(POLISH_MIN_SAMPLES,
+                                 POLISH_SAMPLES * _surface_measure(rs, dim) / lays[0].spacing ** (dim - 1))))
     polished = (0, 0)  # particles raised, removed
     surface = S.surface_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
     best = None  # (sunk count, files of the run, polished so far) of the best state
