@@ -148,8 +148,8 @@ TAIL_MAX = 50
 #: this fraction of the hole particles the sweep before placed.  Where the surface is bumpy at the
 #: particle's scale no sheet packs so close that no such window is left: a new particle there
 #: pushes one under the sheet and the window reopens.  Scan-like mesh, r = 0.6 mm, growth: the
-#: sheet gained 70, 50, 23 % of its holes' particles, then 0-10 % for 90 sweeps (2,000 particles
-#: pumped under the sheet, the rest squeezed to 0.91 r0, 93 % of the fill's 465 s).
+#: sheet kept 70, 50, 23 % of its holes' particles, then 0-10 % for 90 sweeps: 7,658 particles
+#: where 6,527 fill it now, squeezed to 0.907 r0 (0.958 now), 93 % of the fill's 465 s (61 s now).
 SHEET_YIELD = 0.25
 #: Lattice points are kept this many radii away from the walls (the growth fills the rest).
 LATTICE_CLEARANCE = 2.5
