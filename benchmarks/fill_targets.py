@@ -8,7 +8,8 @@ particle diameters thick and 24 r high: a thin feature the fill must still resol
 scan-like mesh of ``fill_speed`` (marching cubes of a segmented, noisy 3D image) at r = 0.41 mm.
 The sphere of 30 and 52 r (20k and 100k) is ``fill_speed --big``.  Writes
 benchmarks/results/fill_targets.csv (+ .meta.json) and fill_targets.png.
-Run: ``.venv/bin/python -m benchmarks.fill_targets`` (``--chart``: redraw from the CSV).
+Run: ``.venv/bin/python -m benchmarks.fill_targets`` (``--chart``: redraw from the CSV; ``--big``: only
+the scan-like mesh at ~100k particles, r = 0.24 mm, into fill_targets_big.csv, no chart).
 """
 
 from __future__ import annotations
@@ -42,10 +43,15 @@ def cases():
             ("scan_like_mesh", 16e-3 / SCAN_R, scan_like_mesh(), SCAN_R)]
 
 
-def rows():
+#: ``--big``: the scan-like mesh at ~100k particles (results/fill_targets_big.csv)
+BIG_SCAN_R = 0.00024
+
+
+def rows(big=False):
     from ljworkflow import fill as F
 
-    return [measure(name, round(size, 1), shape, method, r) for name, size, shape, r in cases() for method in F.METHODS]
+    todo = [("scan_like_mesh", 16e-3 / BIG_SCAN_R, scan_like_mesh(), BIG_SCAN_R)] if big else cases()
+    return [measure(name, round(size, 1), shape, method, r) for name, size, shape, r in todo for method in F.METHODS]
 
 
 def chart():
@@ -72,7 +78,15 @@ def chart():
 
 
 def main(argv=None):
-    if not command_line(__doc__, argv).chart:
+    args = command_line(__doc__, argv, ("--big", dict(action="store_true", help="only the scan-like mesh at "
+                                                                                 "~100k particles, both methods")))
+    if args.big:
+        if not args.chart:
+            write_csv(f"{NAME}_big", rows(big=True), {"scan_like_skin_radius_m": BIG_SCAN_R,
+                                                      "note": "growth in-process on one core; sweeps and the "
+                                                              "final relaxation on both"})
+        return
+    if not args.chart:
         write_csv(NAME, rows(), {"skin_radius_m": R, "scan_like_skin_radius_m": SCAN_R,
                                  "note": "growth in-process on one core; sweeps from 20k particles and the final "
                                          "relaxation on both; machine shared: compare within one run"})
