@@ -682,10 +682,10 @@ class Union(CSG):
         return Union(tuple(s.scaled(f) for s in self.shapes))
 
     def _emit(self, prefix, cmds, counter):
-        # LAMMPS keeps a child's wall contact only if the contact point lies inside every other
-        # child of a union (outside, for an intersection), boundaries counted as inside: two
-        # children with flush faces (a fin flush with the slab it stands on) cancel each
-        # other's wall there, and particles walked out through it.  Child i is eroded by
+        # LAMMPS keeps a child's wall contact only if the contact point lies inside no other
+        # child of a union (inside all the others, for an intersection), boundaries counted as
+        # inside: two children with flush faces (a fin flush with the slab it stands on) cancel
+        # each other's wall there, and particles walked out through it.  Child i is eroded by
         # i * SEAM of the shape's size, so no two faces are flush in the deck.
         seam = SEAM * _size(self)
         subs = [(s.offset(i * seam) if i else s)._emit(prefix, cmds, counter).id for i, s in enumerate(self.shapes)]
