@@ -105,8 +105,10 @@ def test_lattice_fill_meets_the_figures(tmp_path):
 
 
 def test_a_missed_figure_says_where(tmp_path):
-    """A missed figure names where it is missed: sink the outermost particle of a fill by one
-    radius; the outer-layer figure must count it and point at it, and the message say where."""
+    """A missed figure names where it is missed: sink the outermost particle of a fill by 0.6
+    radius; the outer-layer figure must count it and point at it, and the message say where.
+    (Sunk by a whole radius, it is as far from the surface above it as its neighbours in the
+    sheet are, and whether any sample has it nearest depends on the last bit of the fill.)"""
     import dataclasses
 
     shape = S.Sphere((0, 0, 0), 8 * R_SKIN)
@@ -114,12 +116,12 @@ def test_a_missed_figure_says_where(tmp_path):
     assert f.accuracy["outer_gap"]["worst"] == [] and f.accuracy["outer_gap"]["above_target"] == 0
     x = f.model.positions.copy()
     i = int(np.argmin(shape.depth(x)))
-    x[i] *= 1 - R_SKIN / np.linalg.norm(x[i])  # one radius deeper, under a hole in the sheet
+    x[i] *= 1 - 0.6 * R_SKIN / np.linalg.norm(x[i])  # 0.6 radius deeper, under a hole in the sheet
     a = F.accuracy(shape, dataclasses.replace(f.model, positions=x), f.plan, samples=8000)
     worst = a["outer_gap"]["worst"]
     assert a["outer_gap"]["above_target"] == 1 and len(worst) == 1
     np.testing.assert_allclose(worst[0]["at"], x[i], atol=1e-12)
-    assert worst[0]["value"] > 0.4  # ~0.5 skin diameters: its sphere 1 r below the surface
+    assert 0.27 < worst[0]["value"] < 0.35  # ~0.3 skin diameters: its sphere 0.6 r below the surface
     miss = [m for m in F.acceptance(a) if m.startswith("outer layer")]
     assert miss and "1 above; worst at" in miss[0], F.acceptance(a)
 
