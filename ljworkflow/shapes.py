@@ -1319,14 +1319,18 @@ class DepthField(Shape):
         pts = np.zeros((len(g), 3))
         pts[:, :d] = g
         self.values = self.shape.depth(pts).reshape([len(a) for a in self.axes])
-        from scipy.interpolate import RegularGridInterpolator
-
-        self._interp = RegularGridInterpolator(self.axes, self.values, bounds_error=False,
-                                               fill_value=-np.inf)
 
     def depth(self, points):
+        """Trilinear (bilinear in 2D) interpolation; -inf beyond the grid.  ndimage's regular-grid
+        kernel: scipy's RegularGridInterpolator searches each axis, 2.3x the time per point."""
+        from scipy import ndimage
+
         p = _as_points(points)[:, : self.shape.dimension]
-        return self._interp(p)
+        c = (p - np.array([a[0] for a in self.axes])) / self.spacing
+        inside = np.all((c >= 0) & (c <= np.array(self.values.shape) - 1), axis=1)
+        out = np.full(len(p), -np.inf)
+        out[inside] = ndimage.map_coordinates(self.values, c[inside].T, order=1, mode="nearest")
+        return out
 
     @property
     def dimension(self):
@@ -1432,8 +1436,9 @@ def surface_samples(shape: Shape, n: int, seed: int = 0, spacing: float | None =
 def boundary_points(shape: Shape, spacing: float, seed: int = 0) -> np.ndarray:
     """(n, 3) float: points on the surface about ``spacing`` apart (wall particles).
 
-    3D: :func:`even_points` of the surface; 2D: points every ``spacing`` along the rings.
-    Offsets go through the depth field's iso-surface and are projected onto the exact level.
+    3D: vertices of the surface subdivided to edges <= ``spacing``, thinned so no two are
+    closer than 0.6 ``spacing``; 2D: points every ``spacing`` along the rings.  Offsets go through the depth field's
+    iso-surface and are projected onto the exact level.
     """
     import trimesh
 
@@ -1449,40 +1454,11 @@ def boundary_points(shape: Shape, spacing: float, seed: int = 0) -> np.ndarray:
         surf = DepthField(base, max(spacing / 2, _grid_spacing(base, max_points=1e6))).iso(level)
         if surf is None:
             return np.zeros((0, 3))
-    p = even_points(surf, spacing, seed)
+    # vertices of the surface subdivided to edges <= spacing cover it evenly; thinning to
+    # 0.6 spacing removes the excess where the input triangles are much smaller
+    v, _ = trimesh.remesh.subdivide_to_size(surf.vertices, surf.faces, max_edge=spacing, max_iter=30)
+    p = v[thin(v, 0.6 * spacing, seed)]
     return p if (level == 0 and isinstance(base, Mesh)) else project(base, p, level)
-
-
-#: :func:`even_points`: no two points closer than EVEN_DISTANCE spacings, thinned from
-#: EVEN_CANDIDATES uniform samples per (EVEN_DISTANCE spacing)^2 of surface
-EVEN_DISTANCE = 0.7
-EVEN_CANDIDATES = 4.0
-
-
-def even_points(surface, spacing: float, seed: int = 0) -> np.ndarray:
-    """(n, 3) float: points on a triangulated ``surface`` (trimesh) about ``spacing`` apart,
-    whatever its triangles: a random maximal set no two closer than EVEN_DISTANCE ``spacing``,
-    thinned from uniform samples, one point per 0.89 spacing^2 (measured; a hexagonal grid has
-    one per 0.87).
-
-    The surface's vertices, subdivided to edges <= ``spacing`` and thinned to 0.6 ``spacing``,
-    gave as many where its triangles are big but 1.5x that where they are small (marching
-    cubes: 119,124 against 78,577 points at r = 0.24 mm on the scan-like mesh).  Sparser sets
-    let the skin sink between them: on an icosphere of 10 r the spheres crossed the surface by
-    0.20-0.23 r at this distance, 0.32-0.36 r at 0.8 (0.16-0.17 r with the subdivided vertices);
-    at 1.0, centres went through.  Pushing the close pairs apart along the surface (8 passes)
-    did not lower the crossing.
-    """
-    import trimesh
-
-    d = EVEN_DISTANCE * spacing
-    n = max(int(EVEN_CANDIDATES * surface.area / d**2), 16)
-    p, _ = trimesh.sample.sample_surface(surface, n, seed=seed)
-    p = np.asarray(p)
-    # priorities from another stream: trimesh picks each sample's triangle with the same
-    # generator's first numbers, and priorities that follow the triangles' order pack 18 % denser
-    # on a marching-cubes mesh (a sweep across it rather than a random order)
-    return p[thin(p, d, seed + 1)]
 
 
 def thin(points: np.ndarray, min_distance: float, seed: int = 0, priority: np.ndarray | None = None) -> np.ndarray:

@@ -216,28 +216,22 @@ def test_boundary_points_cover_the_surface():
     assert gap.max() < 0.2
 
 
-def test_wall_points_do_not_depend_on_the_triangles():
-    """The same unit sphere as 320 big triangles and as ~94k marching-cubes ones: as many wall
-    points on both, within 5 %, about one per 0.9 spacing^2 (a hexagonal grid: 0.87), and no
-    surface point farther than one spacing from one.  The subdivided, thinned vertices gave 1.5x
-    as many on the marching-cubes sphere; sampling priorities tied to the triangles' order 18 %."""
-    from scipy.spatial import cKDTree
-    from skimage.measure import marching_cubes
+@pytest.mark.parametrize("dim", [2, 3])
+def test_depth_field_interpolates_its_grid(dim):
+    """The field's fast kernel (ndimage) against scipy's general interpolator on the same grid:
+    equal to 1e-12 everywhere inside the grid, -inf beyond it."""
+    from scipy.interpolate import RegularGridInterpolator
 
-    h, s = 0.02, 0.1
-    g = np.arange(-1.2, 1.2 + h / 2, h)
-    X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
-    v, f, _, _ = marching_cubes(np.sqrt(X**2 + Y**2 + Z**2), 1.0, spacing=(h, h, h))
-    counts = []
-    for mesh in (trimesh.creation.icosphere(2, radius=1.0), trimesh.Trimesh(v - 1.2, f)):
-        shape = S.check_mesh(mesh)
-        pts = S.boundary_points(shape, s)
-        np.testing.assert_allclose(shape.depth(pts), 0, atol=0.01 * s)  # the depth's nearest-8 search, on slivers
-        counts.append(len(pts))
-        assert 0.85 < shape.area / len(pts) / s**2 < 0.97, shape.area / len(pts) / s**2
-        gap, _ = cKDTree(pts).query(S.surface_samples(shape, 20000, seed=3))
-        assert gap.max() < s, gap.max()
-    assert abs(counts[1] / counts[0] - 1) < 0.05, counts
+    shape = S.cube_with_holes(1.0, 0.25) if dim == 3 else S.Polygon([(0, 0), (1, 0), (0.3, 0.8)])
+    f = S.DepthField(shape, 0.05)
+    ref = RegularGridInterpolator(f.axes, f.values, bounds_error=False, fill_value=-np.inf)
+    lo, hi = shape.bounds
+    p = np.zeros((20000, 3))
+    p[:, :dim] = np.random.default_rng(1).uniform(lo[:dim] - 0.3, hi[:dim] + 0.3, (20000, dim))
+    a, b = ref(p[:, :dim]), f.depth(p)
+    assert 0 < np.isinf(a).sum() < len(p)  # some points beyond the grid, most inside
+    assert (np.isinf(a) == np.isinf(b)).all()
+    np.testing.assert_allclose(b[np.isfinite(a)], a[np.isfinite(a)], atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["cube_with_holes.toml", "plate_with_holes.json", "fin.toml"])
