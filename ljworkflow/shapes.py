@@ -1300,7 +1300,8 @@ def _grid_spacing(shape: Shape, target: float | None = None, max_points: float =
 class DepthField(Shape):
     """The shape's depth sampled on a regular grid, trilinear interpolation for fast queries.
 
-    Grid padded by ``pad`` (at least 2 spacings); ``values`` (nx, ny[, nz]) float; ``axes`` tuple of (n_i,) float.
+    Grid padded by ``pad`` (at least 2 spacings); ``values`` (nx, ny[, nz]) float; ``axes`` tuple of (n_i,) float;
+    ``origin`` the first node.
     Interpolation error near the surface is O(h^2 curvature).  A :class:`Shape` itself (a
     fast stand-in for a mesh while filling), never used for the accuracy figures.
     """
@@ -1319,6 +1320,7 @@ class DepthField(Shape):
         pts = np.zeros((len(g), 3))
         pts[:, :d] = g
         self.values = self.shape.depth(pts).reshape([len(a) for a in self.axes])
+        self.origin = np.array([a[0] for a in self.axes])  # the grid's first node
 
     def depth(self, points):
         """Trilinear (bilinear in 2D) interpolation; -inf beyond the grid.  ndimage's regular-grid
@@ -1326,7 +1328,7 @@ class DepthField(Shape):
         from scipy import ndimage
 
         p = _as_points(points)[:, : self.shape.dimension]
-        c = (p - np.array([a[0] for a in self.axes])) / self.spacing
+        c = (p - self.origin) / self.spacing
         inside = np.all((c >= 0) & (c <= np.array(self.values.shape) - 1), axis=1)
         out = np.full(len(p), -np.inf)
         out[inside] = ndimage.map_coordinates(self.values, c[inside].T, order=1, mode="nearest")
@@ -1349,7 +1351,7 @@ class DepthField(Shape):
         from skimage import measure
 
         h = self.spacing
-        origin = np.array([a[0] for a in self.axes])
+        origin = self.origin
         if self.values.max() <= level:
             return None
         if self.shape.dimension == 3:
