@@ -98,6 +98,9 @@ BYTES_PER_PARTICLE = 2000
 #: (close to 1: a layer packed tighter is compressed against its walls and, once a separation
 #: is removed, pushes into its neighbour).
 MIN_GAP = 0.95
+#: Particles are created this many radii or more inside their layer's outer boundary (the wall's
+#: contact is one radius in; candidates within SNAP radii of it are moved there).
+BAND_MARGIN = 0.8
 #: Creation threshold on the contact surfaces (the sheet touching a wall), fraction of the spacing.
 SHEET_GAP = 0.7
 #: The fill's pair table reaches down to this many binding energies above the minimum (scenes:
@@ -133,17 +136,13 @@ SWEEP_MOVED = 0.05
 #: against a relaxation 1.7x faster on 2 cores.
 SWEEP_STATE, SWEEP_DECK, SWEEP_OUT, SWEEP_LOG = ".ljw_sweep.data", ".ljw_sweep.lmp", ".ljw_sweep.xyz", ".ljw_sweep.log"
 SWEEPS_LOG = "log.sweeps.lammps"  # every such sweep's log, one after the other
-#: A sweep creating at most this fraction of the layer (and at most TAIL_MAX particles) counts as
-#: quiet: its particles grow as a front but it does not restart the count; the layer ends after two
-#: quiet sweeps in a row (the original rule: two empty ones).  Without it the fill ends in
-#: a long tail of sweeps (each SWEEP_RELAX rounds of steps) creating 1-6 particles each, as
-#: relaxation reopens single vacancies (measured: 20 of 22 sweeps, 80% of a lattice fill's time).
-#: Lattice fills only: a growth fill is still compacting in its tail (its random packing is under
-#: tension), and stopped early the final minimisation opened a void in it (sphere of 30 r:
-#: deep hole 8.7 r after minimisation, 1.9 r before; measured with damped sweeps, not re-tried
-#: since they minimise: their tail now costs little, its sweeps look only where atoms moved).
-TAIL_FRACTION = 2e-3
-TAIL_MAX = 50
+#: A lattice fill sweeps its layer this many times, the first without relaxing (the clipped
+#: lattice is at its minimum), the next after SWEEP_RELAX rounds of damped steps; in.lmp
+#: relaxes the rest.  It used to sweep until two in a row were quiet (<= 0.2 % of the layer,
+#: <= 50): each sweep's relaxation reopened fewer vacancies (cube with holes at 100k: 23,574,
+#: 109, 49, 33 created), at 26 s each on 2 cores, and the figures did not need them (2 sweeps:
+#: 134 s instead of 207 s, deepest hole 1.68 / 1.76 r, coverage 0.489 / 0.474 r).
+LATTICE_SWEEPS = 2
 #: A sweep offers the sheet's holes (SHEET_GAP windows) only while the sheet still gains at least
 #: this fraction of the hole particles the sweep before placed.  Where the surface is bumpy at the
 #: particle's scale no sheet packs so close that no such window is left: a new particle there
@@ -545,12 +544,12 @@ class _Grower:
     the final relaxation (``cores``).
     """
 
-    def __init__(self, sim, shape, plan, layers, dimension, rng, progress, relax_steps, margin=0.8):
+    def __init__(self, sim, shape, plan, layers, dimension, rng, progress, relax_steps):
         from .engine import render
 
         self.sim, self.shape, self.plan, self.layers = sim, shape, plan, layers
         self.dim, self.depth, self.rng, self.progress = dimension, shape.depth, rng, progress
-        self.relax_steps, self.margin = relax_steps, margin
+        self.relax_steps = relax_steps
         self.rounds = []
         self.lammps_time = 0.0
         self.cores: dict[int, np.ndarray] = {}
@@ -565,7 +564,7 @@ class _Grower:
     def _in_band(self, lay, p):
         """Centres allowed: below the outer wall's contact, above the inner layer's centres."""
         d = self.depth(p)
-        return (d >= lay.band[0] + self.margin * lay.radius) & (d <= lay.deepest)
+        return (d >= lay.band[0] + BAND_MARGIN * lay.radius) & (d <= lay.deepest)
 
     def _mine(self, lay):
         """The layer's positions and ids in LAMMPS (id order), and the grown inner layers'
@@ -808,19 +807,22 @@ class _Grower:
         # the front: the newest atoms (the layer's last, in id order), as they relaxed
         front = None if method == "lattice" else (created or None)
         total, m = len(seeds) + len(core), DIRECTIONS[self.dim]
-        sweeps, contact, settled = 0, None, True
+        swept, empty, contact, settled = 0, 0, None, True  # sweeps done, empty ones in a row
         sheet, placed = 0, 0  # the sheet's size at the last sweep, and the holes that sweep filled
         while True:
             if front is None:  # sweep: let the whole layer compact first, so the voids it opens get filled
-                if sweeps >= 2:  # two quiet sweeps in a row, their fronts grown out
+                if method == "lattice" and swept == LATTICE_SWEEPS:
+                    break
+                if empty >= 2:  # growth: two empty sweeps in a row, their fronts grown out
                     if not settled:  # settle the last particles as a sweep would
                         self._settle(lay, minimise=True)
                     break
-                # a lattice fill takes damped steps until a sweep is quiet, then minimises
-                # before the sweep that may end it: the final minimisation opened voids in its
-                # unminimised packing (2D rectangle: deep hole 1.86 -> 2.39 r in in.lmp)
-                self._settle(lay, minimise=method == "growth" or sweeps >= 1)
+                if method == "growth":
+                    self._settle(lay, minimise=True)
+                elif swept:
+                    self._settle(lay, minimise=False)
                 settled = True
+                swept += 1
             t0 = time.perf_counter()
             mine, ids, others = self._mine(lay)
             src = mine[self._moved(lay, mine, ids)] if front is None else mine[-front:]
@@ -840,10 +842,7 @@ class _Grower:
             self.rounds.append(dict(layer=lay.k, candidates=len(cand), created=len(new), python_s=py,
                                     sweep=front is None))
             if front is None:
-                # a quiet sweep (lattice fills only) still grows its front, into voids behind
-                # narrow necks, but does not restart the count
-                quiet = TAIL_FRACTION * total if method == "lattice" else 0
-                sweeps = sweeps + 1 if len(new) <= min(TAIL_MAX, quiet) else 0
+                empty = empty + 1 if len(new) == 0 else 0
             if len(new) == 0:
                 front = None
                 continue
@@ -1122,13 +1121,15 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     # in.lmp alone still turns grown.data into object.data
     n_surface = int(min(4e6, max(POLISH_MIN_SAMPLES,
                                  POLISH_SAMPLES * _surface_measure(rs, dim) / lays[0].spacing ** (dim - 1))))
-    polished = (0, 0)  # particles raised, removed
+    polished = (0, 0, 0)  # particles raised, removed, created in voids
     surface = S.surface_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
-    best = None  # (sunk count, files of the run, polished so far) of the best state
+    best = None  # (sunk and void count, files of the run, polished so far) of the best state
     for attempt in range(POLISH_PASSES + 1):
         relaxed = read_data(rd.file("object.data"), Scales(dimension=dim))
-        count, up, raised, gone = _sunk_skin(rs, relaxed.positions, relaxed.types == 1, lays[0].radius,
-                                             lays[0].spacing, surface)
+        sunk, up, raised, gone = _sunk_skin(rs, relaxed.positions, relaxed.types == 1, lays[0].radius,
+                                            lays[0].spacing, surface)
+        voids, void_types = _voids(fast, relaxed.positions, relaxed.types, lays, dim, rng)
+        count = sunk + len(voids)
         if best is None or count < best[0]:
             best = (count, {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}
                     if attempt < POLISH_PASSES and count else None, polished)
@@ -1138,10 +1139,18 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
         x[up] = raised
         keep = np.ones(len(x), bool)
         keep[gone] = False
-        write_data(replace(relaxed, positions=x).select(keep), rd.file("grown.data"), Scales(dimension=dim),
-                   ntypes=ntypes, title="ljworkflow fill: layers as grown and relaxed, sunk skin particles raised "
-                                        "or removed, before the final relaxation")
-        polished = (polished[0] + len(up), polished[1] + len(gone))
+        polished_model = replace(relaxed, positions=x).select(keep)
+        if len(voids):
+            lay_of = np.asarray(void_types) - 1
+            polished_model = ParticleModel(
+                np.concatenate([polished_model.positions, voids]),
+                np.concatenate([polished_model.radii, [lays[k].radius for k in lay_of]]),
+                np.concatenate([polished_model.types, void_types]),
+                np.concatenate([polished_model.masses, [lays[k].mass for k in lay_of]]), box=box, dimension=dim)
+        write_data(polished_model, rd.file("grown.data"), Scales(dimension=dim), ntypes=ntypes,
+                   title="ljworkflow fill: layers as grown and relaxed, sunk skin particles raised or removed, "
+                         "voids filled, before the final relaxation")
+        polished = (polished[0] + len(up), polished[1] + len(gone), polished[2] + len(voids))
         final_relaxation()
     if best[1] is not None and count > best[0]:
         # a crowded sheet: a raised particle pushed another down, and later passes did not win
@@ -1158,7 +1167,8 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     return dict(timings=timings, rounds=dict(count=len(grower.rounds), per_layer=per_layer,
                                              created=[r["created"] for r in grower.rounds],
                                              lattice_core={k + 1: len(c) for k, c in grower.cores.items()},
-                                             polished=dict(raised=polished[0], removed=polished[1])),
+                                             polished=dict(raised=polished[0], removed=polished[1],
+                                                           voids_filled=polished[2])),
                 boundary=boundary_info)
 
 
@@ -1186,6 +1196,33 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface):
     up = np.flatnonzero(room)
     up = up[S.thin(raised[up], POLISH_ROOM * spacing)]
     return len(sunk), sunk[up], raised[up], sunk[~room]
+
+
+def _voids(depth, x, types, lays, dim, rng):
+    """Sites of the relaxed object where a particle of a layer fits: in its band, MIN_GAP
+    times the pair's spacing from every particle (a_ij = (a_i + a_j) / 2: r0 = r_i + r_j), one
+    spacing from one of its own.  in.lmp's minimisation can open a void the sweeps never saw
+    (a fin along a slab, lattice with two sweeps: deep hole 2.30 r); the polish fills it and
+    runs in.lmp again.  Returns (positions (n, 3), types (n,))."""
+    trees = {lay.k + 1: cKDTree(x[types == lay.k + 1]) for lay in lays if (types == lay.k + 1).any()}
+    out, kinds = [], []
+    for lay in lays:
+        if lay.k + 1 not in trees:
+            continue
+        cand = _candidates(x[types == lay.k + 1], 2 * DIRECTIONS[dim], lay.spacing, dim, rng)
+        for j in sorted(trees, key=lambda j: j != lay.k + 1):  # its own layer rejects most: first
+            if len(cand):
+                cand = cand[_clear(trees[j], cand, MIN_GAP * (lay.spacing + lays[j - 1].spacing) / 2)]
+        if len(cand):
+            d = depth.depth(cand)
+            cand = cand[(d >= lay.band[0] + BAND_MARGIN * lay.radius) & (d <= lay.deepest)]
+        if len(cand):
+            cand = cand[S.thin(cand, MIN_GAP * lay.spacing, seed=int(rng.integers(1 << 31)))]
+        out.append(cand)
+        kinds.append(np.full(len(cand), lay.k + 1))
+    if not out:
+        return np.zeros((0, 3)), np.zeros(0, int)
+    return np.concatenate(out), np.concatenate(kinds)
 
 
 def _region_wall(fix_id, group, region, lay, outer):

@@ -401,6 +401,31 @@ def test_sunk_skin_in_a_window_too_small_goes_one_with_room_rises():
     assert list(gone) == [len(x) - 1]
 
 
+@pytest.mark.parametrize("removed", [0, 13])
+def test_polish_finds_the_voids_in_a_relaxed_object(removed):
+    """An fcc ball (spacing a) with its centre particle and that one's 12 neighbours taken out:
+    the polish's void search puts particles there only, each MIN_GAP spacings from every other
+    (a void of one spacing's radius holds 1 to 13); the intact ball has no void (its widest
+    interstice, the octahedral site, is 0.71 a from its neighbours)."""
+    r = 1.0
+    lay = F._Layer(0, r, 1.0, 2 * 0.978 * r, (0.0, math.inf), 1.0, 1.0)
+    a = lay.spacing
+    p = F._lattice_points(np.full(3, -8 * a), np.full(3, 8 * a), a, 3, np.random.default_rng(2))
+    p -= p[np.argmin(S.row_norm(p))]  # a lattice site at the centre
+    p = p[S.row_norm(p) <= 6 * a]
+    x = p[np.argsort(S.row_norm(p))[removed:]] if removed else p
+    shape = S.Sphere((0, 0, 0), 6 * a + 0.5 * r)  # the clipped ball's outermost sites 0.5 r in
+    voids, types = F._voids(shape, x, np.ones(len(x), int), [lay], 3, np.random.default_rng(3))
+    if not removed:
+        assert len(voids) == 0
+        return
+    assert 1 <= len(voids) <= 13 and set(types) == {1}
+    assert S.row_norm(voids).max() < 1.5 * a  # in the void only
+    assert cKDTree(x).query(voids)[0].min() >= F.MIN_GAP * a
+    if len(voids) > 1:
+        assert cKDTree(voids).query(voids, k=2)[0][:, 1].min() >= F.MIN_GAP * a
+
+
 @pytest.mark.slow
 def test_polish_removes_a_particle_trapped_under_a_small_window(tmp_path):
     """Scan-like mesh at r = 0.6 mm, lattice: two skin particles sit 1.50 and 1.56 r deep
@@ -504,20 +529,20 @@ def test_sweeps_after_the_first_look_only_where_atoms_moved():
 
 
 @pytest.mark.parametrize("method, relaxations", [("growth", ["Minimization stats"]),
-                                                  ("lattice", [f"for {F.SWEEP_RELAX * 60} steps",
-                                                               "Minimization stats"])])
+                                                  ("lattice", [f"for {F.SWEEP_RELAX * 60} steps"])])
 def test_big_sweeps_relax_on_two_ranks_through_mpirun(tmp_path, monkeypatch, method, relaxations):
     """Sweeps of big layers relax through mpirun (fill_sweep.lmp.j2): the state goes out by
     write_data with the mobile flags, the positions come back.  Forced here on a small sphere
     (PARALLEL_FROM lowered): the fill must still meet the figures, the sweep log must show two
-    MPI tasks and the method's relaxations (a growth fill minimises, a lattice fill takes damped
-    steps, then minimises once its sweeps are quiet), and no scratch file may stay behind."""
+    MPI tasks and the method's relaxations (a growth fill minimises, a lattice fill's second
+    sweep takes damped steps), and no scratch file may stay behind."""
     monkeypatch.setattr(F, "PARALLEL_FROM", 100)
     res = F.fill(S.Sphere((0, 0, 0), 10 * R_SKIN), R_SKIN, 1, method, out=tmp_path / "par", progress=False,
                  samples=4000, np=2)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
     log = (res.run_dir / F.SWEEPS_LOG).read_text()
     assert "with 2 MPI tasks" in log and all(r in log for r in relaxations)
+    assert log.count("Loop time") == (1 if method == "lattice" else log.count("Minimization stats"))
     assert not [f for f in (F.SWEEP_STATE, F.SWEEP_DECK, F.SWEEP_OUT, F.SWEEP_LOG) if (res.run_dir / f).exists()]
 
 
