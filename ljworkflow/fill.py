@@ -1128,15 +1128,17 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
         relaxed = read_data(rd.file("object.data"), Scales(dimension=dim))
         sunk, up, raised, gone = _sunk_skin(rs, relaxed.positions, relaxed.types == 1, lays[0].radius,
                                             lays[0].spacing, surface)
-        voids, void_types = _voids(fast, relaxed.positions, relaxed.types, lays, dim, rng)
+        x = relaxed.positions.copy()
+        x[up] = raised
+        # voids around the raised particles; those going still block their sites (the ring
+        # around them covers the surface there)
+        voids, void_types = _voids(fast, x, relaxed.types, lays, dim, rng)
         count = sunk + len(voids)
         if best is None or count < best[0]:
             best = (count, {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}
                     if attempt < POLISH_PASSES and count else None, polished)
         if count == 0 or attempt == POLISH_PASSES:
             break
-        x = relaxed.positions.copy()
-        x[up] = raised
         keep = np.ones(len(x), bool)
         keep[gone] = False
         polished_model = replace(relaxed, positions=x).select(keep)
