@@ -1,4 +1,5 @@
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -21,3 +22,8 @@ def python_exe():
 
 def pytest_configure(config):
     os.environ.setdefault("MPLBACKEND", "Agg")
+    # the interruption tests send SIGINT to child jobs as a user's Ctrl-C would; a pytest run in
+    # the background of a script (`make test &`) starts with SIGINT ignored and its children
+    # inherit that, so the jobs ran on to the end (returncode 0).  A Python handler here is
+    # reset to the default in the children, which then take Ctrl-C as a terminal would give it.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
