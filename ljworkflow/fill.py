@@ -24,11 +24,12 @@ Growth from seeds (the paper's algorithm), one layer at a time, kernel first::
                     round costs in proportion to the front, not to the layer)
         when the front accepts nothing: relax the whole layer (a growth fill to a local
                     energy minimum by CG: its random packing compacts and opens voids;
-                    a lattice fill by damped steps, by CG once its sweeps are quiet), then
+                    a lattice fill by damped steps, none before its first sweep), then
                     sweep (candidates around every particle there, plus for the skin
                     points of its contact surface kept down to 0.7 a from the sheet
                     touching the surface, so that sheet is close-packed)
-    until two sweeps accept nothing (lattice fills: two quiet sweeps)
+    until two sweeps accept nothing (lattice fills: LATTICE_SWEEPS sweeps; in.lmp relaxes
+    the rest, and the polish after it fills the voids it opens)
 
 Lattice fill: the seeds are an fcc (hexagonal in 2D) lattice at the equilibrium spacing,
 randomly oriented, clipped to the band; the same loop then fills the gaps the clipped
