@@ -1254,10 +1254,7 @@ def _iso_points(field_, shape, level, spacing, dim):
         return np.zeros((0, 3))
     if dim == 2:
         return S.project(shape, S._polyline_points(iso, spacing), level)
-    import trimesh
-
-    v, _ = trimesh.remesh.subdivide_to_size(iso.vertices, iso.faces, max_edge=spacing, max_iter=30)
-    return S.project(shape, v[S.thin(v, 0.6 * spacing)], level)
+    return S.project(shape, S.subdivided_vertices(iso, spacing), level)
 
 
 def _wall_model(surfaces, first_type, box, dim):

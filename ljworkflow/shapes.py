@@ -1448,12 +1448,10 @@ def surface_samples(shape: Shape, n: int, seed: int = 0, spacing: float | None =
 def boundary_points(shape: Shape, spacing: float, seed: int = 0) -> np.ndarray:
     """(n, 3) float: points on the surface about ``spacing`` apart (wall particles).
 
-    3D: vertices of the surface subdivided to edges <= ``spacing``, thinned so no two are
-    closer than 0.6 ``spacing``; 2D: points every ``spacing`` along the rings.  Offsets go through the depth field's
-    iso-surface and are projected onto the exact level.
+    3D: :func:`subdivided_vertices` of the surface; 2D: points every ``spacing`` along the
+    rings.  Offsets go through the depth field's iso-surface and are projected onto the exact
+    level.
     """
-    import trimesh
-
     base, level = _base_and_level(shape)
     if base.dimension == 2:
         if level == 0 and isinstance(base, Polygon):
@@ -1466,11 +1464,18 @@ def boundary_points(shape: Shape, spacing: float, seed: int = 0) -> np.ndarray:
         surf = DepthField(base, max(spacing / 2, _grid_spacing(base, max_points=1e6))).iso(level)
         if surf is None:
             return np.zeros((0, 3))
-    # vertices of the surface subdivided to edges <= spacing cover it evenly; thinning to
-    # 0.6 spacing removes the excess where the input triangles are much smaller
-    v, _ = trimesh.remesh.subdivide_to_size(surf.vertices, surf.faces, max_edge=spacing, max_iter=30)
-    p = v[thin(v, 0.6 * spacing, seed)]
+    p = subdivided_vertices(surf, spacing, seed)
     return p if (level == 0 and isinstance(base, Mesh)) else project(base, p, level)
+
+
+def subdivided_vertices(surface, spacing: float, seed: int = 0) -> np.ndarray:
+    """(n, 3) float: vertices of a triangulated ``surface`` (trimesh) subdivided to edges <=
+    ``spacing``, which cover it evenly, thinned to 0.6 ``spacing`` to remove the excess where
+    its triangles are much smaller (the wall particles of a mesh or a separation)."""
+    import trimesh
+
+    v, _ = trimesh.remesh.subdivide_to_size(surface.vertices, surface.faces, max_edge=spacing, max_iter=30)
+    return v[thin(v, 0.6 * spacing, seed)]
 
 
 def thin(points: np.ndarray, min_distance: float, seed: int = 0, priority: np.ndarray | None = None) -> np.ndarray:
