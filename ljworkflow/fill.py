@@ -1100,7 +1100,8 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     deck = render("fill_relax.lmp.j2", title="ljworkflow fill: final relaxation of all layers", scales=sc,
                   dimension=dim, boundary=boundary, grown="grown.data", nobject=K,
                   groups=[dict(id=f"ljw_t{k + 1}", type=k + 1) for k in range(K)], tables=tab, walls=final_walls,
-                  neighbor_skin=NEIGHBOR_SKIN * rmax, exclude=excl, region_cmds=final_regions, region_wall_fixes=rw,
+                  neighbor_skin=NEIGHBOR_SKIN * rmax, exclude=excl, region_cmds=final_regions,
+                  region_wall_fixes=rw,
                   dmax=0.1 * min(pr.radii), etol=FINAL_ETOL, ftol=1e-6, thermo_every=max(final_steps // 10, 1), steps=final_steps,
                   output="object.data")
     from .rundir import atomic_write_text
@@ -1142,14 +1143,9 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
             break
         keep = np.ones(len(x), bool)
         keep[gone] = False
-        polished_model = replace(relaxed, positions=x).select(keep)
-        if len(voids):
-            lay_of = np.asarray(void_types) - 1
-            polished_model = ParticleModel(
-                np.concatenate([polished_model.positions, voids]),
-                np.concatenate([polished_model.radii, [lays[k].radius for k in lay_of]]),
-                np.concatenate([polished_model.types, void_types]),
-                np.concatenate([polished_model.masses, [lays[k].mass for k in lay_of]]), box=box, dimension=dim)
+        lay_of = np.asarray(void_types, int) - 1
+        polished_model = replace(relaxed, positions=x, velocities=None).select(keep).append(
+            voids, [lays[k].radius for k in lay_of], void_types, [lays[k].mass for k in lay_of])
         write_data(polished_model, rd.file("grown.data"), Scales(dimension=dim), ntypes=ntypes,
                    title="ljworkflow fill: layers as grown and relaxed, sunk skin particles raised or removed, "
                          "voids filled, before the final relaxation")
@@ -1288,9 +1284,11 @@ def _wall_pairs(lays, surf_pts, shape, plan, dim, ntypes):
                 coeffs.append(dict(i=k + 1, j=w, epsilon=eps, sigma=sigma, rc=rc))
             else:
                 coeffs.append(dict(i=k + 1, j=w, epsilon=0))
+    # wall-wall pairs: no interaction, out of the lists, but a cutoff all the same: `neighbor multi`
+    # bins each type by its own cutoff, and a zero one made 1e7 bins of 0.3 sigma (110 s of a 6 s run)
     for i in range(K + 1, ntypes + 1):
         for j in range(i, ntypes + 1):
-            coeffs.append(dict(i=i, j=j, epsilon=0))
+            coeffs.append(dict(i=i, j=j, epsilon=0, sigma=1.0, rc=cut))
     return dict(file="walls.data", coeffs=coeffs, cutoff=cut)
 
 
