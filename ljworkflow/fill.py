@@ -168,8 +168,10 @@ ACTIVE_RANGE = 2.0
 #: again), and the room a raised particle needs (fraction of the spacing) from every other.
 #: Sphere of 52 r, growth: one particle 1.63 r deep under a sheet hole failed the outer-layer
 #: figure (0.315 d); raised, its nearest are 0.945 a away.  Where the sheet is crowded (sharp
-#: edges) a raised particle pushes another down; the best state of the passes is kept.
-POLISH_PASSES = 3
+#: edges) a raised particle pushes another down; the best state of the passes is kept.  Five
+#: passes: on the scan-like mesh at 20k (lattice) the sunk went 27, 5, 5, 2, 1, 0 (one raised
+#: again goes), where three left 2 at 0.27 d.  A pass ends the polish as soon as it finds nothing.
+POLISH_PASSES = 5
 POLISH_ROOM = 0.85
 #: Random points per particle on the contact surface where the sweeps look for holes in the
 #: sheet (drawn once per layer): at 8 per particle a hole's window (where a new particle keeps
@@ -584,13 +586,7 @@ class _Grower:
         at the first).  That sweep looked around every atom; a void opens only where atoms move."""
         prev = self._swept.get(lay.k)
         self._swept[lay.k] = (ids, x)
-        moved = np.ones(len(x), bool)
-        if prev is not None and len(prev[0]):
-            pid, px = prev
-            j = np.minimum(np.searchsorted(pid, ids), len(pid) - 1)
-            same = pid[j] == ids
-            moved[same] = S.row_norm(x[same] - px[j[same]]) > SWEEP_MOVED * lay.spacing
-        return moved
+        return _moved(prev, ids, x, SWEEP_MOVED * lay.spacing)
 
     def _mobilise(self, lay, centres=None, mine=None):
         """Flag the layer's atoms within ACTIVE_RANGE spacings of ``centres`` (default: all) mobile,
@@ -1126,15 +1122,28 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     polished = (0, 0, 0)  # particles raised, removed, created in voids
     surface = S.surface_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
     best = None  # (sunk and void count, files of the run, polished so far) of the best state
+    searched = None  # (ids, positions) at the last void search
+    raised_ids = np.zeros(0, np.int64)  # ids of the particles raised so far
+    removed = (np.zeros((0, 3)), np.zeros(0, np.int64))  # sites and types of the particles removed so far
+    spacings = np.array([lay.spacing for lay in lays])
     for attempt in range(POLISH_PASSES + 1):
         relaxed = read_data(rd.file("object.data"), Scales(dimension=dim))
         sunk, up, raised, gone = _sunk_skin(rs, relaxed.positions, relaxed.types == 1, lays[0].radius,
                                             lays[0].spacing, surface)
+        # one raised before and sunk again sits in a site in.lmp keeps, room above it or not (the
+        # scan-like mesh at 20k: one particle raised in each of 6 passes, 0.28 d each time): it goes
+        again = np.isin(relaxed.ids[up], raised_ids)
+        up, raised, gone = up[~again], raised[~again], np.concatenate([gone, up[again]])
+        raised_ids = np.union1d(raised_ids, relaxed.ids[up])
         x = relaxed.positions.copy()
         x[up] = raised
-        # voids around the raised particles; those going still block their sites (the ring
-        # around them covers the surface there)
-        voids, void_types = _voids(fast, x, relaxed.types, lays, dim, rng)
+        # voids around the raised particles; those going, and those gone before, still block their
+        # sites (the ring around them covers the surface there).  After the first search, only
+        # around the particles new or moved since (SWEEP_MOVED): 48 around each of 112k took 5 s
+        around = _moved(searched, relaxed.ids, x, SWEEP_MOVED * spacings[relaxed.types - 1])
+        searched = (relaxed.ids, x)
+        voids, void_types = _voids(fast, np.concatenate([x, removed[0]]), np.concatenate([relaxed.types, removed[1]]),
+                                   lays, dim, rng, np.concatenate([around, np.zeros(len(removed[1]), bool)]))
         count = sunk + len(voids)
         if best is None or count < best[0]:
             best = (count, {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}
@@ -1150,6 +1159,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
                    title="ljworkflow fill: layers as grown and relaxed, sunk skin particles raised or removed, "
                          "voids filled, before the final relaxation")
         polished = (polished[0] + len(up), polished[1] + len(gone), polished[2] + len(voids))
+        removed = (np.concatenate([removed[0], x[gone]]), np.concatenate([removed[1], relaxed.types[gone]]))
         final_relaxation()
     if best[1] is not None and count > best[0]:
         # a crowded sheet: a raised particle pushed another down, and later passes did not win
@@ -1197,18 +1207,33 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface):
     return len(sunk), sunk[up], raised[up], sunk[~room]
 
 
-def _voids(depth, x, types, lays, dim, rng):
+def _moved(prev, ids, x, distance):
+    """(n,) bool: the atoms (``ids`` ascending, positions ``x``) new or moved more than ``distance``
+    (scalar or per atom) since ``prev`` = (ids ascending, positions); all when ``prev`` is None."""
+    moved = np.ones(len(x), bool)
+    if prev is not None and len(prev[0]):
+        pid, px = prev
+        j = np.minimum(np.searchsorted(pid, ids), len(pid) - 1)
+        same = pid[j] == ids
+        moved[same] = S.row_norm(x[same] - px[j[same]]) > np.broadcast_to(distance, moved.shape)[same]
+    return moved
+
+
+def _voids(depth, x, types, lays, dim, rng, around=None):
     """Sites of the relaxed object where a particle of a layer fits: in its band, MIN_GAP
     times the pair's spacing from every particle (a_ij = (a_i + a_j) / 2: r0 = r_i + r_j), one
     spacing from one of its own.  in.lmp's minimisation can open a void the sweeps never saw
     (a fin along a slab, lattice with two sweeps: deep hole 2.30 r); the polish fills it and
-    runs in.lmp again.  Returns (positions (n, 3), types (n,))."""
+    runs in.lmp again.  Candidates only around the particles ``around`` (bool; default all): a
+    void opens only where particles moved since the last search.  Returns (positions (n, 3),
+    types (n,))."""
     trees = {lay.k + 1: cKDTree(x[types == lay.k + 1]) for lay in lays if (types == lay.k + 1).any()}
+    around = np.ones(len(x), bool) if around is None else around
     out, kinds = [], []
     for lay in lays:
         if lay.k + 1 not in trees:
             continue
-        cand = _candidates(x[types == lay.k + 1], 2 * DIRECTIONS[dim], lay.spacing, dim, rng)
+        cand = _candidates(x[(types == lay.k + 1) & around], 2 * DIRECTIONS[dim], lay.spacing, dim, rng)
         for j in sorted(trees, key=lambda j: j != lay.k + 1):  # its own layer rejects most: first
             if len(cand):
                 cand = cand[_clear(trees[j], cand, MIN_GAP * (lay.spacing + lays[j - 1].spacing) / 2)]

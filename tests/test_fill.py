@@ -424,6 +424,12 @@ def test_polish_finds_the_voids_in_a_relaxed_object(removed):
     assert cKDTree(x).query(voids)[0].min() >= F.MIN_GAP * a
     if len(voids) > 1:
         assert cKDTree(voids).query(voids, k=2)[0][:, 1].min() >= F.MIN_GAP * a
+    # later passes search only around the particles that moved (F._moved): the void's rim finds
+    # it, the rest of the ball does not
+    rim = S.row_norm(x) < 2.5 * a
+    rng = np.random.default_rng(3)
+    assert len(F._voids(shape, x, np.ones(len(x), int), [lay], 3, rng, around=~rim)[0]) == 0
+    assert len(F._voids(shape, x, np.ones(len(x), int), [lay], 3, rng, around=rim)[0]) >= 1
 
 
 @pytest.mark.slow
@@ -526,6 +532,12 @@ def test_sweeps_after_the_first_look_only_where_atoms_moved():
     y[9] += [0.005, 0, 0]  # 0.025 spacing: below SWEEP_MOVED = 0.05
     moved = grower._moved(lay, y, np.arange(1, 54))
     assert np.flatnonzero(moved).tolist() == [7, 50, 51, 52]
+    # the polish's form: ids with gaps (removed particles), a distance per atom (its layer's)
+    ids = np.array([1, 2, 5, 6])
+    prev = (np.array([1, 2, 3, 5]), np.zeros((4, 3)))
+    step = np.array([[0.1, 0, 0], [0.1, 0, 0], [0, 0, 0], [0, 0, 0]])
+    assert F._moved(prev, ids, step, np.array([0.05, 0.2, 0.05, 0.05])).tolist() == [True, False, False, True]
+    assert F._moved(None, ids, step, 0.05).all()
 
 
 @pytest.mark.parametrize("method, relaxations", [("growth", ["Minimization stats"]),
