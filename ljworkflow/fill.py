@@ -1096,8 +1096,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     deck = render("fill_relax.lmp.j2", title="ljworkflow fill: final relaxation of all layers", scales=sc,
                   dimension=dim, boundary=boundary, grown="grown.data", nobject=K,
                   groups=[dict(id=f"ljw_t{k + 1}", type=k + 1) for k in range(K)], tables=tab, walls=final_walls,
-                  neighbor_skin=NEIGHBOR_SKIN * rmax, exclude=excl, region_cmds=final_regions,
-                  region_wall_fixes=rw,
+                  neighbor_skin=NEIGHBOR_SKIN * rmax, exclude=excl, region_cmds=final_regions, region_wall_fixes=rw,
                   dmax=0.1 * min(pr.radii), etol=FINAL_ETOL, ftol=1e-6, thermo_every=max(final_steps // 10, 1), steps=final_steps,
                   output="object.data")
     from .rundir import atomic_write_text
