@@ -164,14 +164,19 @@ LATTICE_CLEARANCE = 2.5
 #: 7.9 r void in in.lmp); their CG-minimised sweeps now open any such void while it can still
 #: be filled.
 ACTIVE_RANGE = 2.0
-#: The skin's polish after the final relaxation (_sunk_skin): passes at most (each runs in.lmp
-#: again), and the room a raised particle needs (fraction of the spacing) from every other.
+#: The skin's polish after the final relaxation (_polish): passes at most (each relaxes its
+#: changes where they are), and the room a raised particle needs (fraction of the spacing) from every other.
 #: Sphere of 52 r, growth: one particle 1.63 r deep under a sheet hole failed the outer-layer
 #: figure (0.315 d); raised, its nearest are 0.945 a away.  Where the sheet is crowded (sharp
-#: edges) a raised particle pushes another down; the best state of the passes is kept.  Five
-#: passes: on the scan-like mesh at 20k (lattice) the sunk went 27, 5, 5, 2, 1, 0 (one raised
-#: again goes), where three left 2 at 0.27 d.  A pass ends the polish as soon as it finds nothing.
+#: edges) a raised particle pushes another down; if in.lmp's rerun ends with more defects than
+#: before the polish, that state comes back.  Five passes: on the scan-like mesh at 20k
+#: (lattice) the sunk went 27, 5, 5, 2, 1, 0 (one raised again goes), where three left 2 at
+#: 0.27 d.  A pass ends the polish as soon as it finds nothing.
 POLISH_PASSES = 5
+#: Rounds of the polish: its passes, then in.lmp again, whose relaxation of the whole object
+#: sinks some raised particles back (scan-like mesh at 100k, lattice: 84 sunk -> 0 in three
+#: passes, 7 after in.lmp's 12 iterations); the next round removes them (raised again).
+POLISH_ROUNDS = 3
 POLISH_ROOM = 0.85
 #: Random points per particle on the contact surface where the sweeps look for holes in the
 #: sheet (drawn once per layer): at 8 per particle a hole's window (where a new particle keeps
@@ -193,8 +198,12 @@ WALL_CUT = 1.8
 #: up to 0.1 r per step, and a rebuild sorts every atom of the layer, still ones included; at
 #: 0.3 r the lists were rebuilt every 2-3 steps (60 % of a 100k-particle round).
 NEIGHBOR_SKIN = 0.6
-#: Final relaxation (in.lmp): CG stops when the energy changes by less than this fraction per iteration.
-FINAL_ETOL = 1e-6
+#: Final relaxation (in.lmp): CG stops when the energy changes by less than this fraction per
+#: iteration.  What it does after that is a slow creep of the whole object (the attractive input
+#: surface stretches it ~1 %) that changes no figure: scan-like mesh at 100k, lattice, 90
+#: iterations (11 s) at 1e-5, 278 at 1e-6, 583 at 1e-7, with 2, 3 and 3 particles above the
+#: outer-layer target before the polish.
+FINAL_ETOL = 1e-5
 #: Fill time step as a multiple of the material's (damped, displacement-limited runs stay stable).
 DT_FACTOR = 3.0
 #: Acceptance figures of the issue (r = local particle radius).
@@ -1093,12 +1102,13 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
         final_walls = dict(walls_info, coeffs=[c if c["j"] == K + 1 else dict(c, epsilon=0)
                                                for c in walls_info["coeffs"]])
     excl = [] if csg else [(i, j) for i in range(K + 1, ntypes + 1) for j in range(i, ntypes + 1)]
-    deck = render("fill_relax.lmp.j2", title="ljworkflow fill: final relaxation of all layers", scales=sc,
-                  dimension=dim, boundary=boundary, grown="grown.data", nobject=K,
-                  groups=[dict(id=f"ljw_t{k + 1}", type=k + 1) for k in range(K)], tables=tab, walls=final_walls,
-                  neighbor_skin=NEIGHBOR_SKIN * rmax, exclude=excl, region_cmds=final_regions, region_wall_fixes=rw,
-                  dmax=0.1 * min(pr.radii), etol=FINAL_ETOL, ftol=1e-6, thermo_every=max(final_steps // 10, 1), steps=final_steps,
-                  output="object.data")
+    relax = dict(title="ljworkflow fill: final relaxation of all layers", scales=sc, dimension=dim,
+                 boundary=boundary, grown="grown.data", nobject=K,
+                 groups=[dict(id=f"ljw_t{k + 1}", type=k + 1) for k in range(K)], tables=tab, walls=final_walls,
+                 neighbor_skin=NEIGHBOR_SKIN * rmax, exclude=excl, region_cmds=final_regions, region_wall_fixes=rw,
+                 dmax=0.1 * min(pr.radii), etol=FINAL_ETOL, ftol=1e-6, thermo_every=max(final_steps // 10, 1),
+                 steps=final_steps, output="object.data", polish=False)
+    deck = render("fill_relax.lmp.j2", **relax)
     from .rundir import atomic_write_text
 
     atomic_write_text(rd.file("in.lmp"), deck)
@@ -1114,59 +1124,11 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
 
     t1 = time.perf_counter()
     final_relaxation()
-    # the skin's polish: sunk outer particles raised in grown.data, in.lmp run again, so that
-    # in.lmp alone still turns grown.data into object.data
     n_surface = int(min(4e6, max(POLISH_MIN_SAMPLES,
                                  POLISH_SAMPLES * _surface_measure(rs, dim) / lays[0].spacing ** (dim - 1))))
-    polished = (0, 0, 0)  # particles raised, removed, created in voids
     surface = S.surface_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
-    best = None  # (sunk and void count, files of the run, polished so far) of the best state
-    searched = None  # (ids, positions) at the last void search
-    raised_ids = np.zeros(0, np.int64)  # ids of the particles raised so far
-    removed = (np.zeros((0, 3)), np.zeros(0, np.int64))  # sites and types of the particles removed so far
-    spacings = np.array([lay.spacing for lay in lays])
-    for attempt in range(POLISH_PASSES + 1):
-        relaxed = read_data(rd.file("object.data"), Scales(dimension=dim))
-        sunk, up, raised, gone = _sunk_skin(rs, relaxed.positions, relaxed.types == 1, lays[0].radius,
-                                            lays[0].spacing, surface)
-        # one raised before and sunk again sits in a site in.lmp keeps, room above it or not (the
-        # scan-like mesh at 20k: one particle raised in each of 6 passes, 0.28 d each time): it goes
-        again = np.isin(relaxed.ids[up], raised_ids)
-        up, raised, gone = up[~again], raised[~again], np.concatenate([gone, up[again]])
-        raised_ids = np.union1d(raised_ids, relaxed.ids[up])
-        x = relaxed.positions.copy()
-        x[up] = raised
-        # voids around the raised particles; those going, and those gone before, still block their
-        # sites (the ring around them covers the surface there).  After the first search, only
-        # around the particles new or moved since (SWEEP_MOVED): 48 around each of 112k took 5 s
-        around = _moved(searched, relaxed.ids, x, SWEEP_MOVED * spacings[relaxed.types - 1])
-        searched = (relaxed.ids, x)
-        voids, void_types = _voids(fast, np.concatenate([x, removed[0]]), np.concatenate([relaxed.types, removed[1]]),
-                                   lays, dim, rng, np.concatenate([around, np.zeros(len(removed[1]), bool)]))
-        count = sunk + len(voids)
-        if best is None or count < best[0]:
-            best = (count, {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}
-                    if attempt < POLISH_PASSES and count else None, polished)
-        if count == 0 or attempt == POLISH_PASSES:
-            break
-        keep = np.ones(len(x), bool)
-        keep[gone] = False
-        lay_of = np.asarray(void_types, int) - 1
-        polished_model = replace(relaxed, positions=x, velocities=None).select(keep).append(
-            voids, [lays[k].radius for k in lay_of], void_types, [lays[k].mass for k in lay_of])
-        write_data(polished_model, rd.file("grown.data"), Scales(dimension=dim), ntypes=ntypes,
-                   title="ljworkflow fill: layers as grown and relaxed, sunk skin particles raised or removed, "
-                         "voids filled, before the final relaxation")
-        polished = (polished[0] + len(up), polished[1] + len(gone), polished[2] + len(voids))
-        removed = (np.concatenate([removed[0], x[gone]]), np.concatenate([removed[1], relaxed.types[gone]]))
-        final_relaxation()
-    if best[1] is not None and count > best[0]:
-        # a crowded sheet: a raised particle pushed another down, and later passes did not win
-        # it back (the 2-layer sphere of 48 r gained nothing in its first pass but 0.399 ->
-        # 0.056 d in three): the best state the passes reached is kept
-        for name, text in best[1].items():
-            atomic_write_text(rd.file(name), text)
-        polished = best[2]
+    polish_setup = render("fill_relax.lmp.j2", **dict(relax, polish=True, title="ljworkflow fill: the skin's polish"))
+    polished = _polish(rd, Simulation, polish_setup, rs, fast, lays, dim, ntypes, surface, rng, final_relaxation)
     t_final = time.perf_counter() - t1
     lammps_time += t_final
     python_grow = sum(r["python_s"] for r in grower.rounds)
@@ -1175,9 +1137,125 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     return dict(timings=timings, rounds=dict(count=len(grower.rounds), per_layer=per_layer,
                                              created=[r["created"] for r in grower.rounds],
                                              lattice_core={k + 1: len(c) for k, c in grower.cores.items()},
-                                             polished=dict(raised=polished[0], removed=polished[1],
-                                                           voids_filled=polished[2])),
+                                             polished=polished),
                 boundary=boundary_info)
+
+
+def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng, final_relaxation):
+    """The skin's polish after in.lmp: sunk skin particles raised or removed (:func:`_sunk_skin`),
+    voids filled (:func:`_voids`), each change relaxed where it is; then in.lmp again from the
+    polished grown.data, so that in.lmp alone still turns grown.data into object.data.
+
+    The changes relax in-process (``setup``: fill_relax.lmp.j2 in polish mode, one rank): the
+    atoms within ACTIVE_RANGE spacings of a change move to a local minimum (the sweeps' CG), and
+    pairs of two still atoms leave the lists, so the energy tolerance is one of the energy near
+    the changes.  in.lmp's is one of the whole object's: rerun for a few changes at 100k
+    particles it stopped after 1-3 iterations with the new particles where they were put (a
+    growth fill of the scan-like mesh: 6 passes, never clean).  Each round: at most
+    POLISH_PASSES passes, until one finds nothing, then in.lmp; POLISH_ROUNDS rounds at most,
+    until in.lmp's result has nothing left.  The state before the polish comes back if the last
+    rerun leaves more defects than it had (a crowded sheet, where a raised particle pushes
+    another down).  Returns the manifest's ``rounds.polished``: particles raised, removed, created
+    in voids; in.lmp reruns; sunk particles and voids the last of them left."""
+    from .engine import render
+    from .rundir import atomic_write_text
+
+    K = len(lays)
+    spacings = np.array([lay.spacing for lay in lays])
+    raised_ids = np.zeros(0, np.int64)  # ids of the particles raised so far
+    removed = np.zeros((0, 3)), np.zeros(0, np.int64)  # sites and types of the particles removed so far
+    searched = None  # (ids, positions) at the last void search
+
+    def defects(ids, x, types):
+        """(sunk, voids found, (indices of the sunk that rise, where to, indices of those that go, voids,
+        their types))."""
+        nonlocal searched
+        sunk, up, raised, gone = _sunk_skin(shape, x, types == 1, lays[0].radius, lays[0].spacing, surface)
+        # one raised before and sunk again sits in a site the relaxation keeps, room above it or
+        # not (the scan-like mesh at 20k: one particle raised in each of 6 passes, 0.28 d each time): it goes
+        again = np.isin(ids[up], raised_ids)
+        up, raised, gone = up[~again], raised[~again], np.concatenate([gone, up[again]])
+        y = x.copy()
+        y[up] = raised
+        # voids around the raised particles; those going, and those gone before, still block their
+        # sites (the ring around them covers the surface there).  After the first search, only
+        # around the particles new or moved since (SWEEP_MOVED): 48 around each of 112k took 5 s
+        around = _moved(searched, ids, y, SWEEP_MOVED * spacings[types - 1])
+        searched = (ids, y)
+        voids, void_types = _voids(depth, np.concatenate([y, removed[0]]), np.concatenate([types, removed[1]]),
+                                   lays, dim, rng, np.concatenate([around, np.zeros(len(removed[1]), bool)]))
+        return sunk, len(voids), (up, raised, gone, voids, np.asarray(void_types, int))
+
+    def relaxed_object():
+        m = read_data(rd.file("object.data"), Scales(dimension=dim))
+        return m.select(np.argsort(m.ids))  # id order, as Simulation.gather
+
+    relaxed = relaxed_object()
+    sunk, nvoids, change = defects(relaxed.ids, relaxed.positions, relaxed.types)
+    if sunk + nvoids == 0:
+        return dict(raised=0, removed=0, voids_filled=0, reruns=0, sunk_left=0, voids_left=0)
+    before = sunk + nvoids, {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}, \
+        (sunk, nvoids)
+    polished = np.zeros(3, int)
+    reruns = 0
+    regroup = render("fill_mobile.lmp.j2")
+    minimise = render("fill_minimise.lmp.j2", dmax=0.1 * min(lay.radius for lay in lays), etol=SWEEP_ETOL,
+                      iterations=SWEEP_ITERATIONS)
+    for _ in range(POLISH_ROUNDS):
+        write_data(replace(relaxed, velocities=None), rd.file("grown.data"), Scales(dimension=dim), ntypes=ntypes)
+        with Simulation(rd.path, log="log.polish.lammps") as sim:
+            sim.commands(setup)
+            ids, x, types = relaxed.ids, relaxed.positions, relaxed.types  # object atoms, id order
+            for _ in range(POLISH_PASSES):
+                up, raised, gone, voids, void_types = change
+                sim.set_positions(ids[up], raised)
+                if len(gone):
+                    every = sim.gather("id")
+                    sim.set_flags("ljw_mobile", every, np.isin(every, ids[gone]).astype(int))
+                    sim.commands(regroup)
+                    sim.command("delete_atoms group ljw_mobile compress no")
+                for k in np.unique(void_types):
+                    new = void_types == k
+                    lay = lays[k - 1]
+                    sim.create_atoms(np.full(new.sum(), k), voids[new], np.full(new.sum(), lay.radius),
+                                     np.full(new.sum(), lay.mass), group=f"ljw_t{k}")
+                polished += (len(up), len(gone), len(voids))
+                raised_ids = np.union1d(raised_ids, ids[up])
+                removed = np.concatenate([removed[0], x[gone]]), np.concatenate([removed[1], types[gone]])
+                # the atoms near the changes move, the rest holds
+                sites = np.concatenate([raised, x[gone], voids])
+                every, kinds = sim.gather("id"), sim.gather("type")
+                near = np.isfinite(cKDTree(sites).query(sim.gather("x"), workers=-1,
+                                                        distance_upper_bound=ACTIVE_RANGE * spacings.max())[0])
+                sim.set_flags("ljw_mobile", every, (near & (kinds <= K)).astype(int))
+                sim.commands(regroup)
+                sim.commands(minimise)
+                obj = sim.gather("type") <= K
+                ids, x, types = sim.gather("id")[obj], sim.gather("x")[obj], sim.gather("type")[obj]
+                sunk, nvoids, change = defects(ids, x, types)
+                if sunk + nvoids == 0:
+                    break
+            polished_model = ParticleModel(x, sim.gather("radius")[obj], types, sim.gather("mass")[obj], ids=ids,
+                                           box=relaxed.box, dimension=dim)
+        write_data(polished_model, rd.file("grown.data"), Scales(dimension=dim), ntypes=ntypes,
+                   title="ljworkflow fill: layers as grown and relaxed, sunk skin particles raised or removed, "
+                         "voids filled and relaxed around, before the final relaxation")
+        final_relaxation()
+        reruns += 1
+        relaxed = relaxed_object()
+        sunk, nvoids, change = defects(relaxed.ids, relaxed.positions, relaxed.types)
+        # another round for sunk particles only: a void search samples at random around the
+        # particles that moved, and after each rerun it found a few vacancies of the growth's
+        # random packing (within the deep-hole figure: 2.0 r) that had been there all along
+        # (scan-like mesh at 100k, growth: 21 voids, then 7, 7 and 1 after the reruns)
+        if sunk == 0:
+            break
+    if sunk + nvoids > before[0]:
+        for name, text in before[1].items():
+            atomic_write_text(rd.file(name), text)
+        polished[:], (sunk, nvoids) = 0, before[2]
+    return dict(raised=int(polished[0]), removed=int(polished[1]), voids_filled=int(polished[2]), reruns=reruns,
+                sunk_left=int(sunk), voids_left=int(nvoids))
 
 
 def _sunk_skin(shape, x, skin, radius, spacing, surface):

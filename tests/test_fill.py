@@ -375,7 +375,10 @@ def test_polish_samples_the_surface_densely_enough(tmp_path):
     res = F.fill(S.cube_with_holes(60 * R_SKIN, 15 * R_SKIN), R_SKIN, 1, "lattice", out=tmp_path / "c",
                  progress=False, samples=10000)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
-    assert json.loads((tmp_path / "c" / "manifest.json").read_text())["rounds"]["polished"]["raised"] >= 1
+    polished = json.loads((tmp_path / "c" / "manifest.json").read_text())["rounds"]["polished"]
+    assert polished["raised"] >= 1
+    # the raised particle relaxed where it is, in.lmp's rerun kept it up: nothing sunk is left
+    assert polished["reruns"] >= 1 and polished["sunk_left"] == 0, polished
 
 
 def test_sunk_skin_in_a_window_too_small_goes_one_with_room_rises():
@@ -443,7 +446,8 @@ def test_polish_removes_a_particle_trapped_under_a_small_window(tmp_path):
 
     res = F.fill(scan_like_mesh(), 0.0006, 1, "lattice", out=tmp_path / "scan", progress=False, samples=10000)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
-    assert json.loads((tmp_path / "scan" / "manifest.json").read_text())["rounds"]["polished"]["removed"] >= 1
+    polished = json.loads((tmp_path / "scan" / "manifest.json").read_text())["rounds"]["polished"]
+    assert polished["removed"] >= 1 and polished["sunk_left"] == 0, polished
 
 
 def test_wall_depth_is_the_binding_a_surface_particle_misses():
