@@ -1153,7 +1153,7 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
     particles it stopped after 1-3 iterations with the new particles where they were put (a
     growth fill of the scan-like mesh: 6 passes, never clean).  Each round: at most
     POLISH_PASSES passes, until one finds nothing, then in.lmp; POLISH_ROUNDS rounds at most,
-    until in.lmp's result has nothing left.  The state before the polish comes back if the last
+    while in.lmp's result has sunk particles.  The state before the polish comes back if the last
     rerun leaves more defects than it had (a crowded sheet, where a raised particle pushes
     another down).  Returns the manifest's ``rounds.polished``: particles raised, removed, created
     in voids; in.lmp reruns; sunk particles and voids the last of them left."""
@@ -1194,8 +1194,7 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
     sunk, nvoids, change = defects(relaxed.ids, relaxed.positions, relaxed.types)
     if sunk + nvoids == 0:
         return dict(raised=0, removed=0, voids_filled=0, reruns=0, sunk_left=0, voids_left=0)
-    before = sunk + nvoids, {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}, \
-        (sunk, nvoids)
+    before = (sunk, nvoids), {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}
     polished = np.zeros(3, int)
     reruns = 0
     regroup = render("fill_mobile.lmp.j2")
@@ -1250,10 +1249,10 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
         # (scan-like mesh at 100k, growth: 21 voids, then 7, 7 and 1 after the reruns)
         if sunk == 0:
             break
-    if sunk + nvoids > before[0]:
+    if sunk + nvoids > sum(before[0]):
         for name, text in before[1].items():
             atomic_write_text(rd.file(name), text)
-        polished[:], (sunk, nvoids) = 0, before[2]
+        polished[:], (sunk, nvoids) = 0, before[0]
     return dict(raised=int(polished[0]), removed=int(polished[1]), voids_filled=int(polished[2]), reruns=reruns,
                 sunk_left=int(sunk), voids_left=int(nvoids))
 
