@@ -1224,13 +1224,13 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
                 # the atoms near the changes move, the rest holds
                 sites = np.concatenate([raised, x[gone], voids])
                 every, kinds = sim.gather("id"), sim.gather("type")
+                obj = kinds <= K
                 near = np.isfinite(cKDTree(sites).query(sim.gather("x"), workers=-1,
                                                         distance_upper_bound=ACTIVE_RANGE * spacings.max())[0])
-                sim.set_flags("ljw_mobile", every, (near & (kinds <= K)).astype(int))
+                sim.set_flags("ljw_mobile", every, (near & obj).astype(int))
                 sim.commands(regroup)
-                sim.commands(minimise)
-                obj = sim.gather("type") <= K
-                ids, x, types = sim.gather("id")[obj], sim.gather("x")[obj], sim.gather("type")[obj]
+                sim.commands(minimise)  # moves atoms only: ids and types stay
+                ids, x, types = every[obj], sim.gather("x")[obj], kinds[obj]
                 sunk, nvoids, change = defects(ids, x, types)
                 if sunk + nvoids == 0:
                     break

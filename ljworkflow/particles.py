@@ -90,16 +90,6 @@ class ParticleModel:
         return replace(self, positions=self.positions[mask], radii=self.radii[mask], types=self.types[mask],
                        masses=self.masses[mask], ids=self.ids[mask], velocities=self.velocities[mask])
 
-    def append(self, positions, radii, types, masses) -> "ParticleModel":
-        """These particles and new ones at rest, numbered after the largest id; the others keep
-        their ids (a deck may name atoms by id), same box."""
-        n = len(positions)
-        start = int(self.ids.max()) + 1 if len(self) else 1
-        cat = lambda a, b: np.concatenate([a, np.broadcast_to(b, (n,) + a.shape[1:])])  # noqa: E731
-        return replace(self, positions=cat(self.positions, np.reshape(positions, (n, 3))),
-                       radii=cat(self.radii, radii), types=cat(self.types, types), masses=cat(self.masses, masses),
-                       ids=cat(self.ids, np.arange(start, start + n)), velocities=cat(self.velocities, 0.0))
-
 
 def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, ntypes: int | None = None,
                title: str = "ljworkflow particle model") -> Path:

@@ -97,27 +97,6 @@ def test_read_data_reads_lammps_write_data_exactly(run_dir):
     assert np.abs(v).max() > 0.1  # the velocities really were read, not left zero
 
 
-def test_appended_particles_are_numbered_after_the_rest(run_dir):
-    """A deck may name atoms by id (in.lmp holds a lattice core as ids 1..n): particles added to
-    a model with gaps in its ids (some removed) take new ids after the largest, the others keep
-    theirs, and LAMMPS reads them back so."""
-    from ljworkflow.particles import ParticleModel, read_data, write_data
-    from ljworkflow.units import Scales
-
-    m = ParticleModel(np.arange(15.0).reshape(5, 3), 0.5, [1, 1, 2, 2, 1], 1.0, ids=[1, 2, 3, 4, 5],
-                      velocities=np.ones((5, 3)))
-    kept = m.select(np.array([True, False, True, True, True]))
-    out = kept.append(np.full((2, 3), 20.0), 0.25, [3, 3], 2.0)
-    assert out.ids.tolist() == [1, 3, 4, 5, 6, 7]
-    assert out.types.tolist() == [1, 2, 2, 1, 3, 3] and out.radii[-1] == 0.25 and out.masses[-1] == 2.0
-    assert (out.velocities[-2:] == 0).all() and (out.velocities[:4] == 1).all()
-    write_data(out, run_dir.path / "a.data", Scales(), ntypes=3)
-    back = read_data(run_dir.path / "a.data", Scales())
-    assert back.ids.tolist() == out.ids.tolist()
-    np.testing.assert_array_equal(back.positions, out.positions)
-    assert len(kept.append(np.zeros((0, 3)), [], [], [])) == 4
-
-
 def test_injected_identifier_refused_and_odd_paths_work(tmp_path):
     with pytest.raises(errors.InvalidInput, match="identifier"):
         engine.render("lj_block.lmp.j2", **BLOCK) and engine.ident("x\nshell touch pwned")
