@@ -144,6 +144,12 @@ SWEEPS_LOG = "log.sweeps.lammps"  # every such sweep's log, one after the other
 #: 109, 49, 33 created), at 26 s each on 2 cores, and the figures did not need them (2 sweeps:
 #: 134 s instead of 207 s, deepest hole 1.68 / 1.76 r, coverage 0.489 / 0.474 r).
 LATTICE_SWEEPS = 2
+#: A growth fill ends at a quiet sweep: one that, with its fronts, created less than this
+#: fraction of the layer.  What the next sweeps would find are single vacancies of the random
+#: packing (one is 2.0 r of the 2.2 r deep-hole figure) and single windows of the sheet, each
+#: after another minimisation of the whole layer; in.lmp relaxes the last creations and the
+#: polish fills the voids it opens and raises what sank under a window.
+GROWTH_QUIET = 0.01
 #: A sweep offers the sheet's holes (SHEET_GAP windows) only while the sheet still gains at least
 #: this fraction of the hole particles the sweep before placed.  Where the surface is bumpy at the
 #: particle's scale no sheet packs so close that no such window is left: a new particle there
@@ -190,6 +196,13 @@ CONTACT_SAMPLES = 32
 #: figure's 10,000 caught it (outer layer 0.339 d).
 POLISH_SAMPLES = 128
 POLISH_MIN_SAMPLES = 200_000
+#: ... and counts as outermost a particle within this many radii of a sample's nearest (of its
+#: POLISH_NEAREST nearest).  Under a window of the sheet two particles can lie almost equally far
+#: from the surface: on the scan-like mesh at 100k one 1.70 r deep was nearer than its neighbour
+#: by 0.0006 r to one of the figure's 10,000 samples, and nearest to none of 3M random ones.
+#: Within 0.1 r of the nearest a sample finds ~4 per such sliver.
+POLISH_MARGIN = 0.1
+POLISH_NEAREST = 3
 #: Wall particles on mesh / polygon surfaces: spacing and lj/cut range (in sigma) of their pairs.
 #: At 0.8 r spacing the corrugation of the summed wall is ~1e-4 of its depth.
 WALL_SPACING = 0.8
@@ -565,6 +578,7 @@ class _Grower:
         self.rounds = []
         self.lammps_time = 0.0
         self.cores: dict[int, np.ndarray] = {}
+        self.gains: dict[int, list] = {}  # layer -> particles created before its first sweep, then per sweep
         self.held = np.zeros(0, np.int64)  # ids of the lattice standing in for the cores
         self._swept: dict[int, tuple] = {}  # layer -> (ids, positions) at its last sweep
         self.parallel = None  # (ranks, fill_sweep.lmp.j2 context) of the layer growing; None: in-process only
@@ -813,21 +827,20 @@ class _Grower:
         # the front: the newest atoms (the layer's last, in id order), as they relaxed
         front = None if method == "lattice" else (created or None)
         total, m = len(seeds) + len(core), DIRECTIONS[self.dim]
-        swept, empty, contact, settled = 0, 0, None, True  # sweeps done, empty ones in a row
+        swept, contact = 0, None  # sweeps done; the skin's contact points, drawn at the first
+        gains = self.gains[lay.k] = []  # created before the first sweep, then by each sweep with its fronts
         sheet, placed = 0, 0  # the sheet's size at the last sweep, and the holes that sweep filled
         while True:
             if front is None:  # sweep: let the whole layer compact first, so the voids it opens get filled
+                gains.append(total - sum(gains))
                 if method == "lattice" and swept == LATTICE_SWEEPS:
                     break
-                if empty >= 2:  # growth: two empty sweeps in a row, their fronts grown out
-                    if not settled:  # settle the last particles as a sweep would
-                        self._settle(lay, minimise=True)
-                    break
+                if method == "growth" and swept and gains[-1] < GROWTH_QUIET * total:
+                    break  # quiet: in.lmp relaxes the last creations, the polish fills what it opens
                 if method == "growth":
                     self._settle(lay, minimise=True)
                 elif swept:
                     self._settle(lay, minimise=False)
-                settled = True
                 swept += 1
             t0 = time.perf_counter()
             mine, ids, others = self._mine(lay)
@@ -847,13 +860,10 @@ class _Grower:
             py = time.perf_counter() - t0
             self.rounds.append(dict(layer=lay.k, candidates=len(cand), created=len(new), python_s=py,
                                     sweep=front is None))
-            if front is None:
-                empty = empty + 1 if len(new) == 0 else 0
             if len(new) == 0:
                 front = None
                 continue
             front = self._create(lay, new) or None  # none kept (outside the box): sweep
-            settled = False
             total += len(new)
         # the layer is done: it holds still while the next one grows onto it
         _, ids, _ = self._mine(lay)
@@ -946,7 +956,7 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
              repairs=list(getattr(shape, "repairs", ())))
     try:
         record = _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress, render,
-                           Simulation, tables, ranks)
+                           Simulation, tables, ranks, probe)
         model = read_data(rd.file("object.data"), material.scales)
         t_acc = time.perf_counter()
         acc = accuracy(shape, model, plan, samples=samples)
@@ -963,8 +973,9 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
 
 
 def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress, render, Simulation, tables,
-              ranks=1):
-    """Grow every layer in LAMMPS in-process, write grown.data and in.lmp, run in.lmp."""
+              ranks, probe):
+    """Grow every layer in LAMMPS in-process, write grown.data and in.lmp, run in.lmp.  ``probe``:
+    the shape's depth field of the resolution checks (SI), a mesh's depths while it fills."""
     sc = material.scales
     L = sc.length
     dim = shape.dimension
@@ -1015,8 +1026,9 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     else:
         nwall = K  # wall surface s at depth b_s: the outer boundary of layer s while it grows
     ntypes = K + nwall
-    # meshes: a sampled depth field stands in for the exact (slow) distance while growing
-    fast = S.DepthField(rs, max(pr.radii[0] / 2, S._grid_spacing(rs, max_points=5e5))) if isinstance(rs, S.Mesh) else rs
+    # meshes: a sampled depth field stands in for the exact (slow) distance while growing, the one
+    # the resolution checks sampled (r/4 .. r/2, 5e5 nodes at most)
+    fast = probe.scaled(1.0 / L, rs) if isinstance(rs, S.Mesh) else rs
     if not csg:
         field_ = (fast if isinstance(fast, S.DepthField) else S.DepthField(rs, max(pr.radii[0] / 2, S._grid_spacing(
             rs, max_points=5e5)))) if K > 1 else None
@@ -1137,6 +1149,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     return dict(timings=timings, rounds=dict(count=len(grower.rounds), per_layer=per_layer,
                                              created=[r["created"] for r in grower.rounds],
                                              lattice_core={k + 1: len(c) for k, c in grower.cores.items()},
+                                             sweeps={k + 1: g for k, g in sorted(grower.gains.items())},
                                              polished=polished),
                 boundary=boundary_info)
 
@@ -1260,7 +1273,7 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
 def _sunk_skin(shape, x, skin, radius, spacing, surface):
     """The skin particles sunk under a hole of the sheet, and what becomes of them.
 
-    Sunk: outermost (the nearest centre of some ``surface`` sample) yet deeper than the
+    Sunk: outermost (the nearest centre of some ``surface`` sample, to POLISH_MARGIN) yet deeper than the
     outer-layer target.  Where every other particle is POLISH_ROOM spacings away or more on the
     contact surface (depth ``radius``) above it, a sunk particle moves there; else the hole is a
     window the ring of sheet particles around it leaves, too small for a particle, and the one
@@ -1270,7 +1283,8 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface):
     surface there.  Returns (how many are sunk, indices into ``x`` of those that move, their
     positions, indices of those that go)."""
     ids = np.flatnonzero(skin)
-    outer = ids[np.unique(cKDTree(x[ids]).query(surface, workers=-1)[1])]
+    dist, near = cKDTree(x[ids]).query(surface, k=POLISH_NEAREST, workers=-1)
+    outer = ids[np.unique(near[dist - dist[:, :1] <= POLISH_MARGIN * radius])]
     sunk = outer[shape.depth(x[outer]) > (1 + 2 * TARGETS["outer_gap"]) * radius]
     if len(sunk) == 0:
         return 0, sunk, np.zeros((0, 3)), sunk

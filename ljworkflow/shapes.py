@@ -1346,6 +1346,15 @@ class DepthField(Shape):
     def volume(self):
         return self.shape.volume
 
+    def scaled(self, f, shape: Shape | None = None) -> "DepthField":
+        """The field of ``shape.scaled(f)`` (or of ``shape``, that shape already scaled): grid and
+        values scaled, nothing evaluated again (a mesh's grid of 5e5 nodes costs ~8 s)."""
+        out = object.__new__(DepthField)
+        out.shape, out.spacing, out.pad = shape if shape is not None else self.shape.scaled(f), self.spacing * f, self.pad * f
+        out.axes = tuple(a * f for a in self.axes)
+        out.values, out.origin = self.values * f, self.origin * f
+        return out
+
     def iso(self, level: float):
         """Iso-surface ``depth == level``: a trimesh (3D) or a list of (m, 2) polylines (2D)."""
         from skimage import measure
@@ -1517,8 +1526,9 @@ def thin(points: np.ndarray, min_distance: float, seed: int = 0, priority: np.nd
 
 
 def probe_spacing(shape: Shape, radius: float) -> float:
-    """Grid spacing for resolution checks: r/4 .. r/2, coarser only above 1e6 points (3e5 for meshes)."""
-    cap = _grid_spacing(shape, max_points=3e5 if isinstance(shape, Mesh) else 1e6)
+    """Grid spacing for resolution checks: r/4 .. r/2, coarser only above 1e6 points (5e5 for
+    meshes, whose grid the fill then reuses for its depths: exact mesh depths cost ~16 us each)."""
+    cap = _grid_spacing(shape, max_points=5e5 if isinstance(shape, Mesh) else 1e6)
     return max(min(radius / 2, max(radius / 4, _grid_spacing(shape))), cap)
 
 

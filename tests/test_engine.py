@@ -97,6 +97,34 @@ def test_read_data_reads_lammps_write_data_exactly(run_dir):
     assert np.abs(v).max() > 0.1  # the velocities really were read, not left zero
 
 
+def test_write_data_round_trips_every_value_bit_for_bit_and_refuses_non_finite(tmp_path):
+    """Our data files: positions, diameters, densities and velocities read back (by us and by
+    LAMMPS) exactly as written, whatever their magnitude; a NaN never reaches a file."""
+    from ljworkflow.particles import ParticleModel, read_data, write_data
+    from ljworkflow.units import Scales
+
+    rng = np.random.default_rng(3)
+    n = 500
+    x = rng.normal(size=(n, 3)) * 10.0 ** rng.integers(-6, 6, size=(n, 1))
+    t = rng.integers(1, 4, n)
+    model = ParticleModel(x, np.array([0.5, 0.25, 1e-3])[t - 1], t, rng.uniform(0.1, 2.0, n),
+                          velocities=rng.normal(size=(n, 3)), box=np.array([[-1e7] * 3, [1e7] * 3]))
+    write_data(model, tmp_path / "m.data", Scales())
+    back = read_data(tmp_path / "m.data", Scales())
+    assert (back.ids == model.ids).all() and (back.types == model.types).all()
+    assert (back.positions == model.positions).all() and (back.velocities == model.velocities).all()
+    assert (back.radii == model.radii).all()
+    np.testing.assert_allclose(back.masses, model.masses, rtol=1e-14)  # through the density
+    with engine.Simulation(tmp_path) as sim:
+        sim.commands("units lj\natom_style sphere\nread_data m.data")
+        np.testing.assert_array_equal(sim.gather("x"), model.positions)
+    v = model.velocities.copy()
+    v[7, 1] = np.inf
+    with pytest.raises(errors.InvalidInput, match="finite"):
+        write_data(ParticleModel(x, 0.5, 1, 1.0, velocities=v), tmp_path / "bad.data", Scales())
+    assert not (tmp_path / "bad.data").exists()
+
+
 def test_injected_identifier_refused_and_odd_paths_work(tmp_path):
     with pytest.raises(errors.InvalidInput, match="identifier"):
         engine.render("lj_block.lmp.j2", **BLOCK) and engine.ident("x\nshell touch pwned")

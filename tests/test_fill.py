@@ -36,6 +36,17 @@ def test_growth_fill_meets_the_figures(sphere_fill):
     assert 8 < a["mean_coordination"] < 13
 
 
+def test_growth_ends_at_a_quiet_sweep(sphere_fill):
+    """The sweeps stop at the first whose creations (with its fronts) are below GROWTH_QUIET of the
+    layer; every sweep before it created more; the manifest lists them (rounds.sweeps)."""
+    rounds = json.loads((sphere_fill.run_dir / "manifest.json").read_text())["rounds"]
+    gains = rounds["sweeps"]["1"]
+    size = np.cumsum(gains)
+    assert size[-1] == rounds["per_layer"]["1"]  # every particle grown is counted once
+    assert len(gains) >= 3 and gains[-1] < F.GROWTH_QUIET * size[-1]
+    assert all(gains[i] >= F.GROWTH_QUIET * size[i] for i in range(1, len(gains) - 1)), gains
+
+
 def test_run_directory_contract(sphere_fill):
     d = sphere_fill.run_dir
     m = json.loads((d / "manifest.json").read_text())
@@ -402,6 +413,21 @@ def test_sunk_skin_in_a_window_too_small_goes_one_with_room_rises():
     assert count == 2
     assert list(up) == [len(x) - 2] and np.allclose(raised, [[*hole, -r]], atol=1e-9)
     assert list(gone) == [len(x) - 1]
+
+
+def test_sunk_skin_nearly_outermost_counts():
+    """A sample of the surface 1.77 r from a skin particle (depth r) and 0.014 r farther from one
+    1.7 r deep: that one is nearest only in a sliver of the surface a few random samples miss
+    (the scan-like mesh at 100k: nearest to one of the figure's 10,000 samples, to none of 3M).
+    Within POLISH_MARGIN of the nearest, it counts as outermost: sunk, and raised (room above)."""
+    box = S.Block((-20, -20, -20), (20, 20, 0))
+    x = np.array([[0.0, 0.0, -1.0], [2.0, 0.0, -1.7]])
+    s = np.array([[1.46, 0.0, 0.0]])
+    d = np.linalg.norm(x - s, axis=1)
+    assert 0 < d[1] - d[0] < F.POLISH_MARGIN  # the premise: the deep one second, and close
+    count, up, raised, gone = F._sunk_skin(box, x, np.ones(2, bool), 1.0, 2 * 0.978, s)
+    assert count == 1 and list(up) == [1] and len(gone) == 0
+    np.testing.assert_allclose(raised, [[2.0, 0.0, -1.0]], atol=1e-9)
 
 
 @pytest.mark.parametrize("removed", [0, 13])
