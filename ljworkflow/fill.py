@@ -1125,14 +1125,17 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
 
     atomic_write_text(rd.file("in.lmp"), deck)
 
-    def final_relaxation():
-        if ranks > 1:
-            from .engine import run_mpirun
+    in_lammps = _Stopwatch()
 
-            run_mpirun(rd.path, np=ranks)
-        else:
-            with Simulation(rd.path) as sim:
-                sim.file("in.lmp")
+    def final_relaxation():
+        with in_lammps:
+            if ranks > 1:
+                from .engine import run_mpirun
+
+                run_mpirun(rd.path, np=ranks)
+            else:
+                with Simulation(rd.path) as sim:
+                    sim.file("in.lmp")
 
     t1 = time.perf_counter()
     final_relaxation()
@@ -1140,9 +1143,10 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
                                  POLISH_SAMPLES * _surface_measure(rs, dim) / lays[0].spacing ** (dim - 1))))
     surface = S.surface_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
     polish_setup = render("fill_relax.lmp.j2", **dict(relax, polish=True, title="ljworkflow fill: the skin's polish"))
-    polished = _polish(rd, Simulation, polish_setup, rs, fast, lays, dim, ntypes, surface, rng, final_relaxation)
+    polished = _polish(rd, Simulation, polish_setup, rs, fast, lays, dim, ntypes, surface, rng, final_relaxation,
+                       in_lammps)
     t_final = time.perf_counter() - t1
-    lammps_time += t_final
+    lammps_time += in_lammps.seconds  # the polish's searches are Python
     python_grow = sum(r["python_s"] for r in grower.rounds)
     timings = dict(setup_s=t_setup, lammps_s=lammps_time, python_candidates_s=python_grow, final_relax_s=t_final,
                    final_ranks=ranks)
@@ -1154,7 +1158,19 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
                 boundary=boundary_info)
 
 
-def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng, final_relaxation):
+class _Stopwatch:
+    """Seconds inside LAMMPS, summed over the ``with`` blocks that call it."""
+
+    seconds = 0.0
+
+    def __enter__(self):
+        self._t0 = time.perf_counter()
+
+    def __exit__(self, *exc):
+        self.seconds += time.perf_counter() - self._t0
+
+
+def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng, final_relaxation, in_lammps):
     """The skin's polish after in.lmp: sunk skin particles raised or removed (:func:`_sunk_skin`),
     voids filled (:func:`_voids`), each change relaxed where it is; then in.lmp again from the
     polished grown.data, so that in.lmp alone still turns grown.data into object.data.
@@ -1168,8 +1184,9 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
     POLISH_PASSES passes, until one finds nothing, then in.lmp; POLISH_ROUNDS rounds at most,
     while in.lmp's result has sunk particles.  The state before the polish comes back if the last
     rerun leaves more defects than it had (a crowded sheet, where a raised particle pushes
-    another down).  Returns the manifest's ``rounds.polished``: particles raised, removed, created
-    in voids; in.lmp reruns; sunk particles and voids the last of them left."""
+    another down).  ``in_lammps`` times the LAMMPS calls (the searches are Python).  Returns the
+    manifest's ``rounds.polished``: particles raised, removed, created in voids; in.lmp reruns;
+    sunk particles and voids the last of them left."""
     from .engine import render
     from .rundir import atomic_write_text
 
@@ -1216,21 +1233,23 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
     for _ in range(POLISH_ROUNDS):
         write_data(replace(relaxed, velocities=None), rd.file("grown.data"), Scales(dimension=dim), ntypes=ntypes)
         with Simulation(rd.path, log="log.polish.lammps") as sim:
-            sim.commands(setup)
+            with in_lammps:
+                sim.commands(setup)
             ids, x, types = relaxed.ids, relaxed.positions, relaxed.types  # object atoms, id order
             for _ in range(POLISH_PASSES):
                 up, raised, gone, voids, void_types = change
-                sim.set_positions(ids[up], raised)
-                if len(gone):
-                    every = sim.gather("id")
-                    sim.set_flags("ljw_mobile", every, np.isin(every, ids[gone]).astype(int))
-                    sim.commands(regroup)
-                    sim.command("delete_atoms group ljw_mobile compress no")
-                for k in np.unique(void_types):
-                    new = void_types == k
-                    lay = lays[k - 1]
-                    sim.create_atoms(np.full(new.sum(), k), voids[new], np.full(new.sum(), lay.radius),
-                                     np.full(new.sum(), lay.mass), group=f"ljw_t{k}")
+                with in_lammps:
+                    sim.set_positions(ids[up], raised)
+                    if len(gone):
+                        every = sim.gather("id")
+                        sim.set_flags("ljw_mobile", every, np.isin(every, ids[gone]).astype(int))
+                        sim.commands(regroup)
+                        sim.command("delete_atoms group ljw_mobile compress no")
+                    for k in np.unique(void_types):
+                        new = void_types == k
+                        lay = lays[k - 1]
+                        sim.create_atoms(np.full(new.sum(), k), voids[new], np.full(new.sum(), lay.radius),
+                                         np.full(new.sum(), lay.mass), group=f"ljw_t{k}")
                 polished += (len(up), len(gone), len(voids))
                 raised_ids = np.union1d(raised_ids, ids[up])
                 removed = np.concatenate([removed[0], x[gone]]), np.concatenate([removed[1], types[gone]])
@@ -1240,9 +1259,10 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
                 obj = kinds <= K
                 near = np.isfinite(cKDTree(sites).query(sim.gather("x"), workers=-1,
                                                         distance_upper_bound=ACTIVE_RANGE * spacings.max())[0])
-                sim.set_flags("ljw_mobile", every, (near & obj).astype(int))
-                sim.commands(regroup)
-                sim.commands(minimise)  # moves atoms only: ids and types stay
+                with in_lammps:
+                    sim.set_flags("ljw_mobile", every, (near & obj).astype(int))
+                    sim.commands(regroup)
+                    sim.commands(minimise)  # moves atoms only: ids and types stay
                 ids, x, types = every[obj], sim.gather("x")[obj], kinds[obj]
                 sunk, nvoids, change = defects(ids, x, types)
                 if sunk + nvoids == 0:
