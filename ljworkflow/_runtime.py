@@ -73,6 +73,22 @@ def executable(name: str) -> Path:
     raise ExecutableMissing(f"executable {name!r} not found beside {sys.executable} nor on PATH. Fix: {fix}")
 
 
+@lru_cache(maxsize=1)
+def rank_executable() -> Path:
+    """The LAMMPS binary itself, for ``mpirun``'s ranks.  The wheel's ``bin/lmp`` is a Python
+    wrapper that runs it as a child (``subprocess.call``): a rank that mpirun stops (SIGINT or
+    SIGTERM to the job) ends the wrapper and leaves the binary running, orphaned, on its core.
+    The binary needs only the loader path of :func:`subprocess_env`."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("lammps")
+    if spec is not None and spec.origin:
+        binary = Path(spec.origin).parent / "lmp"
+        if binary.is_file() and os.access(binary, os.X_OK):
+            return binary
+    return executable("lmp")
+
+
 def subprocess_env() -> dict[str, str]:
     """Environment for child processes (``lmp``, ``mpirun``): the venv's lib on the loader path."""
     env = dict(os.environ)

@@ -456,10 +456,11 @@ class Simulation:
 
 
 def mpirun_command(np_: int, deck: str = "in.lmp", log: str = "log.lammps") -> list[str]:
-    """``mpirun -np N lmp -in in.lmp -log log.lammps`` with this environment's executables."""
+    """``mpirun -np N lmp -in in.lmp -log log.lammps`` with this environment's executables (the
+    LAMMPS binary itself: :func:`_runtime.rank_executable`)."""
     if int(np_) < 1:
         raise InvalidInput("np", np_, "number of MPI ranks must be >= 1")
-    return [str(_runtime.executable("mpirun")), "-np", str(int(np_)), str(_runtime.executable("lmp")),
+    return [str(_runtime.executable("mpirun")), "-np", str(int(np_)), str(_runtime.rank_executable()),
             "-nocite", "-in", deck, "-log", log]
 
 

@@ -209,13 +209,31 @@ def _start_long_job(tmp_path, np_):
     return rd, proc
 
 
+def _processes_in(directory) -> list[int]:
+    """pids of the processes working in ``directory`` (a LAMMPS rank left running)."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        try:
+            if proc.name.isdigit() and Path(os.readlink(proc / "cwd")) == Path(directory).resolve():
+                pids.append(int(proc.name))
+        except OSError:  # gone meanwhile, or not ours
+            pass
+    return pids
+
+
 @pytest.mark.parametrize("np_", [1, 2])
 def test_sigint_gives_interrupted(tmp_path, np_):
+    """SIGINT stops the job, says so, and leaves no rank running: the wheel's bin/lmp wrapper,
+    signalled by mpirun, used to leave its LAMMPS binary computing on, orphaned."""
     rd, proc = _start_long_job(tmp_path, np_)
     proc.send_signal(signal.SIGINT)
     assert proc.wait(60) != 0
     assert read_manifest(rd.path)["status"] == "interrupted"
     assert read_status(rd.path)["status"] == "interrupted"
+    deadline = time.time() + 10
+    while _processes_in(rd.path) and time.time() < deadline:
+        time.sleep(0.2)
+    assert _processes_in(rd.path) == []
 
 
 def test_sigkill_never_looks_complete(tmp_path):
