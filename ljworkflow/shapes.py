@@ -1316,11 +1316,32 @@ class DepthField(Shape):
         h = self.spacing
         pad = max(self.pad, 2 * h)
         self.axes = tuple(np.arange(lo[k] - pad, hi[k] + pad + 0.5 * h, h) for k in range(d))
+        self.origin = np.array([a[0] for a in self.axes])  # the grid's first node
+        self.values = self._sampled(pad).reshape([len(a) for a in self.axes])
+
+    def _sampled(self, pad) -> np.ndarray:
+        """The depths at the nodes (flat, C order).  A mesh's (exact depths ~15 us each) are exact
+        inside and up to ``pad`` outside only: beyond, the interpolation of a grid twice as coarse
+        stands in, within sqrt(D) * 2 spacings of the truth (1-Lipschitz), its sign exact.  The
+        nodes more than 3 r outside were 60 % of the scan-like mesh's grid at 100k particles."""
+        d, h = self.shape.dimension, self.spacing
         g = np.stack(np.meshgrid(*self.axes, indexing="ij"), -1).reshape(-1, d)
         pts = np.zeros((len(g), 3))
         pts[:, :d] = g
-        self.values = self.shape.depth(pts).reshape([len(a) for a in self.axes])
-        self.origin = np.array([a[0] for a in self.axes])  # the grid's first node
+        if not isinstance(_base_and_level(self.shape)[0], Mesh) or len(g) < FAR_FIELD_FROM:
+            return self.shape.depth(pts)
+        from scipy import ndimage
+
+        coarse_axes = [np.arange(len(a) // 2 + 2) * 2 * h + a[0] for a in self.axes]  # covers every node
+        c = np.stack(np.meshgrid(*coarse_axes, indexing="ij"), -1).reshape(-1, d)
+        cp = np.zeros((len(c), 3))
+        cp[:, :d] = c
+        coarse = self.shape.depth(cp).reshape([len(a) for a in coarse_axes])
+        idx = np.stack(np.meshgrid(*[np.arange(len(a)) / 2.0 for a in self.axes], indexing="ij"), -1).reshape(-1, d)
+        out = ndimage.map_coordinates(coarse, idx.T, order=1, mode="nearest")
+        near = out > -(pad + 2 * math.sqrt(d) * h)
+        out[near] = self.shape.depth(pts[near])
+        return out
 
     def depth(self, points):
         """Trilinear (bilinear in 2D) interpolation; -inf beyond the grid.  ndimage's regular-grid
@@ -1523,6 +1544,10 @@ def thin(points: np.ndarray, min_distance: float, seed: int = 0, priority: np.nd
 
 # --------------------------------------------------------------------------------------
 # under-resolved regions
+
+
+#: Grids of this many nodes or more sample a mesh's far outside from a coarser grid (DepthField).
+FAR_FIELD_FROM = 20_000
 
 
 def probe_spacing(shape: Shape, radius: float) -> float:

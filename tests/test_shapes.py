@@ -234,6 +234,31 @@ def test_depth_field_interpolates_its_grid(dim):
     np.testing.assert_allclose(b[np.isfinite(a)], a[np.isfinite(a)], atol=1e-12)
 
 
+def test_mesh_depth_field_is_exact_where_it_counts(monkeypatch):
+    """A mesh's field (a rod along its box's diagonal): every node inside or within ``pad``
+    outside holds the exact depth; the far outside, from a grid twice as coarse, is within its
+    bound (sqrt(3) * 2 spacings) and negative; far fewer exact depths than nodes."""
+    import trimesh
+
+    rod = trimesh.creation.cylinder(radius=0.1, height=2.0, sections=32)  # along a diagonal of its box
+    rod.apply_transform(trimesh.geometry.align_vectors([0, 0, 1], [1, 1, 1]))
+    mesh = S.check_mesh(rod)
+    calls = []
+    depth = S._mesh_depth
+    monkeypatch.setattr(S, "_mesh_depth", lambda q, p, **kw: calls.append(len(p)) or depth(q, p, **kw))
+    monkeypatch.setattr(S, "FAR_FIELD_FROM", 1000)
+    far = S.DepthField(mesh, 0.04, pad=0.1)
+    exact_count = sum(calls)
+    monkeypatch.setattr(S, "FAR_FIELD_FROM", 10**12)
+    full = S.DepthField(mesh, 0.04, pad=0.1)
+    assert far.values.shape == full.values.shape
+    a, b = far.values.ravel(), full.values.ravel()
+    near = b > -0.1
+    assert np.array_equal(a[near], b[near])
+    assert (a[~near] < 0).all() and np.abs(a - b).max() <= 2 * math.sqrt(3) * 0.04
+    assert exact_count < 0.6 * a.size, (exact_count, a.size)
+
+
 @pytest.mark.parametrize("name", ["cube_with_holes.toml", "plate_with_holes.json", "fin.toml"])
 def test_example_description_files(name):
     shape = S.read_shape(EXAMPLES / name)
