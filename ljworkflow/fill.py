@@ -1293,8 +1293,8 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
 def _sunk_skin(shape, x, skin, radius, spacing, surface):
     """The skin particles sunk under a hole of the sheet, and what becomes of them.
 
-    Sunk: outermost (the nearest centre of some ``surface`` sample, to POLISH_MARGIN) yet deeper than the
-    outer-layer target.  Where every other particle is POLISH_ROOM spacings away or more on the
+    Sunk: outermost (the nearest centre of some ``surface`` sample, to POLISH_MARGIN) yet deeper
+    than the outer-layer target.  Where every other particle is POLISH_ROOM spacings away or more on the
     contact surface (depth ``radius``) above it, a sunk particle moves there; else the hole is a
     window the ring of sheet particles around it leaves, too small for a particle, and the one
     under it goes: it sits in a site the final relaxation keeps (scan-like mesh: 0.85 a of room
@@ -1303,7 +1303,8 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface):
     surface there.  Returns (how many are sunk, indices into ``x`` of those that move, their
     positions, indices of those that go)."""
     ids = np.flatnonzero(skin)
-    dist, near = cKDTree(x[ids]).query(surface, k=POLISH_NEAREST, workers=-1)
+    k = min(POLISH_NEAREST, len(ids))
+    dist, near = (a.reshape(len(surface), k) for a in cKDTree(x[ids]).query(surface, k=k, workers=-1))
     outer = ids[np.unique(near[dist - dist[:, :1] <= POLISH_MARGIN * radius])]
     sunk = outer[shape.depth(x[outer]) > (1 + 2 * TARGETS["outer_gap"]) * radius]
     if len(sunk) == 0:
