@@ -1062,7 +1062,8 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
         setup = render("fill_grow.lmp.j2", title="ljworkflow fill (in-process growth)", scales=sc, dimension=dim,
                        boundary=boundary, box=box, ntypes=ntypes, groups=groups, tables=tab,
                        walls=walls_info, separations="separations.data" if (not csg and nwall > 1) else None,
-                       neighbor_skin=NEIGHBOR_SKIN * rmax, region_cmds=region_cmds, thermo_every=100000)
+                       neighbor_skin=NEIGHBOR_SKIN * rmax, region_cmds=region_cmds, thermo_every=100000,
+                       threads=ranks)
         sim.commands(setup)
         lammps_time += time.perf_counter() - t1
         grower = _Grower(sim, fast, pr, lays, dim, rng, bar, relax_steps)
@@ -1119,7 +1120,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
                  groups=[dict(id=f"ljw_t{k + 1}", type=k + 1) for k in range(K)], tables=tab, walls=final_walls,
                  neighbor_skin=NEIGHBOR_SKIN * rmax, exclude=excl, region_cmds=final_regions, region_wall_fixes=rw,
                  dmax=0.1 * min(pr.radii), etol=FINAL_ETOL, ftol=1e-6, thermo_every=max(final_steps // 10, 1),
-                 steps=final_steps, output="object.data", polish=False)
+                 steps=final_steps, output="object.data", polish=False, threads=1)
     deck = render("fill_relax.lmp.j2", **relax)
     from .rundir import atomic_write_text
 
@@ -1142,7 +1143,8 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     n_surface = int(min(4e6, max(POLISH_MIN_SAMPLES,
                                  POLISH_SAMPLES * _surface_measure(rs, dim) / lays[0].spacing ** (dim - 1))))
     surface = S.surface_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
-    polish_setup = render("fill_relax.lmp.j2", **dict(relax, polish=True, title="ljworkflow fill: the skin's polish"))
+    polish_setup = render("fill_relax.lmp.j2", **dict(relax, polish=True, threads=ranks,
+                                                       title="ljworkflow fill: the skin's polish"))
     polished = _polish(rd, Simulation, polish_setup, rs, fast, lays, dim, ntypes, surface, rng, final_relaxation,
                        in_lammps)
     t_final = time.perf_counter() - t1

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -585,6 +586,9 @@ def test_big_sweeps_relax_on_two_ranks_through_mpirun(tmp_path, monkeypatch, met
     log = (res.run_dir / F.SWEEPS_LOG).read_text()
     assert "with 2 MPI tasks" in log and all(r in log for r in relaxations)
     assert log.count("Loop time") == (1 if method == "lattice" else log.count("Minimization stats"))
+    # the in-process instance, alone meanwhile, threads its neighbour builds; in.lmp does not
+    assert re.search(r"pair build: \S+/omp\n", (res.run_dir / "log.fill.lammps").read_text())
+    assert "package" not in (res.run_dir / "in.lmp").read_text()
     assert not [f for f in (F.SWEEP_STATE, F.SWEEP_DECK, F.SWEEP_OUT, F.SWEEP_LOG) if (res.run_dir / f).exists()]
 
 

@@ -70,7 +70,7 @@ def test_lammps_regions_match_python_inside_test(tmp_path):
     text = render("fill_grow.lmp.j2", title="region test", scales=__import__("ljworkflow.units").units.Scales(),
                   dimension=3, boundary="f f f", box=np.array([lo - 1, hi + 1]), ntypes=1, groups=[],
                   tables=_dummy_tables(), walls=None, separations=None, neighbor_skin=0.3, region_cmds=cmds,
-                  thermo_every=1)
+                  thermo_every=1, threads=1)
     with Simulation(tmp_path, log=None) as sim:
         sim.commands(text)
         sim.create_atoms(np.ones(len(p), int), p, np.full(len(p), 0.01), np.ones(len(p)))
@@ -94,7 +94,7 @@ def test_flush_faces_of_a_union_keep_their_wall(tmp_path):
     text = render("fill_grow.lmp.j2", title="flush faces", scales=__import__("ljworkflow.units").units.Scales(),
                   dimension=3, boundary="f f f", box=np.array([[-1.0, -1, -1], [5, 5, 5]]), ntypes=1, groups=[],
                   tables=_dummy_tables(), walls=None, separations=None, neighbor_skin=0.3, region_cmds=cmds,
-                  thermo_every=1)
+                  thermo_every=1, threads=1)
     with Simulation(tmp_path, log=None) as sim:
         sim.commands(text)
         sim.create_atoms(np.ones(1, int), np.array([[0.3, 2.0, 1.5]]), np.full(1, 0.01), np.ones(1))
