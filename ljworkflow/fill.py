@@ -136,6 +136,7 @@ SWEEP_MOVED = 0.05
 #: fill_sweep.lmp.j2 through mpirun and the positions come back, ~2 s of files at 100k atoms
 #: against a relaxation 1.7x faster on 2 cores.
 SWEEP_STATE, SWEEP_DECK, SWEEP_OUT, SWEEP_LOG = ".ljw_sweep.data", ".ljw_sweep.lmp", ".ljw_sweep.xyz", ".ljw_sweep.log"
+POLISH_STATE, POLISH_WALLS = ".ljw_polish.data", ".ljw_polish_walls.data"  # the polish's sub-system (_relaxed_near)
 SWEEPS_LOG = "log.sweeps.lammps"  # every such sweep's log, one after the other
 #: A lattice fill sweeps its layer this many times, the first without relaxing (the clipped
 #: lattice is at its minimum), the next after SWEEP_RELAX rounds of damped steps; in.lmp
@@ -1142,11 +1143,16 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     final_relaxation()
     n_surface = int(min(4e6, max(POLISH_MIN_SAMPLES,
                                  POLISH_SAMPLES * _surface_measure(rs, dim) / lays[0].spacing ** (dim - 1))))
-    surface = S.surface_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
-    polish_setup = render("fill_relax.lmp.j2", **dict(relax, polish=True, threads=ranks,
-                                                       title="ljworkflow fill: the skin's polish"))
-    polished = _polish(rd, Simulation, polish_setup, rs, fast, lays, dim, ntypes, surface, rng, final_relaxation,
-                       in_lammps)
+    surface = polish_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
+
+    def polish_setup(grown, walls_file):
+        return render("fill_relax.lmp.j2", **dict(relax, grown=grown, polish=True, threads=ranks,
+                                                  walls=final_walls and dict(final_walls, file=walls_file),
+                                                  title="ljworkflow fill: the skin's polish, a sub-system"))
+
+    walls_model = None if csg else _wall_model(surf_pts[:1], K + 1, box, dim)
+    polished = _polish(rd, Simulation, polish_setup, walls_model, rs, fast, lays, dim, ntypes, surface, rng,
+                       final_relaxation, in_lammps, cutoffs=(rc_max, walls_info["cutoff"] if walls_info else 0.0))
     t_final = time.perf_counter() - t1
     lammps_time += in_lammps.seconds  # the polish's searches are Python
     python_grow = sum(r["python_s"] for r in grower.rounds)
@@ -1172,27 +1178,30 @@ class _Stopwatch:
         self.seconds += time.perf_counter() - self._t0
 
 
-def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng, final_relaxation, in_lammps):
+def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surface, rng, final_relaxation,
+            in_lammps, cutoffs):
     """The skin's polish after in.lmp: sunk skin particles raised or removed (:func:`_sunk_skin`),
     voids filled (:func:`_voids`), each change relaxed where it is; then in.lmp again from the
     polished grown.data, so that in.lmp alone still turns grown.data into object.data.
 
-    The changes relax in-process (``setup``: fill_relax.lmp.j2 in polish mode, one rank): the
-    atoms within ACTIVE_RANGE spacings of a change move to a local minimum (the sweeps' CG), and
-    pairs of two still atoms leave the lists, so the energy tolerance is one of the energy near
-    the changes.  in.lmp's is one of the whole object's: rerun for a few changes at 100k
-    particles it stopped after 1-3 iterations with the new particles where they were put (a
-    growth fill of the scan-like mesh: 6 passes, never clean).  Each round: at most
-    POLISH_PASSES passes, until one finds nothing, then in.lmp; POLISH_ROUNDS rounds at most,
-    while in.lmp's result has sunk particles.  The state before the polish comes back if the last
-    rerun leaves more defects than it had (a crowded sheet, where a raised particle pushes
-    another down).  ``in_lammps`` times the LAMMPS calls (the searches are Python).  Returns the
-    manifest's ``rounds.polished``: particles raised, removed, created in voids; in.lmp reruns;
-    sunk particles and voids the last of them left."""
+    The changes relax in-process, in a sub-system (:func:`_relaxed_near`): the atoms within
+    ACTIVE_RANGE spacings of a change move to a local minimum (the sweeps' CG), the others
+    within their interaction range hold, and pairs of two still atoms are out of the lists, so
+    the energy tolerance is one of the energy near the changes.  in.lmp's is one of the whole
+    object's: rerun for a few changes at 100k particles it stopped after 1-3 iterations with the
+    new particles where they were put (a growth fill of the scan-like mesh: 6 passes, never
+    clean).  Each round: at most POLISH_PASSES passes, until one finds nothing, then in.lmp;
+    POLISH_ROUNDS rounds at most, while in.lmp's result has sunk particles.  The state before
+    the polish comes back if the last rerun leaves more defects than it had (a crowded sheet,
+    where a raised particle pushes another down).  ``setup(grown, walls file)``: fill_relax.lmp.j2
+    in polish mode; ``walls``: the input surface's wall particles (reduced units), None for CSG;
+    ``cutoffs``: the pairs' and the wall pairs' longest.
+    ``in_lammps`` times the LAMMPS calls (the searches are Python).  Returns the manifest's
+    ``rounds.polished``: particles raised, removed, created in voids; in.lmp reruns; sunk
+    particles and voids the last of them left."""
     from .engine import render
     from .rundir import atomic_write_text
 
-    K = len(lays)
     spacings = np.array([lay.spacing for lay in lays])
     raised_ids = np.zeros(0, np.int64)  # ids of the particles raised so far
     removed = np.zeros((0, 3)), np.zeros(0, np.int64)  # sites and types of the particles removed so far
@@ -1220,7 +1229,7 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
 
     def relaxed_object():
         m = read_data(rd.file("object.data"), Scales(dimension=dim))
-        return m.select(np.argsort(m.ids))  # id order, as Simulation.gather
+        return replace(m.select(np.argsort(m.ids)), velocities=None)  # id order
 
     relaxed = relaxed_object()
     sunk, nvoids, change = defects(relaxed.ids, relaxed.positions, relaxed.types)
@@ -1229,61 +1238,49 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
     before = (sunk, nvoids), {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}
     polished = np.zeros(3, int)
     reruns = 0
-    regroup = render("fill_mobile.lmp.j2")
-    minimise = render("fill_minimise.lmp.j2", dmax=0.1 * min(lay.radius for lay in lays), etol=SWEEP_ETOL,
-                      iterations=SWEEP_ITERATIONS)
-    for _ in range(POLISH_ROUNDS):
-        write_data(replace(relaxed, velocities=None), rd.file("grown.data"), Scales(dimension=dim), ntypes=ntypes)
-        with Simulation(rd.path, log="log.polish.lammps") as sim:
-            with in_lammps:
-                sim.commands(setup)
-            ids, x, types = relaxed.ids, relaxed.positions, relaxed.types  # object atoms, id order
+    reach, travel = ACTIVE_RANGE * spacings.max(), spacings.max()
+    near = dict(rd=rd, setup=setup, walls=walls, nobject=len(lays), ntypes=ntypes, reach=reach,
+                halo=(reach + cutoffs[0] + travel, reach + cutoffs[1] + travel), regroup=render("fill_mobile.lmp.j2"),
+                minimise=render("fill_minimise.lmp.j2", dmax=0.1 * min(lay.radius for lay in lays), etol=SWEEP_ETOL,
+                                iterations=SWEEP_ITERATIONS), in_lammps=in_lammps)
+    with Simulation(rd.path, log="log.polish.lammps") as sim:
+        for _ in range(POLISH_ROUNDS):
+            model = relaxed  # object atoms, id order
             for _ in range(POLISH_PASSES):
                 up, raised, gone, voids, void_types = change
-                with in_lammps:
-                    sim.set_positions(ids[up], raised)
-                    if len(gone):
-                        every = sim.gather("id")
-                        sim.set_flags("ljw_mobile", every, np.isin(every, ids[gone]).astype(int))
-                        sim.commands(regroup)
-                        sim.command("delete_atoms group ljw_mobile compress no")
-                    for k in np.unique(void_types):
-                        new = void_types == k
-                        lay = lays[k - 1]
-                        sim.create_atoms(np.full(new.sum(), k), voids[new], np.full(new.sum(), lay.radius),
-                                         np.full(new.sum(), lay.mass), group=f"ljw_t{k}")
+                x = model.positions.copy()
+                x[up] = raised
                 polished += (len(up), len(gone), len(voids))
-                raised_ids = np.union1d(raised_ids, ids[up])
-                removed = np.concatenate([removed[0], x[gone]]), np.concatenate([removed[1], types[gone]])
-                # the atoms near the changes move, the rest holds
-                sites = np.concatenate([raised, x[gone], voids])
-                every, kinds = sim.gather("id"), sim.gather("type")
-                obj = kinds <= K
-                near = np.isfinite(cKDTree(sites).query(sim.gather("x"), workers=-1,
-                                                        distance_upper_bound=ACTIVE_RANGE * spacings.max())[0])
-                with in_lammps:
-                    sim.set_flags("ljw_mobile", every, (near & obj).astype(int))
-                    sim.commands(regroup)
-                    sim.commands(minimise)  # moves atoms only: ids and types stay
-                ids, x, types = every[obj], sim.gather("x")[obj], kinds[obj]
-                sunk, nvoids, change = defects(ids, x, types)
+                raised_ids = np.union1d(raised_ids, model.ids[up])
+                sites = np.concatenate([raised, model.positions[gone], voids])  # the atoms near them move
+                removed = np.concatenate([removed[0], model.positions[gone]]), np.concatenate([removed[1], model.types[gone]])
+                radius = np.array([lay.radius for lay in lays])[void_types - 1]
+                mass = np.array([lay.mass for lay in lays])[void_types - 1]
+                keep = np.setdiff1d(np.arange(len(model)), gone)
+                start = int(model.ids.max()) + 1 if len(model) else 1
+                model = ParticleModel(np.concatenate([x[keep], voids]),
+                                      np.concatenate([model.radii[keep], radius]),
+                                      np.concatenate([model.types[keep], void_types]),
+                                      np.concatenate([model.masses[keep], mass]),
+                                      ids=np.concatenate([model.ids[keep], start + np.arange(len(voids))]),
+                                      box=model.box, dimension=dim)
+                model = _relaxed_near(sim, model, sites, **near)
+                sunk, nvoids, change = defects(model.ids, model.positions, model.types)
                 if sunk + nvoids == 0:
                     break
-            polished_model = ParticleModel(x, sim.gather("radius")[obj], types, sim.gather("mass")[obj], ids=ids,
-                                           box=relaxed.box, dimension=dim)
-        write_data(polished_model, rd.file("grown.data"), Scales(dimension=dim), ntypes=ntypes,
-                   title="ljworkflow fill: layers as grown and relaxed, sunk skin particles raised or removed, "
-                         "voids filled and relaxed around, before the final relaxation")
-        final_relaxation()
-        reruns += 1
-        relaxed = relaxed_object()
-        sunk, nvoids, change = defects(relaxed.ids, relaxed.positions, relaxed.types)
-        # another round for sunk particles only: a void search samples at random around the
-        # particles that moved, and after each rerun it found a few vacancies of the growth's
-        # random packing (within the deep-hole figure: 2.0 r) that had been there all along
-        # (scan-like mesh at 100k, growth: 21 voids, then 7, 7 and 1 after the reruns)
-        if sunk == 0:
-            break
+            write_data(model, rd.file("grown.data"), Scales(dimension=dim), ntypes=ntypes,
+                       title="ljworkflow fill: layers as grown and relaxed, sunk skin particles raised or removed, "
+                             "voids filled and relaxed around, before the final relaxation")
+            final_relaxation()
+            reruns += 1
+            relaxed = relaxed_object()
+            sunk, nvoids, change = defects(relaxed.ids, relaxed.positions, relaxed.types)
+            # another round for sunk particles only: a void search samples at random around the
+            # particles that moved, and after each rerun it found a few vacancies of the growth's
+            # random packing (within the deep-hole figure: 2.0 r) that had been there all along
+            # (scan-like mesh at 100k, growth: 21 voids, then 7, 7 and 1 after the reruns)
+            if sunk == 0:
+                break
     if sunk + nvoids > sum(before[0]):
         for name, text in before[1].items():
             atomic_write_text(rd.file(name), text)
@@ -1292,11 +1289,57 @@ def _polish(rd, Simulation, setup, shape, depth, lays, dim, ntypes, surface, rng
                 sunk_left=int(sunk), voids_left=int(nvoids))
 
 
+def _relaxed_near(sim, model, sites, *, rd, setup, walls, nobject, ntypes, reach, halo, regroup, minimise,
+                  in_lammps):
+    """``model`` (reduced units, id order) with its atoms within ``reach`` of ``sites`` moved to a
+    local minimum (fill_minimise.lmp.j2), the rest where it was.
+
+    LAMMPS holds only a sub-system (POLISH_STATE, POLISH_WALLS): those atoms, and the atoms and
+    wall particles within ``halo`` (object, walls) of the sites, still: reach, the cutoff and a
+    spacing the mobile ones may travel.  Still-still pairs are out of the lists, so its energy,
+    forces and minimum are the whole object's; a minimisation over the whole scan-like mesh at
+    100k (231k atoms with the walls) took 5 s for 60 iterations, most of it neighbour builds over
+    atoms that never move.  ``sim`` is cleared and set up anew."""
+    tree = cKDTree(sites)
+    d = tree.query(model.positions, distance_upper_bound=halo[0], workers=-1)[0]
+    sub = model.select(np.isfinite(d))
+    write_data(sub, rd.file(POLISH_STATE), Scales(dimension=model.dimension), ntypes=ntypes,
+               title="ljworkflow fill: the polish's sub-system")
+    if walls is not None:
+        w = walls.select(np.isfinite(tree.query(walls.positions, distance_upper_bound=halo[1], workers=-1)[0]))
+        write_data(w, rd.file(POLISH_WALLS), Scales(dimension=model.dimension), ntypes=ntypes,
+                   title="ljworkflow fill: the polish's wall particles")
+    try:
+        with in_lammps:
+            sim.command("clear")
+            sim.commands(setup(POLISH_STATE, POLISH_WALLS))
+            every = sim.gather("id")
+            mobile = np.isin(every, sub.ids[d[np.isfinite(d)] < reach])
+            sim.set_flags("ljw_mobile", every, mobile.astype(int))
+            sim.commands(regroup)
+            sim.commands(minimise)  # moves atoms only: ids and types stay
+            ids, x, types = sim.gather("id"), sim.gather("x"), sim.gather("type")
+    finally:
+        for f in (POLISH_STATE, POLISH_WALLS):
+            rd.file(f).unlink(missing_ok=True)
+    obj = types <= nobject
+    out = model.positions.copy()
+    out[np.searchsorted(model.ids, ids[obj])] = x[obj]
+    return replace(model, positions=out)
+
+
+def polish_samples(shape: S.Shape, n: int, seed: int) -> tuple[np.ndarray, float]:
+    """(n surface samples, how far they may lie off the surface) for :func:`_sunk_skin`: meshes
+    and polygons are sampled on it, CSG shapes through a projected marching-cubes surface."""
+    samples = S.surface_samples(shape, n, seed=seed)
+    return samples, 0.0 if isinstance(shape, (S.Mesh, S.Polygon)) else float(np.abs(shape.depth(samples)).max())
+
+
 def _sunk_skin(shape, x, skin, radius, spacing, surface):
     """The skin particles sunk under a hole of the sheet, and what becomes of them.
 
     Sunk: outermost (the nearest centre of some ``surface`` sample, to POLISH_MARGIN) yet deeper
-    than the outer-layer target.  Where every other particle is POLISH_ROOM spacings away or more on the
+    than the outer-layer target; ``surface`` = (samples, how far they may lie off the surface).  Where every other particle is POLISH_ROOM spacings away or more on the
     contact surface (depth ``radius``) above it, a sunk particle moves there; else the hole is a
     window the ring of sheet particles around it leaves, too small for a particle, and the one
     under it goes: it sits in a site the final relaxation keeps (scan-like mesh: 0.85 a of room
@@ -1306,9 +1349,18 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface):
     positions, indices of those that go)."""
     ids = np.flatnonzero(skin)
     k = min(POLISH_NEAREST, len(ids))
-    dist, near = (a.reshape(len(surface), k) for a in cKDTree(x[ids]).query(surface, k=k, workers=-1))
+    samples, off = surface
+    deep = (1 + 2 * TARGETS["outer_gap"]) * radius
+    tree = cKDTree(x[ids])
+    # a particle within the margin of a sample's nearest at d is at most d + margin from it, and
+    # no deeper than that plus ``off``: only the samples with nothing nearer than deep - margin - off
+    # can have a sunk one (the few over windows; 1.5M samples, k nearest: 1.1 s, 7 times a polish)
+    bound = (deep - POLISH_MARGIN * radius - off) * (1 - 1e-9)
+    samples = samples[~np.isfinite(tree.query(samples, distance_upper_bound=max(bound, 0.0), workers=-1)[0])] \
+        if bound > 0 else samples
+    dist, near = (a.reshape(len(samples), k) for a in tree.query(samples, k=k, workers=-1))
     outer = ids[np.unique(near[dist - dist[:, :1] <= POLISH_MARGIN * radius])]
-    sunk = outer[shape.depth(x[outer]) > (1 + 2 * TARGETS["outer_gap"]) * radius]
+    sunk = outer[shape.depth(x[outer]) > deep]
     if len(sunk) == 0:
         return 0, sunk, np.zeros((0, 3)), sunk
     with np.errstate(invalid="ignore"):

@@ -798,36 +798,48 @@ class _MeshQuery:
 
 
 def _mesh_depth(q: _MeshQuery, p: np.ndarray, k: int = 8, chunk: int = 50000) -> np.ndarray:
+    """Exact signed depths, chunks on every core: numpy and trimesh release the GIL in their
+    array kernels (200k points on 2 cores: 3.1 -> 2.0 s, the same values)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    out = np.empty(len(p))
+    starts = range(0, len(p), chunk)
+    if len(starts) < 2:
+        _mesh_depth_chunk(q, p, min(k, len(q.triangles)), out)
+        return out
+    with ThreadPoolExecutor(min(len(starts), len(os.sched_getaffinity(0)))) as pool:
+        for f in [pool.submit(_mesh_depth_chunk, q, p[s:s + chunk], min(k, len(q.triangles)), out[s:s + chunk])
+                  for s in starts]:
+            f.result()
+    return out
+
+
+def _mesh_depth_chunk(q: _MeshQuery, pc: np.ndarray, k: int, out: np.ndarray) -> None:
     import trimesh
 
-    k = min(k, len(q.triangles))
-    out = np.empty(len(p))
-    for s in range(0, len(p), chunk):
-        pc = p[s:s + chunk]
-        _, cand = q.tree.query(pc, k=k)
-        cand = cand.reshape(len(pc), k)
-        P = np.repeat(pc, k, axis=0)
-        T = q.triangles[cand.ravel()]
-        cp = trimesh.triangles.closest_point(T, P)
-        dist = np.linalg.norm(cp - P, axis=1).reshape(len(pc), k)
-        j = dist.argmin(axis=1)
-        rows = np.arange(len(pc))
-        face = cand[rows, j]
-        best = cp.reshape(len(pc), k, 3)[rows, j]
-        bary = trimesh.triangles.points_to_barycentric(q.triangles[face], best)
-        on = bary > 1e-9
-        count = on.sum(axis=1)
-        normal = q.face_normals[face].copy()
-        edge = count == 2
-        if edge.any():  # the zero coordinate is opposite the edge: w=0 -> edge 0 (v0 v1), u=0 -> 1, v=0 -> 2
-            zero = np.argmin(bary[edge], axis=1)
-            normal[edge] = q.edge_normals[face[edge], np.array([1, 2, 0])[zero]]
-        vert = count <= 1
-        if vert.any():
-            normal[vert] = q.vertex_normals[face[vert], np.argmax(bary[vert], axis=1)]
-        sign = np.where(np.einsum("ij,ij->i", pc - best, normal) > 0, -1.0, 1.0)
-        out[s:s + chunk] = sign * dist[rows, j]
-    return out
+    _, cand = q.tree.query(pc, k=k)
+    cand = cand.reshape(len(pc), k)
+    P = np.repeat(pc, k, axis=0)
+    T = q.triangles[cand.ravel()]
+    cp = trimesh.triangles.closest_point(T, P)
+    dist = np.linalg.norm(cp - P, axis=1).reshape(len(pc), k)
+    j = dist.argmin(axis=1)
+    rows = np.arange(len(pc))
+    face = cand[rows, j]
+    best = cp.reshape(len(pc), k, 3)[rows, j]
+    bary = trimesh.triangles.points_to_barycentric(q.triangles[face], best)
+    on = bary > 1e-9
+    count = on.sum(axis=1)
+    normal = q.face_normals[face].copy()
+    edge = count == 2
+    if edge.any():  # the zero coordinate is opposite the edge: w=0 -> edge 0 (v0 v1), u=0 -> 1, v=0 -> 2
+        zero = np.argmin(bary[edge], axis=1)
+        normal[edge] = q.edge_normals[face[edge], np.array([1, 2, 0])[zero]]
+    vert = count <= 1
+    if vert.any():
+        normal[vert] = q.vertex_normals[face[vert], np.argmax(bary[vert], axis=1)]
+    sign = np.where(np.einsum("ij,ij->i", pc - best, normal) > 0, -1.0, 1.0)
+    out[:] = sign * dist[rows, j]
 
 
 def check_mesh(mesh, gap_tolerance: float | None = None, name: str = "mesh") -> Mesh:

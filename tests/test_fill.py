@@ -147,7 +147,7 @@ def test_polish_finds_a_sunk_skin_particle_and_where_it_fits(sphere_fill):
     shape = S.Sphere((0, 0, 0), 10 * R_SKIN)
     x = sphere_fill.model.positions.copy()
     spacing = sphere_fill.material.extras["spacing_over_r0"] * sphere_fill.material.pair(1, 1).r0
-    surface = S.surface_samples(shape, 20000, seed=3)
+    surface = F.polish_samples(shape, 20000, seed=3)
     skin = np.ones(len(x), bool)
     assert F._sunk_skin(shape, x, skin, R_SKIN, spacing, surface)[0] == 0  # the fill itself: none
     i = int(np.argmin(shape.depth(x)))
@@ -410,7 +410,7 @@ def test_sunk_skin_in_a_window_too_small_goes_one_with_room_rises():
     sunk = np.array([[*hole, -1.6 * r], [*tight, -1.6 * r]])
     x = np.concatenate([sheet[keep], sunk])
     surface = np.array([[*hole, 0.0], [*tight, 0.0]])
-    count, up, raised, gone = F._sunk_skin(box, x, np.ones(len(x), bool), r, a, surface)
+    count, up, raised, gone = F._sunk_skin(box, x, np.ones(len(x), bool), r, a, (surface, 0.0))
     assert count == 2
     assert list(up) == [len(x) - 2] and np.allclose(raised, [[*hole, -r]], atol=1e-9)
     assert list(gone) == [len(x) - 1]
@@ -426,9 +426,36 @@ def test_sunk_skin_nearly_outermost_counts():
     s = np.array([[1.46, 0.0, 0.0]])
     d = np.linalg.norm(x - s, axis=1)
     assert 0 < d[1] - d[0] < F.POLISH_MARGIN  # the premise: the deep one second, and close
-    count, up, raised, gone = F._sunk_skin(box, x, np.ones(2, bool), 1.0, 2 * 0.978, s)
+    count, up, raised, gone = F._sunk_skin(box, x, np.ones(2, bool), 1.0, 2 * 0.978, (s, 0.0))
     assert count == 1 and list(up) == [1] and len(gone) == 0
     np.testing.assert_allclose(raised, [[2.0, 0.0, -1.0]], atol=1e-9)
+
+
+def test_sunk_skin_search_skips_only_samples_that_cannot_see_one():
+    """The sunk search queries the 3 nearest only for samples with no particle within
+    (1 + 2 outer_gap - margin - off) r.  At that bound: a sample 0.05 r inside the surface
+    (``off``), its nearest 1.38 r away, a particle 1.52 r deep second within the margin: found,
+    and missed if ``off`` were left out (bound 1.40 r) or the margin (1.45 r).  At large: the
+    same sunk particles as a brute-force search over every sample, on a jittered sheet with 40
+    particles sunk 1.2-2.2 r deep."""
+    r, a = 1.0, 2 * 0.978
+    box = S.Block((-30, -30, -30), (30, 30, 0))
+    s = np.array([[0.0, 0.0, -0.05]])
+    x = np.array([[1.0, 0.0, -0.05 - np.sqrt(1.38**2 - 1.0)], [0.0, 0.0, -1.52]])
+    assert F._sunk_skin(box, x, np.ones(2, bool), r, a, (s, 0.05))[0] == 1
+    assert F._sunk_skin(box, x, np.ones(2, bool), r, a, (s, 0.0))[0] == 0  # the premise: at the bound
+
+    rng = np.random.default_rng(5)
+    g = np.arange(-6, 7) * a
+    x = np.array([(u, v, -r) for u in g for v in g], float) + rng.normal(0, 0.08, (len(g) ** 2, 3))
+    x[rng.choice(len(x), 40, replace=False), 2] = -rng.uniform(1.2, 2.2, 40)
+    s = np.column_stack([rng.uniform(-12, 12, (30000, 2)), np.full(30000, -0.05)])
+    d = np.linalg.norm(s[:, None, :] - x[None, :, :], axis=2)
+    d3 = np.sort(d, axis=1)[:, :3]
+    outer = np.unique(np.nonzero((d <= d3[:, :1] + F.POLISH_MARGIN * r) & (d <= d3[:, 2:3]))[1])
+    expected = int((box.depth(x[outer]) > (1 + 2 * F.TARGETS["outer_gap"]) * r).sum())
+    assert expected >= 10  # the premise: many sunk particles are outermost
+    assert F._sunk_skin(box, x, np.ones(len(x), bool), r, a, (s, 0.05))[0] == expected
 
 
 @pytest.mark.parametrize("removed", [0, 13])
@@ -463,18 +490,40 @@ def test_polish_finds_the_voids_in_a_relaxed_object(removed):
 
 
 @pytest.mark.slow
-def test_polish_removes_a_particle_trapped_under_a_small_window(tmp_path):
+def test_polish_removes_a_particle_trapped_under_a_small_window(tmp_path, monkeypatch):
     """Scan-like mesh at r = 0.6 mm, lattice: two skin particles sit 1.50 and 1.56 r deep
     (target 1.5 r) under windows of the sheet with 0.80-0.85 a of room, bonded to five ring
     particles at 0.94-0.99 a.  Raised onto the contact surface, with or without the ring
     pushed out, they sank back into the same sites (outer layer 0.28-0.29 d); removed, the
-    ring covers the surface there and every figure is met."""
+    ring covers the surface there and every figure is met.
+
+    Each change relaxes in a sub-system of the object (_relaxed_near): the first pass's, run
+    again over the whole object and its walls, must reach the same minimum (1e-6 r)."""
     from benchmarks.fill_speed import scan_like_mesh
 
+    from ljworkflow.engine import Simulation
+
+    calls = []
+    relaxed_near = F._relaxed_near
+    monkeypatch.setattr(F, "_relaxed_near", lambda sim, model, sites, **kw: calls.append((model, sites, kw)) or
+                        relaxed_near(sim, model, sites, **kw))
     res = F.fill(scan_like_mesh(), 0.0006, 1, "lattice", out=tmp_path / "scan", progress=False, samples=10000)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
     polished = json.loads((tmp_path / "scan" / "manifest.json").read_text())["rounds"]["polished"]
     assert polished["removed"] >= 1 and polished["sunk_left"] == 0, polished
+
+    model, sites, kw = calls[0]
+    out = {}
+    for name, halo in (("sub", kw["halo"]), ("whole", (np.inf, np.inf))):
+        with Simulation(tmp_path / "scan", log=f"log.{name}.lammps") as sim:
+            out[name] = relaxed_near(sim, model, sites, **dict(kw, halo=halo)).positions
+    log = (tmp_path / "scan" / "log.sub.lammps").read_text()
+    sub_atoms, whole_atoms = (int(re.findall(r"Loop time of .* with (\d+) atoms", (tmp_path / "scan" / f).read_text())[-1])
+                              for f in ("log.sub.lammps", "log.whole.lammps"))
+    assert sub_atoms < 0.5 * whole_atoms  # the premise: a sub-system
+    moved = np.linalg.norm(out["whole"] - model.positions, axis=1)
+    assert moved.max() > 0.05 * kw["reach"] and "Iterations" in log  # the premise: a relaxation
+    np.testing.assert_allclose(out["sub"], out["whole"], rtol=0, atol=1e-6 * 0.0006 / res.material.scales.length)
 
 
 def test_wall_depth_is_the_binding_a_surface_particle_misses():
