@@ -295,11 +295,24 @@ def test_two_layer_fill_meets_the_figures(tmp_path):
 
 @pytest.mark.slow
 def test_mesh_fill_meets_the_figures(tmp_path):
+    """... and in.lmp keeps grown.data's ids when it deletes the wall particles: with gaps (the
+    polish removes particles), renumbered they made the polish's record of the particles it
+    moved, and its void search's, meaningless after a rerun."""
+    from ljworkflow.engine import Simulation
+    from ljworkflow.particles import write_data
+
     mesh = S.check_mesh(trimesh.creation.icosphere(4, radius=10 * R_SKIN))
     res = F.fill(mesh, R_SKIN, 1, "growth", out=tmp_path / "mesh", progress=False)
     a = res.accuracy
     assert a["centres_outside"] == 0 and a["max_crossing"] < 0.25
     assert a["misses"] == [], a["misses"]
+    d = tmp_path / "mesh"
+    grown = read_data(d / "grown.data", Scales(dimension=3))
+    gappy = grown.select(np.arange(len(grown)) % 10 != 3)
+    write_data(gappy, d / "grown.data", Scales(dimension=3), ntypes=2)
+    with Simulation(d) as sim:
+        sim.file("in.lmp")
+    assert sorted(read_data(d / "object.data", Scales(dimension=3)).ids.tolist()) == sorted(gappy.ids.tolist())
 
 
 @pytest.mark.slow
@@ -599,7 +612,8 @@ def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
 
 def test_sweeps_after_the_first_look_only_where_atoms_moved():
     """A sweep looks around every atom once; later sweeps only around atoms that are new or moved
-    more than SWEEP_MOVED spacings since the sweep before (a void opens only where atoms move)."""
+    more than SWEEP_MOVED spacings since the sweep before (a void opens only where atoms move);
+    the polish, around those moved against their neighbours."""
     grower = F._Grower(None, S.Sphere((0, 0, 0), 1.0), None, None, 3, np.random.default_rng(0), None, 0)
     lay = F._Layer(0, 0.1, 1.0, 0.2, (0.0, math.inf), 1.0, 1.0)
     rng = np.random.default_rng(1)
@@ -618,6 +632,17 @@ def test_sweeps_after_the_first_look_only_where_atoms_moved():
     step = np.array([[0.1, 0, 0], [0.1, 0, 0], [0, 0, 0], [0, 0, 0]])
     assert F._moved(prev, ids, step, np.array([0.05, 0.2, 0.05, 0.05])).tolist() == [True, False, False, True]
     assert F._moved(None, ids, step, 0.05).all()
+    # the polish's after in.lmp (relative): a creep of the whole packing (1 % strain, a shift of
+    # 0.3) moves nothing against its neighbours; one atom moved moves its neighbours against it
+    x = rng.uniform(0, 10, (2000, 3))
+    ids = np.arange(1, 2001)
+    y = 1.01 * x + [0.3, 0, 0]
+    assert F._moved((ids, x), ids, y, 0.05).all() and not F._moved((ids, x), ids, y, 0.05, relative=True).any()
+    y[5] += [0.2, 0, 0]
+    nearest = cKDTree(y).query(y, k=F.RELATIVE_NEIGHBOURS + 1)[1]
+    expected = np.flatnonzero((nearest == 5).any(axis=1))
+    assert np.flatnonzero(F._moved((ids, x), ids, y, 0.05, relative=True)).tolist() == expected.tolist()
+    assert 5 in expected and len(expected) > 5
 
 
 @pytest.mark.parametrize("method, relaxations", [("growth", ["Minimization stats"]),
