@@ -180,8 +180,6 @@ ACTIVE_RANGE = 2.0
 #: (lattice) the sunk went 27, 5, 5, 2, 1, 0 (one raised again goes), where three left 2 at
 #: 0.27 d.  A pass ends the polish as soon as it finds nothing.
 POLISH_PASSES = 5
-#: The polish's void search looks around the atoms that moved against one of this many nearest (_moved).
-RELATIVE_NEIGHBOURS = 12
 #: Rounds of the polish: its passes, then in.lmp again, whose relaxation of the whole object
 #: sinks some raised particles back (scan-like mesh at 100k, lattice: 84 sunk -> 0 in three
 #: passes, 7 after in.lmp's 12 iterations); the next round removes them (raised again).
@@ -1223,7 +1221,7 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
         # voids around the raised particles; those going, and those gone before, still block their
         # sites (the ring around them covers the surface there).  After the first search, only
         # around the particles new or moved since (SWEEP_MOVED): 48 around each of 112k took 5 s
-        around = _moved(searched, ids, y, SWEEP_MOVED * spacings[types - 1], relative=True)
+        around = _moved(searched, ids, y, SWEEP_MOVED * spacings[types - 1])
         searched = (ids, y)
         voids, void_types = _voids(depth, np.concatenate([y, removed[0]]), np.concatenate([types, removed[1]]),
                                    lays, dim, rng, np.concatenate([around, np.zeros(len(removed[1]), bool)]))
@@ -1374,27 +1372,15 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface):
     return len(sunk), sunk[up], raised[up], sunk[~room]
 
 
-def _moved(prev, ids, x, distance, relative=False):
+def _moved(prev, ids, x, distance):
     """(n,) bool: the atoms (``ids`` ascending, positions ``x``) new or moved more than ``distance``
-    (scalar or per atom) since ``prev`` = (ids ascending, positions); all when ``prev`` is None.
-    ``relative``: moved against one of its RELATIVE_NEIGHBOURS nearest (new ones aside): a void
-    opens only where the packing deforms, and in.lmp's minimisation creeps the whole object
-    (scan-like mesh at 100k: 98 % of the atoms moved 0.05 spacings, the void search around
-    them all took 1.5 s after every rerun)."""
+    (scalar or per atom) since ``prev`` = (ids ascending, positions); all when ``prev`` is None."""
     moved = np.ones(len(x), bool)
     if prev is not None and len(prev[0]):
         pid, px = prev
         j = np.minimum(np.searchsorted(pid, ids), len(pid) - 1)
         same = pid[j] == ids
-        u = np.full(x.shape, np.nan)
-        u[same] = x[same] - px[j[same]]
-        if relative and len(x) > 1:
-            _, nb = cKDTree(x).query(x, k=min(RELATIVE_NEIGHBOURS + 1, len(x)), workers=-1)
-            with np.errstate(invalid="ignore"):
-                step = np.nanmax(np.linalg.norm(u[nb] - u[:, None], axis=2), axis=1, initial=0.0)
-        else:
-            step = S.row_norm(np.nan_to_num(u))
-        moved[same] = step[same] > np.broadcast_to(distance, moved.shape)[same]
+        moved[same] = S.row_norm(x[same] - px[j[same]]) > np.broadcast_to(distance, moved.shape)[same]
     return moved
 
 

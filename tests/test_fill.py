@@ -612,8 +612,7 @@ def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
 
 def test_sweeps_after_the_first_look_only_where_atoms_moved():
     """A sweep looks around every atom once; later sweeps only around atoms that are new or moved
-    more than SWEEP_MOVED spacings since the sweep before (a void opens only where atoms move);
-    the polish, around those moved against their neighbours."""
+    more than SWEEP_MOVED spacings since the sweep before (a void opens only where atoms move)."""
     grower = F._Grower(None, S.Sphere((0, 0, 0), 1.0), None, None, 3, np.random.default_rng(0), None, 0)
     lay = F._Layer(0, 0.1, 1.0, 0.2, (0.0, math.inf), 1.0, 1.0)
     rng = np.random.default_rng(1)
@@ -632,17 +631,6 @@ def test_sweeps_after_the_first_look_only_where_atoms_moved():
     step = np.array([[0.1, 0, 0], [0.1, 0, 0], [0, 0, 0], [0, 0, 0]])
     assert F._moved(prev, ids, step, np.array([0.05, 0.2, 0.05, 0.05])).tolist() == [True, False, False, True]
     assert F._moved(None, ids, step, 0.05).all()
-    # the polish's after in.lmp (relative): a creep of the whole packing (1 % strain, a shift of
-    # 0.3) moves nothing against its neighbours; one atom moved moves its neighbours against it
-    x = rng.uniform(0, 10, (2000, 3))
-    ids = np.arange(1, 2001)
-    y = 1.01 * x + [0.3, 0, 0]
-    assert F._moved((ids, x), ids, y, 0.05).all() and not F._moved((ids, x), ids, y, 0.05, relative=True).any()
-    y[5] += [0.2, 0, 0]
-    nearest = cKDTree(y).query(y, k=F.RELATIVE_NEIGHBOURS + 1)[1]
-    expected = np.flatnonzero((nearest == 5).any(axis=1))
-    assert np.flatnonzero(F._moved((ids, x), ids, y, 0.05, relative=True)).tolist() == expected.tolist()
-    assert 5 in expected and len(expected) > 5
 
 
 @pytest.mark.parametrize("method, relaxations", [("growth", ["Minimization stats"]),
