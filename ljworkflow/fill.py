@@ -694,6 +694,17 @@ class _Grower:
         found = re.search(r"Iterations, force evaluations = (\d+)", log)
         return int(found.group(1)) if found else steps
 
+    def _near_clipped_face(self, lay, x):
+        """(n,) bool: the lattice atoms at ``x`` that can have free space one spacing away, near
+        the faces where seeds() clipped the lattice.  Deeper, a candidate one spacing away lies
+        where the lattice is complete (depth 1-Lipschitz), within 0.71 spacings of a site (fcc's
+        largest hole; 0.58 in the hexagonal lattice), never MIN_GAP clear; half a spacing more
+        for the depth field's interpolation.  The scan-like mesh at 100k: 72k atoms, 3.4M
+        candidates in the first sweep, 3 s."""
+        reach = LATTICE_CLEARANCE * lay.radius + (MIN_GAP + 1.5) * lay.spacing
+        d = self.depth(x)
+        return (d < lay.band[0] + reach) | (d > lay.band[1] - reach)
+
     def _corner_sites(self, lay):
         """The skin's seeds in the convex corners of a polygon, touching both walls: grown from
         elsewhere, a corner's two neighbours can jam its site (a 24 x 16 r rectangle kept a bare
@@ -845,7 +856,13 @@ class _Grower:
                 swept += 1
             t0 = time.perf_counter()
             mine, ids, others = self._mine(lay)
-            src = mine[self._moved(lay, mine, ids)] if front is None else mine[-front:]
+            if front is None:
+                src = self._moved(lay, mine, ids)
+                if method == "lattice" and swept == 1:
+                    src &= self._near_clipped_face(lay, mine)
+                src = mine[src]
+            else:
+                src = mine[-front:]
             mult = m if front is not None else 2 * m
             cand = _candidates(src, mult, lay.spacing, self.dim, self.rng)
             if front is None:
@@ -1211,7 +1228,7 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
         """(sunk, voids found, (indices of the sunk that rise, where to, indices of those that go, voids,
         their types))."""
         nonlocal searched
-        sunk, up, raised, gone = _sunk_skin(shape, x, types == 1, lays[0].radius, lays[0].spacing, surface)
+        sunk, up, raised, gone = _sunk_skin(shape, x, types == 1, lays[0].radius, lays[0].spacing, surface, ids)
         # one raised before and sunk again sits in a site the relaxation keeps, room above it or
         # not (the scan-like mesh at 20k: one particle raised in each of 6 passes, 0.28 d each time): it goes
         again = np.isin(ids[up], raised_ids)
@@ -1328,38 +1345,62 @@ def _relaxed_near(sim, model, sites, *, rd, setup, walls, nobject, ntypes, reach
     return replace(model, positions=out)
 
 
-def polish_samples(shape: S.Shape, n: int, seed: int) -> tuple[np.ndarray, float]:
-    """(n surface samples, how far they may lie off the surface) for :func:`_sunk_skin`: meshes
-    and polygons are sampled on it, CSG shapes through a projected marching-cubes surface."""
-    samples = S.surface_samples(shape, n, seed=seed)
-    return samples, 0.0 if isinstance(shape, (S.Mesh, S.Polygon)) else float(np.abs(shape.depth(samples)).max())
+class _SurfaceSamples:
+    """The polish's surface samples for :func:`_sunk_skin`: ``points`` (n, 3); ``off``, how far they
+    may lie off the surface; ``near``, per sample, the id of a skin particle that was nearer than
+    the sunk search's bound at the last search (-1: none)."""
+
+    def __init__(self, points: np.ndarray, off: float):
+        self.points, self.off = points, off
+        self.near = np.full(len(points), -1, np.int64)
 
 
-def _sunk_skin(shape, x, skin, radius, spacing, surface):
+def polish_samples(shape: S.Shape, n: int, seed: int) -> _SurfaceSamples:
+    """n surface samples for the polish: meshes and polygons are sampled on the surface, CSG shapes
+    through a projected marching-cubes surface (``off`` says how far from it)."""
+    points = S.surface_samples(shape, n, seed=seed)
+    return _SurfaceSamples(points, 0.0 if isinstance(shape, (S.Mesh, S.Polygon)) else
+                           float(np.abs(shape.depth(points)).max()))
+
+
+def _sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
     """The skin particles sunk under a hole of the sheet, and what becomes of them.
 
     Sunk: outermost (the nearest centre of some ``surface`` sample, to POLISH_MARGIN) yet deeper
-    than the outer-layer target; ``surface`` = (samples, how far they may lie off the surface).  Where every other particle is POLISH_ROOM spacings away or more on the
-    contact surface (depth ``radius``) above it, a sunk particle moves there; else the hole is a
-    window the ring of sheet particles around it leaves, too small for a particle, and the one
-    under it goes: it sits in a site the final relaxation keeps (scan-like mesh: 0.85 a of room
-    above, five ring neighbours at 0.94-0.99 a; raised onto the contact surface, with the ring
-    pushed out to MIN_GAP or not, it sank back into the same site), and the ring covers the
-    surface there.  Returns (how many are sunk, indices into ``x`` of those that move, their
-    positions, indices of those that go)."""
-    ids = np.flatnonzero(skin)
-    k = min(POLISH_NEAREST, len(ids))
-    samples, off = surface
+    than the outer-layer target (``surface``: :class:`_SurfaceSamples`).  Where every other
+    particle is POLISH_ROOM spacings away or more on the contact surface (depth ``radius``) above
+    it, a sunk particle moves there; else the hole is a window the ring of sheet particles around
+    it leaves, too small for a particle, and the one under it goes: it sits in a site the final
+    relaxation keeps (scan-like mesh: 0.85 a of room above, five ring neighbours at 0.94-0.99 a;
+    raised onto the contact surface, with the ring pushed out to MIN_GAP or not, it sank back
+    into the same site), and the ring covers the surface there.  ``ids`` (ascending, one per
+    row of ``x``): the particles' ids, to reuse the last search's (``surface.near``).  Returns
+    (how many are sunk, indices into ``x`` of those that move, their positions, indices of
+    those that go)."""
+    sk = np.flatnonzero(skin)
+    k = min(POLISH_NEAREST, len(sk))
+    samples = surface.points
     deep = (1 + 2 * TARGETS["outer_gap"]) * radius
-    tree = cKDTree(x[ids])
+    tree = cKDTree(x[sk])
     # a particle within the margin of a sample's nearest at d is at most d + margin from it, and
     # no deeper than that plus ``off``: only the samples with nothing nearer than deep - margin - off
     # can have a sunk one (the few over windows; 1.5M samples, k nearest: 1.1 s, 7 times a polish)
-    bound = (deep - POLISH_MARGIN * radius - off) * (1 - 1e-9)
-    samples = samples[~np.isfinite(tree.query(samples, distance_upper_bound=max(bound, 0.0), workers=-1)[0])] \
-        if bound > 0 else samples
+    bound = (deep - POLISH_MARGIN * radius - surface.off) * (1 - 1e-9)
+    if bound > 0 and len(sk):
+        look = np.ones(len(samples), bool)
+        if ids is not None:  # a sample whose particle of the last search is still that near needs no query
+            sid = ids[sk]
+            j = np.minimum(np.searchsorted(sid, surface.near), len(sid) - 1)
+            kept = (surface.near >= 0) & (sid[j] == surface.near)
+            kept[kept] = S.row_norm(samples[kept] - x[sk[j[kept]]]) < bound
+            look = ~kept
+        d, i = tree.query(samples[look], distance_upper_bound=bound, workers=-1)
+        found = np.isfinite(d)
+        if ids is not None:
+            surface.near[look] = np.where(found, ids[sk[np.minimum(i, len(sk) - 1)]], -1)
+        samples = samples[np.flatnonzero(look)[~found]]
     dist, near = (a.reshape(len(samples), k) for a in tree.query(samples, k=k, workers=-1))
-    outer = ids[np.unique(near[dist - dist[:, :1] <= POLISH_MARGIN * radius])]
+    outer = sk[np.unique(near[dist - dist[:, :1] <= POLISH_MARGIN * radius])]
     sunk = outer[shape.depth(x[outer]) > deep]
     if len(sunk) == 0:
         return 0, sunk, np.zeros((0, 3)), sunk

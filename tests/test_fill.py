@@ -423,7 +423,7 @@ def test_sunk_skin_in_a_window_too_small_goes_one_with_room_rises():
     sunk = np.array([[*hole, -1.6 * r], [*tight, -1.6 * r]])
     x = np.concatenate([sheet[keep], sunk])
     surface = np.array([[*hole, 0.0], [*tight, 0.0]])
-    count, up, raised, gone = F._sunk_skin(box, x, np.ones(len(x), bool), r, a, (surface, 0.0))
+    count, up, raised, gone = F._sunk_skin(box, x, np.ones(len(x), bool), r, a, F._SurfaceSamples(surface, 0.0))
     assert count == 2
     assert list(up) == [len(x) - 2] and np.allclose(raised, [[*hole, -r]], atol=1e-9)
     assert list(gone) == [len(x) - 1]
@@ -439,7 +439,7 @@ def test_sunk_skin_nearly_outermost_counts():
     s = np.array([[1.46, 0.0, 0.0]])
     d = np.linalg.norm(x - s, axis=1)
     assert 0 < d[1] - d[0] < F.POLISH_MARGIN  # the premise: the deep one second, and close
-    count, up, raised, gone = F._sunk_skin(box, x, np.ones(2, bool), 1.0, 2 * 0.978, (s, 0.0))
+    count, up, raised, gone = F._sunk_skin(box, x, np.ones(2, bool), 1.0, 2 * 0.978, F._SurfaceSamples(s, 0.0))
     assert count == 1 and list(up) == [1] and len(gone) == 0
     np.testing.assert_allclose(raised, [[2.0, 0.0, -1.0]], atol=1e-9)
 
@@ -450,13 +450,14 @@ def test_sunk_skin_search_skips_only_samples_that_cannot_see_one():
     (``off``), its nearest 1.38 r away, a particle 1.52 r deep second within the margin: found,
     and missed if ``off`` were left out (bound 1.40 r) or the margin (1.45 r).  At large: the
     same sunk particles as a brute-force search over every sample, on a jittered sheet with 40
-    particles sunk 1.2-2.2 r deep."""
+    particles sunk 1.2-2.2 r deep, and again after changes with the last search's particles
+    reused."""
     r, a = 1.0, 2 * 0.978
     box = S.Block((-30, -30, -30), (30, 30, 0))
     s = np.array([[0.0, 0.0, -0.05]])
     x = np.array([[1.0, 0.0, -0.05 - np.sqrt(1.38**2 - 1.0)], [0.0, 0.0, -1.52]])
-    assert F._sunk_skin(box, x, np.ones(2, bool), r, a, (s, 0.05))[0] == 1
-    assert F._sunk_skin(box, x, np.ones(2, bool), r, a, (s, 0.0))[0] == 0  # the premise: at the bound
+    assert F._sunk_skin(box, x, np.ones(2, bool), r, a, F._SurfaceSamples(s, 0.05))[0] == 1
+    assert F._sunk_skin(box, x, np.ones(2, bool), r, a, F._SurfaceSamples(s, 0.0))[0] == 0  # the premise: at the bound
 
     rng = np.random.default_rng(5)
     g = np.arange(-6, 7) * a
@@ -468,7 +469,19 @@ def test_sunk_skin_search_skips_only_samples_that_cannot_see_one():
     outer = np.unique(np.nonzero((d <= d3[:, :1] + F.POLISH_MARGIN * r) & (d <= d3[:, 2:3]))[1])
     expected = int((box.depth(x[outer]) > (1 + 2 * F.TARGETS["outer_gap"]) * r).sum())
     assert expected >= 10  # the premise: many sunk particles are outermost
-    assert F._sunk_skin(box, x, np.ones(len(x), bool), r, a, (s, 0.05))[0] == expected
+    cached = F._SurfaceSamples(s, 0.05)
+    ids = np.arange(1, len(x) + 1)
+    assert F._sunk_skin(box, x, np.ones(len(x), bool), r, a, cached, ids)[0] == expected
+    # again after changes, reusing each sample's particle of the last search (cached.near): as a
+    # search from scratch.  Sheet particles sunk (so samples' last particles moved away), some gone
+    sheet = np.flatnonzero(x[:, 2] > -1.2)
+    y = x.copy()
+    y[sheet[::7], 2] -= 0.6
+    keep = np.setdiff1d(np.arange(len(x)), sheet[3::11])
+    found = F._sunk_skin(box, y[keep], np.ones(len(keep), bool), r, a, cached, ids[keep])
+    fresh = F._sunk_skin(box, y[keep], np.ones(len(keep), bool), r, a, F._SurfaceSamples(s, 0.05))
+    assert found[0] == fresh[0] > expected and all(np.array_equal(u, v) for u, v in zip(found[1:], fresh[1:]))
+    assert (cached.near >= 0).mean() > 0.3  # the premise: the last search's particles were reused
 
 
 @pytest.mark.parametrize("removed", [0, 13])
@@ -594,6 +607,27 @@ def test_lattice_core_held_outside_lammps_rejoins_intact(tmp_path):
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
     grown = read_data(res.run_dir / "grown.data")
     assert len(grown.positions[grown.types == 1]) == len(x) == m["rounds"]["per_layer"]["1"]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_lattice_first_sweep_looks_only_near_the_clipped_faces(dim):
+    """The first sweep of a lattice fill looks around the lattice atoms near the faces where it
+    was clipped (_near_clipped_face), not around all of them: around every atom, each candidate
+    that clears the lattice by MIN_GAP comes from one of those (sphere of 14 r, a band with an
+    inner face too; fcc, and hexagonal in 2D)."""
+    shape = S.Sphere((0, 0, 0), 14.0) if dim == 3 else S.Polygon(14.0 * np.column_stack(
+        [np.cos(np.linspace(0, 2 * np.pi, 90, endpoint=False)), np.sin(np.linspace(0, 2 * np.pi, 90, endpoint=False))]))
+    grower = F._Grower(None, shape, None, None, dim, np.random.default_rng(0), None, 0)
+    lay = F._Layer(0, 0.5, 1.0, 0.978, (0.0, 9.0), 1.0, 1.0, reach=2.0)
+    x, _ = grower.seeds(lay, "lattice")
+    core = grower.cores.get(0, np.zeros((0, 3)))
+    near = grower._near_clipped_face(lay, x)
+    assert 0.2 < near.mean() < 0.9  # the premise: some atoms are left out
+    mult = 2 * F.DIRECTIONS[dim]
+    cand = F._candidates(x, mult, lay.spacing, dim, np.random.default_rng(1))
+    free = F._clear(cKDTree(np.concatenate([x, core])), cand, F.MIN_GAP * lay.spacing)
+    source = np.repeat(np.arange(len(x)), mult)[free]
+    assert len(source) > 100 and near[source].all()
 
 
 def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
