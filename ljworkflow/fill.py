@@ -1160,7 +1160,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     final_relaxation()
     n_surface = int(min(4e6, max(POLISH_MIN_SAMPLES,
                                  POLISH_SAMPLES * _surface_measure(rs, dim) / lays[0].spacing ** (dim - 1))))
-    surface = polish_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
+    surface = _polish_samples(rs, n_surface, seed=int(rng.integers(1 << 31)))
 
     def polish_setup(grown, walls_file):
         return render("fill_relax.lmp.j2", **dict(relax, grown=grown, polish=True, threads=ranks,
@@ -1355,7 +1355,7 @@ class _SurfaceSamples:
         self.near = np.full(len(points), -1, np.int64)
 
 
-def polish_samples(shape: S.Shape, n: int, seed: int) -> _SurfaceSamples:
+def _polish_samples(shape: S.Shape, n: int, seed: int) -> _SurfaceSamples:
     """n surface samples for the polish: meshes and polygons are sampled on the surface, CSG shapes
     through a projected marching-cubes surface (``off`` says how far from it)."""
     points = S.surface_samples(shape, n, seed=seed)

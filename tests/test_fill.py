@@ -147,7 +147,7 @@ def test_polish_finds_a_sunk_skin_particle_and_where_it_fits(sphere_fill):
     shape = S.Sphere((0, 0, 0), 10 * R_SKIN)
     x = sphere_fill.model.positions.copy()
     spacing = sphere_fill.material.extras["spacing_over_r0"] * sphere_fill.material.pair(1, 1).r0
-    surface = F.polish_samples(shape, 20000, seed=3)
+    surface = F._polish_samples(shape, 20000, seed=3)
     skin = np.ones(len(x), bool)
     assert F._sunk_skin(shape, x, skin, R_SKIN, spacing, surface)[0] == 0  # the fill itself: none
     i = int(np.argmin(shape.depth(x)))
