@@ -1255,11 +1255,7 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
     before = (sunk, nvoids), {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}
     polished = np.zeros(3, int)
     reruns = 0
-    reach, travel = ACTIVE_RANGE * spacings.max(), spacings.max()
-    near = dict(rd=rd, setup=setup, walls=walls, nobject=len(lays), ntypes=ntypes, reach=reach,
-                halo=(reach + cutoffs[0] + travel, reach + cutoffs[1] + travel), regroup=render("fill_mobile.lmp.j2"),
-                minimise=render("fill_minimise.lmp.j2", dmax=0.1 * min(lay.radius for lay in lays), etol=SWEEP_ETOL,
-                                iterations=SWEEP_ITERATIONS), in_lammps=in_lammps)
+    near = _sub_system(rd, setup, walls, lays, ntypes, cutoffs, in_lammps)
     with Simulation(rd.path, log="log.polish.lammps") as sim:
         for _ in range(POLISH_ROUNDS):
             model = relaxed  # object atoms, id order
@@ -1304,6 +1300,20 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
         polished[:], (sunk, nvoids) = 0, before[0]
     return dict(raised=int(polished[0]), removed=int(polished[1]), voids_filled=int(polished[2]), reruns=reruns,
                 sunk_left=int(sunk), voids_left=int(nvoids))
+
+
+def _sub_system(rd, setup, walls, lays, ntypes, cutoffs, in_lammps) -> dict:
+    """The keywords of :func:`_relaxed_near` for a fill (:func:`_polish`'s arguments): the atoms
+    within ACTIVE_RANGE spacings of a change move, and the halo reaches a cutoff and one spacing
+    (the way a mobile atom may travel) beyond them."""
+    from .engine import render
+
+    spacing = max(lay.spacing for lay in lays)
+    reach = ACTIVE_RANGE * spacing
+    return dict(rd=rd, setup=setup, walls=walls, nobject=len(lays), ntypes=ntypes, reach=reach,
+                halo=(reach + cutoffs[0] + spacing, reach + cutoffs[1] + spacing), regroup=render("fill_mobile.lmp.j2"),
+                minimise=render("fill_minimise.lmp.j2", dmax=0.1 * min(lay.radius for lay in lays), etol=SWEEP_ETOL,
+                                iterations=SWEEP_ITERATIONS), in_lammps=in_lammps)
 
 
 def _relaxed_near(sim, model, sites, *, rd, setup, walls, nobject, ntypes, reach, halo, regroup, minimise,

@@ -3,6 +3,7 @@ contract, the standalone deck, input checks and the failure modes that must be d
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -516,40 +517,53 @@ def test_polish_finds_the_voids_in_a_relaxed_object(removed):
 
 
 @pytest.mark.slow
-def test_polish_removes_a_particle_trapped_under_a_small_window(tmp_path, monkeypatch):
+def test_polish_removes_a_particle_trapped_under_a_small_window(tmp_path):
     """Scan-like mesh at r = 0.6 mm, lattice: two skin particles sit 1.50 and 1.56 r deep
     (target 1.5 r) under windows of the sheet with 0.80-0.85 a of room, bonded to five ring
     particles at 0.94-0.99 a.  Raised onto the contact surface, with or without the ring
     pushed out, they sank back into the same sites (outer layer 0.28-0.29 d); removed, the
-    ring covers the surface there and every figure is met.
-
-    Each change relaxes in a sub-system of the object (_relaxed_near): the first pass's, run
-    again over the whole object and its walls, must reach the same minimum (1e-6 r)."""
+    ring covers the surface there and every figure is met."""
     from benchmarks.fill_speed import scan_like_mesh
 
-    from ljworkflow.engine import Simulation
-
-    calls = []
-    relaxed_near = F._relaxed_near
-    monkeypatch.setattr(F, "_relaxed_near", lambda sim, model, sites, **kw: calls.append((model, sites, kw)) or
-                        relaxed_near(sim, model, sites, **kw))
     res = F.fill(scan_like_mesh(), 0.0006, 1, "lattice", out=tmp_path / "scan", progress=False, samples=10000)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
     polished = json.loads((tmp_path / "scan" / "manifest.json").read_text())["rounds"]["polished"]
     assert polished["removed"] >= 1 and polished["sunk_left"] == 0, polished
 
-    model, sites, kw = calls[0]
-    out = {}
-    for name, halo in (("sub", kw["halo"]), ("whole", (np.inf, np.inf))):
-        with Simulation(tmp_path / "scan", log=f"log.{name}.lammps") as sim:
-            out[name] = relaxed_near(sim, model, sites, **dict(kw, halo=halo)).positions
-    log = (tmp_path / "scan" / "log.sub.lammps").read_text()
-    sub_atoms, whole_atoms = (int(re.findall(r"Loop time of .* with (\d+) atoms", (tmp_path / "scan" / f).read_text())[-1])
-                              for f in ("log.sub.lammps", "log.whole.lammps"))
-    assert sub_atoms < 0.5 * whole_atoms  # the premise: a sub-system
-    moved = np.linalg.norm(out["whole"] - model.positions, axis=1)
-    assert moved.max() > 0.05 * kw["reach"] and "Iterations" in log  # the premise: a relaxation
-    np.testing.assert_allclose(out["sub"], out["whole"], rtol=0, atol=1e-6 * 0.0006 / res.material.scales.length)
+
+def test_a_change_relaxes_in_a_sub_system_as_in_the_whole_object(tmp_path, monkeypatch):
+    """The polish relaxes each change in a sub-system (_relaxed_near): the atoms near it, and the
+    atoms and wall particles within a cutoff and a spacing of those.  Two skin particles of a
+    mesh fill (sphere of 16 r, opposite sides) pushed 0.4 r inwards and relaxed so, then over the whole object and its walls: the
+    same minimum (1e-6 r).  With a halo of the mobile range only, the minimum differs."""
+    from ljworkflow.engine import Simulation
+
+    args = {}
+    polish = F._polish
+    monkeypatch.setattr(F, "_polish", lambda *a, **k: args.update(a=a, k=k) or polish(*a, **k))
+    mesh = S.check_mesh(trimesh.creation.icosphere(4, radius=16 * R_SKIN))
+    F.fill(mesh, R_SKIN, 1, "lattice", out=tmp_path / "m", progress=False, samples=4000)
+    rd, _, setup, walls, shape, _, lays, _, ntypes, *_ = args["a"]
+    near = F._sub_system(rd, setup, walls, lays, ntypes, args["k"]["cutoffs"], args["a"][-1])
+    model = read_data(tmp_path / "m" / "object.data", Scales(dimension=3))
+    model = model.select(np.argsort(model.ids))
+    r = lays[0].radius
+    outer = np.argsort(shape.depth(model.positions))[:200]
+    far = outer[np.argmax(np.linalg.norm(model.positions[outer] - model.positions[outer[0]], axis=1))]
+    pick = np.array([outer[0], far])  # on opposite sides
+    x = model.positions.copy()
+    x[pick] *= (1 - 0.4 * r / np.linalg.norm(x[pick], axis=1))[:, None]
+    model = dataclasses.replace(model, positions=x, velocities=None)
+    out, atoms = {}, {}
+    for name, halo in (("sub", near["halo"]), ("whole", (np.inf, np.inf)), ("short", (near["reach"],) * 2)):
+        with Simulation(tmp_path / "m", log=f"log.{name}.lammps") as sim:
+            out[name] = F._relaxed_near(sim, model, x[pick], **dict(near, halo=halo)).positions
+        log = (tmp_path / "m" / f"log.{name}.lammps").read_text()
+        atoms[name] = int(re.findall(r"Loop time of .* with (\d+) atoms", log)[-1])
+    assert atoms["sub"] < 0.5 * atoms["whole"]  # the premise: a sub-system
+    assert np.linalg.norm(out["whole"][pick] - x[pick], axis=1).min() > 0.1 * r  # the premise: they move back
+    np.testing.assert_allclose(out["sub"], out["whole"], rtol=0, atol=1e-6 * r)
+    assert np.abs(out["short"] - out["whole"]).max() > 1e-3 * r
 
 
 def test_wall_depth_is_the_binding_a_surface_particle_misses():
