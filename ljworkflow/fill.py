@@ -1026,6 +1026,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     t0 = time.perf_counter()
     # boundaries
     region_cmds, walls_info, boundary_info = [], None, {}
+    surface_walls = None  # the input surface's wall particles (meshes, polygons): walls.data, the polish
     layer_regions = []
     if csg:
         outer = rs.region_commands("ljw_s0")
@@ -1061,7 +1062,8 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
             surf_pts.append(pts)
         walls_info = _wall_pairs(lays, surf_pts, rs, pr, dim, ntypes)
         # walls.data: the input surface (kept by in.lmp); separations.data: the virtual separations
-        write_data(_wall_model(surf_pts[:1], K + 1, box, dim), rd.file("walls.data"), Scales(dimension=dim), ntypes=ntypes)
+        surface_walls = _wall_model(surf_pts[:1], K + 1, box, dim)
+        write_data(surface_walls, rd.file("walls.data"), Scales(dimension=dim), ntypes=ntypes)
         if nwall > 1:
             write_data(_wall_model(surf_pts[1:], K + 2, box, dim), rd.file("separations.data"),
                        Scales(dimension=dim), ntypes=ntypes)
@@ -1167,8 +1169,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
                                                   walls=final_walls and dict(final_walls, file=walls_file),
                                                   title="ljworkflow fill: the skin's polish, a sub-system"))
 
-    walls_model = None if csg else _wall_model(surf_pts[:1], K + 1, box, dim)
-    polished = _polish(rd, Simulation, polish_setup, walls_model, rs, fast, lays, dim, ntypes, surface, rng,
+    polished = _polish(rd, Simulation, polish_setup, surface_walls, rs, fast, lays, dim, ntypes, surface, rng,
                        final_relaxation, in_lammps, cutoffs=(rc_max, walls_info["cutoff"] if walls_info else 0.0))
     t_final = time.perf_counter() - t1
     lammps_time += in_lammps.seconds  # the polish's searches are Python
@@ -1265,8 +1266,9 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
                 x[up] = raised
                 polished += (len(up), len(gone), len(voids))
                 raised_ids = np.union1d(raised_ids, model.ids[up])
-                sites = np.concatenate([raised, model.positions[gone], voids])  # the atoms near them move
-                removed = np.concatenate([removed[0], model.positions[gone]]), np.concatenate([removed[1], model.types[gone]])
+                at_gone = model.positions[gone]
+                sites = np.concatenate([raised, at_gone, voids])  # the atoms near them move
+                removed = np.concatenate([removed[0], at_gone]), np.concatenate([removed[1], model.types[gone]])
                 radius = np.array([lay.radius for lay in lays])[void_types - 1]
                 mass = np.array([lay.mass for lay in lays])[void_types - 1]
                 keep = np.setdiff1d(np.arange(len(model)), gone)
@@ -1394,7 +1396,7 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
     tree = cKDTree(x[sk])
     # a particle within the margin of a sample's nearest at d is at most d + margin from it, and
     # no deeper than that plus ``off``: only the samples with nothing nearer than deep - margin - off
-    # can have a sunk one (the few over windows; 1.5M samples, k nearest: 1.1 s, 7 times a polish)
+    # can have a sunk one (the scan-like mesh at 100k: 254k of 1.5M; the k nearest of all took 1.1 s)
     bound = (deep - POLISH_MARGIN * radius - surface.off) * (1 - 1e-9)
     if bound > 0 and len(sk):
         look = np.ones(len(samples), bool)

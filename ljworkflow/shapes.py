@@ -803,13 +803,13 @@ def _mesh_depth(q: _MeshQuery, p: np.ndarray, k: int = 8, chunk: int = 50000) ->
     from concurrent.futures import ThreadPoolExecutor
 
     out = np.empty(len(p))
+    k = min(k, len(q.triangles))
     starts = range(0, len(p), chunk)
     if len(starts) < 2:
-        _mesh_depth_chunk(q, p, min(k, len(q.triangles)), out)
+        _mesh_depth_chunk(q, p, k, out)
         return out
     with ThreadPoolExecutor(min(len(starts), len(os.sched_getaffinity(0)))) as pool:
-        for f in [pool.submit(_mesh_depth_chunk, q, p[s:s + chunk], min(k, len(q.triangles)), out[s:s + chunk])
-                  for s in starts]:
+        for f in [pool.submit(_mesh_depth_chunk, q, p[s:s + chunk], k, out[s:s + chunk]) for s in starts]:
             f.result()
     return out
 
