@@ -1002,6 +1002,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
     pr = plan.scaled(1.0 / L)
     rng = np.random.default_rng(seed)
     tab = tables.write_tables(material, rd.path, barrier=TABLE_BARRIER)
+    in_process_tab = tab.threaded() if ranks > 1 else tab  # its decks thread (templates/_common.j2)
     spacing_ratio = float(material.extras.get("spacing_over_r0", 1.0))
     rmax = max(pr.radii)
     rc_max = max(p.rc for _, _, p in material.pairs) / L
@@ -1080,7 +1081,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
         t1 = time.perf_counter()
         groups = [f"ljw_layer{k + 1}" for k in range(K)]
         setup = render("fill_grow.lmp.j2", title="ljworkflow fill (in-process growth)", scales=sc, dimension=dim,
-                       boundary=boundary, box=box, ntypes=ntypes, groups=groups, tables=tab,
+                       boundary=boundary, box=box, ntypes=ntypes, groups=groups, tables=in_process_tab,
                        walls=walls_info, separations="separations.data" if (not csg and nwall > 1) else None,
                        neighbor_skin=NEIGHBOR_SKIN * rmax, region_cmds=region_cmds, thermo_every=100000,
                        threads=ranks)
@@ -1166,7 +1167,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
 
     def polish_setup(grown, walls_file):
         return render("fill_relax.lmp.j2", **dict(relax, grown=grown, polish=True, threads=ranks,
-                                                  walls=final_walls and dict(final_walls, file=walls_file),
+                                                  tables=in_process_tab, walls=final_walls and dict(final_walls, file=walls_file),
                                                   title="ljworkflow fill: the skin's polish, a sub-system"))
 
     polished = _polish(rd, Simulation, polish_setup, surface_walls, rs, fast, lays, dim, ntypes, surface, rng,

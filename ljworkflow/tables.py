@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -217,6 +217,12 @@ class PairTables:
     @property
     def inner(self) -> float:
         return min(s.inner for s in self.sections)
+
+    def threaded(self) -> "PairTables":
+        """The same pairs for a deck that threads them (``suffix omp`` after ``package omp``):
+        ``lj/cut/opt`` has no OPENMP variant, ``lj/cut`` (the same function) has; ``table``
+        keeps its name and the suffix makes it ``table/omp``."""
+        return replace(self, style="lj/cut") if self.style == "lj/cut/opt" else self
 
     def lines(self) -> list[str]:
         """The pair_style / pair_coeff / pair_modify lines, exactly as ``_pair.j2`` renders them."""

@@ -368,16 +368,22 @@ def test_a_table_pair_fills(tmp_path, kind, method):
     ~50 binding energies up), and a hole over a particle sunk 1.7 r deep is 0.36 a from it:
     with the scenes' limit (50 binding energies, 0.69 r0 here) every such fill stopped at the
     first sweep with "Pair distance < table inner cutoff".  The fill's table reaches down to
-    TABLE_BARRIER, and no particle is created within INNER_MARGIN of its limit."""
+    TABLE_BARRIER, and no particle is created within INNER_MARGIN of its limit.  The mesh fills
+    on two ranks: the in-process instance threads the table and the walls' lj/cut (hybrid)."""
     from ljworkflow.targets import derive
 
     shape = S.Sphere((0, 0, 0), 6 * R_SKIN) if kind == "sphere" else \
         S.check_mesh(trimesh.creation.icosphere(3, radius=6 * R_SKIN))
     res = F.fill(shape, R_SKIN, 1, method, material=derive(R_SKIN, young=2e5, n=11.3, m=5.7),
-                 out=tmp_path / "f", progress=False, samples=4000)
+                 out=tmp_path / "f", progress=False, samples=4000, np=1 if kind == "sphere" else 2)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
     deck = (tmp_path / "f" / "in.lmp").read_text()
     assert " table linear " in deck or " table spline " in deck
+    if kind == "mesh":
+        # hybrid's sub-styles take the suffix (table/omp, lj/cut/omp), listed by their keywords
+        log = (tmp_path / "f" / "log.fill.lammps").read_text()
+        assert re.search(r"\(1\) pair table, .*\n +attributes: .*omp\n", log)
+        assert "Last active /omp style is pair_style lj/cut" in log
 
 
 def test_fin_flush_with_its_slab_fills(tmp_path):
@@ -696,21 +702,39 @@ def test_big_sweeps_relax_on_two_ranks_through_mpirun(tmp_path, monkeypatch, met
     log = (res.run_dir / F.SWEEPS_LOG).read_text()
     assert "with 2 MPI tasks" in log and all(r in log for r in relaxations)
     assert log.count("Loop time") == (1 if method == "lattice" else log.count("Minimization stats"))
-    # the in-process instance, alone meanwhile, threads its neighbour builds; in.lmp does not
-    assert re.search(r"pair build: \S+/omp\n", (res.run_dir / "log.fill.lammps").read_text())
+    # the in-process instance, alone meanwhile, threads its neighbour builds and pairs; the decks
+    # through mpirun (the sweep, in.lmp) do not
+    inproc = (res.run_dir / "log.fill.lammps").read_text()
+    assert re.search(r"pair build: \S+/omp\n", inproc) and re.search(r"\(1\) pair lj/cut/omp,", inproc)
+    assert "pair_style      lj/cut/opt" in log
     assert "package" not in (res.run_dir / "in.lmp").read_text()
     assert not [f for f in (F.SWEEP_STATE, F.SWEEP_DECK, F.SWEEP_OUT, F.SWEEP_LOG) if (res.run_dir / f).exists()]
 
 
 def test_final_relaxation_through_mpirun_two_ranks(tmp_path):
-    """fill(np=2): in.lmp runs through mpirun on two ranks (the default from 20k particles);
-    same figures, and the relaxed object agrees with the one-rank run to round-off growth."""
+    """fill(np=2): in.lmp runs through mpirun on two ranks (the default from 20k particles) and
+    meets the figures; the same in.lmp on one rank, from the same grown.data, agrees to round-off
+    growth.  With np=2 the in-process fill threads its pairs, whose sums then come in another
+    order than on one thread: its packing is not np=1's, but the same seed and np give the same
+    fill (each thread's share of the forces is reduced in a fixed order)."""
+    import shutil
+
+    from ljworkflow.engine import Simulation
+
     shape = S.Sphere((0, 0, 0), 8 * R_SKIN)
-    one = F.fill(shape, R_SKIN, 1, "lattice", out=tmp_path / "one", progress=False, samples=4000, np=1)
     two = F.fill(shape, R_SKIN, 1, "lattice", out=tmp_path / "two", progress=False, samples=4000, np=2)
     assert two.timings["final_ranks"] == 2
     assert "with 2 MPI tasks" in (two.run_dir / "log.lammps").read_text()
     assert two.accuracy["misses"] == [], two.accuracy["misses"]
-    assert len(one.model) == len(two.model)
-    # same grown.data, same deck: positions agree far below the particle size
-    assert np.abs(one.model.positions - two.model.positions).max() < 0.05 * R_SKIN
+    one = tmp_path / "one"
+    one.mkdir()
+    for f in ("in.lmp", "grown.data", "pair.table"):
+        shutil.copy(two.run_dir / f, one / f)
+    with Simulation(one) as sim:
+        sim.file("in.lmp")
+    a = read_data(one / "object.data", Scales.from_dict(json.loads((two.run_dir / "manifest.json").read_text())["scales"]))
+    assert np.array_equal(np.sort(a.ids), np.sort(two.model.ids))
+    by_id = a.select(np.argsort(a.ids)).positions, two.model.select(np.argsort(two.model.ids)).positions
+    assert np.abs(by_id[0] - by_id[1]).max() < 0.05 * R_SKIN
+    again = F.fill(shape, R_SKIN, 1, "lattice", out=tmp_path / "again", progress=False, samples=4000, np=2)
+    assert (again.run_dir / "grown.data").read_text() == (two.run_dir / "grown.data").read_text()
