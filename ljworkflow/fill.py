@@ -160,6 +160,9 @@ GROWTH_QUIET = 0.01
 SHEET_YIELD = 0.25
 #: Lattice points are kept this many radii away from the walls (the growth fills the rest).
 LATTICE_CLEARANCE = 2.5
+#: _clear_around: a source's nearest particles that test its candidates before the KD-tree
+#: (4.7M candidates, dense packing: 8 let 5 % through in 0.6-0.9 s, 12 let 1 % in 0.7-1.0 s)
+NEAREST_CHECK = 8
 #: While the front grows, atoms within this many spacings of the particles created last move
 #: while those relax; the rest of the layer holds still and its pairs with itself leave the
 #: neighbour lists, so a round costs in proportion to the front, not to the layer.  Sweeps relax
@@ -562,6 +565,35 @@ def _clear(tree, pts, gap) -> np.ndarray:
     return dist >= gap
 
 
+def _clear_around(tree, src, cand, gap, chunk: int = 8192) -> np.ndarray:
+    """:func:`_clear` of candidates made around ``src`` (points of ``tree``; source-major,
+    len(cand) // len(src) each, as :func:`_candidates` makes them, moved or NaN rows allowed),
+    the same answer in about half the time.  A candidate closer than ``gap`` to one of its
+    source's NEAREST_CHECK nearest is rejected by one small product per source, |w - e|^2 =
+    |w|^2 + |e|^2 - 2 w.e (candidate and neighbour relative to the source); only the rest,
+    ~5 % in a dense packing, walk the tree (4.7M candidates around 97k sources: 0.7-1.0 s
+    instead of 1.4-1.5 s).  NaN rows come back False."""
+    out = np.zeros(len(cand), bool)
+    if len(cand) == 0:
+        return out
+    m = len(cand) // len(src)
+    k = min(NEAREST_CHECK, tree.n)
+    g2 = gap * gap * (1 - 1e-9)  # the expansion's round-off must never reject a clear candidate
+
+    def part(lo, hi):
+        s = src[lo:hi]
+        e = tree.data[tree.query(s, k=k)[1].reshape(hi - lo, k)] - s[:, None, :]
+        w = cand[lo * m:hi * m].reshape(hi - lo, m, 3) - s[:, None, :]
+        d2 = np.einsum("nkj,nkj->nk", e, e)[:, None, :] + np.einsum("nmj,nmj->nm", w, w)[:, :, None]
+        d2 -= 2 * np.matmul(w, e.transpose(0, 2, 1))
+        out[lo * m:hi * m] = (d2 >= g2).all(axis=2).ravel()
+
+    S.in_threads(part, len(src), chunk)
+    rest = np.flatnonzero(out)
+    out[rest] = _clear(tree, cand[rest], gap)
+    return out
+
+
 class _Grower:
     """Candidate generation and acceptance for one in-process fill (reduced units).
 
@@ -715,7 +747,8 @@ class _Grower:
         return sites[S.thin(sites, MIN_GAP * lay.spacing)] if len(sites) else sites
 
     def _snap(self, lay, cand):
-        """Candidates within SNAP radii of a wall move onto the contact surface (depth = wall + r).
+        """Candidates within SNAP radii of a wall move onto the contact surface (depth = wall + r),
+        in place.
 
         A random packing otherwise blocks the contact sites with particles half a radius
         deeper; the outer particles must touch the surface (coverage, outer-layer targets).
@@ -723,11 +756,10 @@ class _Grower:
         lo = lay.band[0]
         near = self.depth(cand) < lo + SNAP * lay.radius
         if near.any():
-            with np.errstate(invalid="ignore"):  # -inf depths beyond a mesh's field: dropped below
+            # -inf depths beyond a mesh's field: a mesh's depth field ends a few spacings outside
+            # the surface, and a candidate from there has no gradient to follow: NaN, dropped
+            with np.errstate(invalid="ignore"):
                 cand[near] = S.project(self.shape, cand[near], lo + lay.radius, steps=2)
-        # a mesh's depth field ends a few spacings outside the surface (-inf beyond): a
-        # candidate from there has no gradient to follow and is dropped
-        return cand[np.isfinite(cand).all(axis=1)]
 
     def _contact_points(self, lay):
         """(n, 3) points on the contact surface one radius inside the input surface, CONTACT_SAMPLES
@@ -750,11 +782,12 @@ class _Grower:
         """(n,) bool: the particles at ``x`` in the layer's sheet (within SNAP radii of its outer wall)."""
         return self.depth(x) < lay.band[0] + SNAP * lay.radius
 
-    def _accept(self, lay, cand, mine, others=(), holes=None):
+    def _accept(self, lay, cand, src, mine, others=(), holes=None):
         """Candidates kept, holes' first: in the band, >= MIN_GAP a from particles and each other.
 
-        ``holes`` (points on the contact surfaces) are kept down to SHEET_GAP a: the sheet
-        against a wall must be close-packed for the surface coverage, relaxation spreads it.
+        ``cand``: made around ``src`` (of ``mine``) by :func:`_candidates`.  ``holes`` (points on
+        the contact surfaces) are kept down to SHEET_GAP a: the sheet against a wall must be
+        close-packed for the surface coverage, relaxation spreads it.
         Returns (positions, how many of them fill holes).
         """
         lo = lay.band[0]
@@ -763,8 +796,12 @@ class _Grower:
             if pts is None or len(pts) == 0:
                 continue
             ref = mine
+            g = gap * lay.spacing
             if gap == MIN_GAP:
-                pts = self._snap(lay, pts)
+                self._snap(lay, pts)
+                # the layer's own particles reject most candidates: that filter first, around
+                # the sources, the depth after
+                pts = pts[_clear_around(cKDTree(mine), src, pts, g)]
             elif len(mine):
                 # a hole in the sheet counts only the sheet: a deeper particle under it is
                 # pushed in by the new one, it does not cover the surface; none comes closer
@@ -772,11 +809,8 @@ class _Grower:
                 # sunk 1.7 r deep is 0.36 a from it)
                 pts = pts[_clear(cKDTree(mine), pts, INNER_MARGIN * lay.inner)]
                 ref = mine[self._sheet(lay, mine)]
-            # the layer's own particles reject most candidates: that filter first, the depth
-            # after; queries bounded by the gap (only "is anything closer" is needed)
-            g = gap * lay.spacing
-            if len(ref) and len(pts):
-                pts = pts[_clear(cKDTree(ref), pts, g)]
+                if len(ref) and len(pts):
+                    pts = pts[_clear(cKDTree(ref), pts, g)]
             pts = pts[self._in_band(lay, pts)]
             for op, og in others:
                 if len(pts):
@@ -872,7 +906,7 @@ class _Grower:
                     contact = contact[:0]  # the sheet is as close as this surface lets it pack
                 sheet = now
             ref = np.concatenate([mine, core]) if len(core) else mine
-            new, holes = self._accept(lay, cand, ref, others, contact if front is None else None)
+            new, holes = self._accept(lay, cand, src, ref, others, contact if front is None else None)
             if front is None:
                 placed = holes
             py = time.perf_counter() - t0
@@ -1452,8 +1486,10 @@ def _voids(depth, x, types, lays, dim, rng, around=None):
     for lay in lays:
         if lay.k + 1 not in trees:
             continue
-        cand = _candidates(x[(types == lay.k + 1) & around], 2 * DIRECTIONS[dim], lay.spacing, dim, rng)
-        for j in sorted(trees, key=lambda j: j != lay.k + 1):  # its own layer rejects most: first
+        src = x[(types == lay.k + 1) & around]
+        cand = _candidates(src, 2 * DIRECTIONS[dim], lay.spacing, dim, rng)
+        cand = cand[_clear_around(trees[lay.k + 1], src, cand, MIN_GAP * lay.spacing)]
+        for j in sorted(set(trees) - {lay.k + 1}):
             if len(cand):
                 cand = cand[_clear(trees[j], cand, MIN_GAP * (lay.spacing + lays[j - 1].spacing) / 2)]
         if len(cand):

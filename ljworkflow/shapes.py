@@ -797,20 +797,27 @@ class _MeshQuery:
         return cls(m.triangles.copy(), cKDTree(m.triangles_center), fn, en[m.faces_unique_edges], vn[m.faces])
 
 
-def _mesh_depth(q: _MeshQuery, p: np.ndarray, k: int = 8, chunk: int = 50000) -> np.ndarray:
-    """Exact signed depths, chunks on every core: numpy and trimesh release the GIL in their
-    array kernels (200k points on 2 cores: 3.1 -> 2.0 s, the same values)."""
+def in_threads(work, n: int, chunk: int) -> None:
+    """``work(lo, hi)`` over [0, n) in chunks, on every core: numpy's, scipy's and trimesh's array
+    kernels release the GIL."""
     from concurrent.futures import ThreadPoolExecutor
 
+    starts = range(0, n, chunk)
+    if len(starts) < 2:
+        if n:
+            work(0, n)
+        return
+    with ThreadPoolExecutor(min(len(starts), len(os.sched_getaffinity(0)))) as pool:
+        for f in [pool.submit(work, lo, min(lo + chunk, n)) for lo in starts]:
+            f.result()
+
+
+def _mesh_depth(q: _MeshQuery, p: np.ndarray, k: int = 8, chunk: int = 50000) -> np.ndarray:
+    """Exact signed depths, in chunks on every core (200k points on 2 cores: 3.1 -> 2.0 s, the
+    same values)."""
     out = np.empty(len(p))
     k = min(k, len(q.triangles))
-    starts = range(0, len(p), chunk)
-    if len(starts) < 2:
-        _mesh_depth_chunk(q, p, k, out)
-        return out
-    with ThreadPoolExecutor(min(len(starts), len(os.sched_getaffinity(0)))) as pool:
-        for f in [pool.submit(_mesh_depth_chunk, q, p[s:s + chunk], k, out[s:s + chunk]) for s in starts]:
-            f.result()
+    in_threads(lambda lo, hi: _mesh_depth_chunk(q, p[lo:hi], k, out[lo:hi]), len(p), chunk)
     return out
 
 

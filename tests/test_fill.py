@@ -650,6 +650,33 @@ def test_lattice_first_sweep_looks_only_near_the_clipped_faces(dim):
     assert len(source) > 100 and near[source].all()
 
 
+def test_clearance_around_the_sources_is_the_kd_trees():
+    """_clear_around (a source's nearest first, then the tree) answers exactly as _clear: on a
+    dense packing, with candidates moved off their sphere (snapped) and NaN rows, and for a
+    candidate 1e-11 past the gap from a neighbour (kept by _clear; a round-off margin of the
+    wrong sign rejects it)."""
+    rng = np.random.default_rng(3)
+    x = F._lattice_points(np.full(3, -6.0), np.full(3, 6.0), 1.0, 3, rng)
+    x += rng.normal(scale=0.08, size=x.shape)
+    tree, gap = cKDTree(x), F.MIN_GAP
+    src = x[rng.choice(len(x), 300, replace=False)]
+    cand = F._candidates(src, 48, 1.0, 3, rng)
+    moved = rng.random(len(cand)) < 0.2
+    cand[moved] += rng.normal(scale=0.3, size=(moved.sum(), 3))
+    cand[rng.random(len(cand)) < 0.01] = np.nan
+    ok = np.isfinite(cand).all(axis=1)
+    expect = np.zeros(len(cand), bool)
+    expect[ok] = F._clear(tree, cand[ok], gap)
+    got = F._clear_around(tree, src, cand, gap, chunk=64)
+    assert got.sum() > 20 and np.array_equal(got, expect)
+    # at the gap: a source, one neighbour, a candidate just clear of it on the far side
+    pair = np.array([[0.0, 0.0, 0.0], [1.2, 0.0, 0.0]])
+    edge = np.array([[1.2 + gap * (1 + 1e-11), 0.0, 0.0]])
+    assert F._clear(cKDTree(pair), edge, gap)[0] and F._clear_around(cKDTree(pair), pair[:1], edge, gap)[0]
+    edge = np.array([[1.2 + gap * (1 - 1e-7), 0.0, 0.0]])
+    assert not F._clear_around(cKDTree(pair), pair[:1], edge, gap)[0]
+
+
 def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
     """The sampled depth field of a mesh ends a few spacings outside it (-inf beyond): a
     candidate projected from there has no gradient (NaN) and must be dropped, not passed to
@@ -659,8 +686,12 @@ def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
     grower = F._Grower(None, field, None, None, 3, np.random.default_rng(0), None, 0)
     lay = F._Layer(0, R_SKIN, 1.0, 2 * R_SKIN, (0.0, math.inf), 1.0, 1.0)
     cand = np.array([[10 * R_SKIN, 0, 3.5 * R_SKIN], [100 * R_SKIN, 0, 0], [10 * R_SKIN, 0, 0]])
-    kept = grower._snap(lay, cand.copy())
-    assert len(kept) == 2 and np.isfinite(kept).all()
+    snapped = cand.copy()
+    grower._snap(lay, snapped)
+    src = np.array([[0.0, 0.0, 50 * R_SKIN]])  # far from all three
+    kept = F._clear_around(cKDTree(src), src, snapped, R_SKIN)
+    assert kept.tolist() == [True, False, True]
+    kept = snapped[kept]
     np.testing.assert_allclose(torus.depth(kept[:1]), R_SKIN, atol=0.05 * R_SKIN)  # snapped onto depth r
 
 
