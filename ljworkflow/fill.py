@@ -1201,7 +1201,8 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
 
     def polish_setup(grown, walls_file):
         return render("fill_relax.lmp.j2", **dict(relax, grown=grown, polish=True, threads=ranks,
-                                                  tables=in_process_tab, walls=final_walls and dict(final_walls, file=walls_file),
+                                                  tables=in_process_tab,
+                                                  walls=final_walls and dict(final_walls, file=walls_file),
                                                   title="ljworkflow fill: the skin's polish, a sub-system"))
 
     polished = _polish(rd, Simulation, polish_setup, surface_walls, rs, fast, lays, dim, ntypes, surface, rng,
