@@ -122,8 +122,10 @@ SNAP = 1.7
 #: stopped when the energy changes by less than SWEEP_ETOL per iteration.  A random packing
 #: compacts for long under damped dynamics, reopening voids sweep after sweep; minimised, it
 #: shows them at once (sphere of 24 r: 59 -> 35 s, 30 r: 133 -> 94 s, the same figures).  The
-#: lattice, near its minimum already, relaxes as fast damped.
-SWEEP_RELAX = 8
+#: lattice, near its minimum already, relaxes as fast damped, and 120 steps open what its second
+#: sweep fills: with 480 the scan-like mesh at 100k took 66.7-68.6 s, with 120 56.1-61.5 s,
+#: the same particles created and every figure met (docs/design-notes.md).
+SWEEP_RELAX = 2
 SWEEP_ITERATIONS = 400
 SWEEP_ETOL = 1e-6
 #: After the first, a sweep looks only around the atoms new or moved more than this many spacings
