@@ -1440,8 +1440,12 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
         look = np.ones(len(samples), bool)
         if ids is not None:  # a sample whose particle of the last search is still that near needs no query
             sid = ids[sk]
-            j = np.minimum(np.searchsorted(sid, surface.near), len(sid) - 1)
-            kept = (surface.near >= 0) & (sid[j] == surface.near)
+            # id -> row of the skin, -1 for an id gone (the last slot: -1, and ids beyond it);
+            # 1.5M look-ups, a gather instead of a search (0.1 s a search on the scan-like mesh)
+            row = np.full(int(sid.max()) + 2, -1)
+            row[sid] = np.arange(len(sid))
+            j = row[np.where(surface.near <= sid.max(), surface.near, -1)]
+            kept = j >= 0
             kept[kept] = S.row_norm(samples[kept] - x[sk[j[kept]]]) < bound
             look = ~kept
         d, i = tree.query(samples[look], distance_upper_bound=bound, workers=-1)
