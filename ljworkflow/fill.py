@@ -794,6 +794,7 @@ class _Grower:
         """
         lo = lay.band[0]
         out = []
+        tree = cKDTree(mine) if len(mine) else None  # both passes test against the layer
         for pts, gap in ((holes, SHEET_GAP), (cand, MIN_GAP)):
             if pts is None or len(pts) == 0:
                 continue
@@ -803,13 +804,13 @@ class _Grower:
                 self._snap(lay, pts)
                 # the layer's own particles reject most candidates: that filter first, around
                 # the sources, the depth after
-                pts = pts[_clear_around(cKDTree(mine), src, pts, g)]
-            elif len(mine):
+                pts = pts[_clear_around(tree, src, pts, g)]
+            elif tree is not None:
                 # a hole in the sheet counts only the sheet: a deeper particle under it is
                 # pushed in by the new one, it does not cover the surface; none comes closer
                 # than INNER_MARGIN times the table's inner limit (a hole over a particle
                 # sunk 1.7 r deep is 0.36 a from it)
-                pts = pts[_clear(cKDTree(mine), pts, INNER_MARGIN * lay.inner)]
+                pts = pts[_clear(tree, pts, INNER_MARGIN * lay.inner)]
                 ref = mine[self._sheet(lay, mine)]
                 if len(ref) and len(pts):
                     pts = pts[_clear(cKDTree(ref), pts, g)]
@@ -1255,10 +1256,9 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
     ``in_lammps`` times the LAMMPS calls (the searches are Python).  Returns the manifest's
     ``rounds.polished``: particles raised, removed, created in voids; in.lmp reruns; sunk
     particles and voids the last of them left."""
-    from .engine import render
     from .rundir import atomic_write_text
 
-    spacings = np.array([lay.spacing for lay in lays])
+    spacings, radii, masses = (np.array([getattr(lay, a) for lay in lays]) for a in ("spacing", "radius", "mass"))
     raised_ids = np.zeros(0, np.int64)  # ids of the particles raised so far
     removed = np.zeros((0, 3)), np.zeros(0, np.int64)  # sites and types of the particles removed so far
     searched = None  # (ids, positions) at the last void search
@@ -1307,14 +1307,12 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
                 at_gone = model.positions[gone]
                 sites = np.concatenate([raised, at_gone, voids])  # the atoms near them move
                 removed = np.concatenate([removed[0], at_gone]), np.concatenate([removed[1], model.types[gone]])
-                radius = np.array([lay.radius for lay in lays])[void_types - 1]
-                mass = np.array([lay.mass for lay in lays])[void_types - 1]
                 keep = np.setdiff1d(np.arange(len(model)), gone)
                 start = int(model.ids.max()) + 1 if len(model) else 1
                 model = ParticleModel(np.concatenate([x[keep], voids]),
-                                      np.concatenate([model.radii[keep], radius]),
+                                      np.concatenate([model.radii[keep], radii[void_types - 1]]),
                                       np.concatenate([model.types[keep], void_types]),
-                                      np.concatenate([model.masses[keep], mass]),
+                                      np.concatenate([model.masses[keep], masses[void_types - 1]]),
                                       ids=np.concatenate([model.ids[keep], start + np.arange(len(voids))]),
                                       box=model.box, dimension=dim)
                 model = _relaxed_near(sim, model, sites, **near)
