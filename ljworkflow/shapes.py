@@ -73,6 +73,19 @@ class Shape:
         """points : (n, 3) float -> (n,) bool, strictly inside."""
         return self.depth(points) > 0
 
+    def gradient(self, points: np.ndarray, eps: float = 1e-6) -> np.ndarray:
+        """(n, 3) float: the depth's gradient, by central differences ``eps`` of the shape's size
+        apart (2D depth evaluations per point); subclasses with a cheaper exact one override it."""
+        q = _as_points(points)
+        d = self.dimension
+        e = eps * (float(np.linalg.norm(np.subtract(*self.bounds)[:d])) or 1.0)
+        g = np.zeros_like(q)
+        for k in range(d):
+            dp = np.zeros(3)
+            dp[k] = e
+            g[:, k] = (self.depth(q + dp) - self.depth(q - dp)) / (2 * e)
+        return g
+
     @property
     def bounds(self) -> np.ndarray:
         raise NotImplementedError
@@ -147,6 +160,9 @@ class Offset(Shape):
 
     def depth(self, points):
         return self.base.depth(points) - self.d
+
+    def gradient(self, points, eps=1e-6):
+        return self.base.gradient(points, eps)
 
     @property
     def bounds(self):
@@ -250,6 +266,10 @@ class Sphere(CSG):
 
     def depth(self, points):
         return self.radius - row_norm(_as_points(points) - self.center)
+
+    def gradient(self, points, eps=1e-6):
+        v = _as_points(points) - self.center
+        return -v / np.maximum(row_norm(v), 1e-300)[:, None]  # 0 at the centre, as the differences give
 
     @property
     def bounds(self):
@@ -1363,16 +1383,45 @@ class DepthField(Shape):
         return out
 
     def depth(self, points):
-        """Trilinear (bilinear in 2D) interpolation; -inf beyond the grid.  ndimage's regular-grid
-        kernel: scipy's RegularGridInterpolator searches each axis, 2.3x the time per point."""
-        from scipy import ndimage
+        """Trilinear (bilinear in 2D) interpolation; -inf beyond the grid."""
+        return self._interpolated(points, gradient=False)[0]
 
-        p = _as_points(points)[:, : self.shape.dimension]
-        c = (p - self.origin) / self.spacing
-        inside = np.all((c >= 0) & (c <= np.array(self.values.shape) - 1), axis=1)
+    def gradient(self, points, eps=1e-6):
+        """The interpolation's own gradient, constant along each axis within a cell (0 beyond the
+        grid); from the same corners as the depth, so 1.2x one depth's time, not 2D times."""
+        return self._interpolated(points, gradient=True)[1]
+
+    def _interpolated(self, points, gradient: bool):
+        """(depths, gradients or None): the cell's corners gathered at once, then lerped one axis
+        after the other, each lerp's difference its axis's derivative.  400k points: 0.050 s,
+        0.061 s with the gradient (ndimage.map_coordinates: 0.065 s for the depth alone; scipy's
+        RegularGridInterpolator searches each axis, 2.3x that)."""
+        p = _as_points(points)
+        d = self.shape.dimension
+        c = (p[:, :d] - self.origin) / self.spacing
+        n = np.array(self.values.shape)
+        inside = np.all((c >= 0) & (c <= n - 1), axis=1)
+        c = c[inside]
+        i0 = np.minimum(c.astype(np.intp), n - 2)  # the cell; a node on the last face is its t = 1
+        t = c - i0
+        strides = np.array(self.values.strides) // self.values.itemsize
+        corners = np.array(list(np.ndindex(*(2,) * d))) @ strides  # C order: axis 0 leads
+        v = self.values.reshape(-1)[(i0 @ strides)[None, :] + corners[:, None]].reshape((2,) * d + (-1,))
+        derivatives = []
+        for k in range(d):  # lerp along axis k, v's leading axis and that of the derivatives so far
+            tk = t[:, k]
+            derivatives = [g[0] + tk * (g[1] - g[0]) for g in derivatives]
+            step = v[1] - v[0]
+            if gradient:
+                derivatives.append(step)
+            v = v[0] + tk * step
         out = np.full(len(p), -np.inf)
-        out[inside] = ndimage.map_coordinates(self.values, c[inside].T, order=1, mode="nearest")
-        return out
+        out[inside] = v
+        if not gradient:
+            return out, None
+        g = np.zeros((len(p), 3))
+        g[inside, :d] = np.stack(derivatives, 1) / self.spacing
+        return out, g
 
     @property
     def dimension(self):
@@ -1412,27 +1461,22 @@ class DepthField(Shape):
 
 
 def project(shape: Shape, points: np.ndarray, level: float = 0.0, steps: int = 3, eps: float = 1e-6) -> np.ndarray:
-    """Move points onto ``depth == level`` by Newton steps along the finite-difference gradient.
+    """Move points onto ``depth == level`` by Newton steps along :meth:`Shape.gradient`.
 
     A point already on the level to 1e-12 of the shape's size takes no further step: on a
     distance field one step lands most points exactly (the gradient is constant along the
-    normal), and the gradient, 2D depth evaluations per point, was 6/7 of the cost (the
-    polish's 3.4M samples of a CSG surface: 2.3x faster)."""
+    normal), and a finite-difference gradient, 2D depth evaluations per point, was 6/7 of the
+    cost (the polish's 3.4M samples of a CSG surface: 2.3x faster)."""
     p = _as_points(points).copy()
     d = shape.dimension
     scale = float(np.linalg.norm(np.subtract(*shape.bounds)[:d])) or 1.0
-    e = eps * scale
     for _ in range(steps):
         res = shape.depth(p) - level
         act = np.flatnonzero(~(np.abs(res) <= 1e-12 * scale))  # NaN / inf stay in: they fail as before
         if len(act) == 0:
             break
         q = p[act]
-        g = np.zeros_like(q)
-        for k in range(d):
-            dp = np.zeros(3)
-            dp[k] = e
-            g[:, k] = (shape.depth(q + dp) - shape.depth(q - dp)) / (2 * e)
+        g = shape.gradient(q, eps)
         n2 = np.maximum(np.einsum("ij,ij->i", g, g), 1e-12)
         p[act] = q - (res[act] / n2)[:, None] * g
     return p

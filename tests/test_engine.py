@@ -300,7 +300,13 @@ def test_gather_after_deleting_atoms_sorts_by_id(run_dir):
     write_block(run_dir, steps=0)
     with engine.Simulation(run_dir.path) as sim:
         sim.file("in.lmp")
+        # ids 1..n come through LAMMPS's map, in id order while the atoms are stored in another
+        sim.commands("atom_modify sort 1 0.5\nvelocity all create 1.0 4 loop geom\nrun 20")
+        local = np.array(sim.lmp.numpy.extract_atom("id")[:256])
+        assert np.any(np.diff(local) < 0)  # sorted in space, not by id
         x = sim.gather("x")
+        np.testing.assert_array_equal(x[local - 1], sim.lmp.numpy.extract_atom("x")[:256])
+        np.testing.assert_array_equal(sim.gather("id"), np.arange(1, 257))
         sim.command("group gone id 3:200:2")
         sim.command("delete_atoms group gone compress no")  # ids 3, 5, ..., 199 now missing
         ids = sim.gather("id")

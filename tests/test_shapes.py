@@ -218,8 +218,9 @@ def test_boundary_points_cover_the_surface():
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_depth_field_interpolates_its_grid(dim):
-    """The field's fast kernel (ndimage) against scipy's general interpolator on the same grid:
-    equal to 1e-12 everywhere inside the grid, -inf beyond it."""
+    """The field's own kernel against scipy's general interpolator on the same grid: equal to
+    1e-12 everywhere inside the grid, -inf beyond it; its gradient that of the interpolation
+    (central differences of scipy's, within the cells), 0 beyond."""
     from scipy.interpolate import RegularGridInterpolator
 
     shape = S.cube_with_holes(1.0, 0.25) if dim == 3 else S.Polygon([(0, 0), (1, 0), (0.3, 0.8)])
@@ -232,6 +233,24 @@ def test_depth_field_interpolates_its_grid(dim):
     assert 0 < np.isinf(a).sum() < len(p)  # some points beyond the grid, most inside
     assert (np.isinf(a) == np.isinf(b)).all()
     np.testing.assert_allclose(b[np.isfinite(a)], a[np.isfinite(a)], atol=1e-12)
+    g, e = f.gradient(p), 1e-7
+    cell = (p[:, :dim] - f.origin) / f.spacing
+    inner = np.isfinite(a) & np.all(np.abs(cell - np.round(cell)) > 1e-4, axis=1)  # not on a cell face
+    for k in range(dim):
+        dp = np.zeros(dim)
+        dp[k] = e
+        fd = (ref(p[inner, :dim] + dp) - ref(p[inner, :dim] - dp)) / (2 * e)
+        np.testing.assert_allclose(g[inner, k], fd, atol=1e-6)
+    assert np.abs(g[inner, :dim]).max() > 0.5 and not g[:, dim:].any() and not g[np.isinf(a)].any()
+
+
+def test_a_sphere_s_gradient_is_the_differences_one():
+    """The sphere's exact gradient (the inward normal) against the central differences of the
+    base class, and 0 at the centre, as they give."""
+    sphere = S.Sphere((0.1, -0.2, 0.3), 1.0)
+    p = np.random.default_rng(2).uniform(-1.5, 1.5, (5000, 3))
+    np.testing.assert_allclose(sphere.gradient(p), S.Shape.gradient(sphere, p), atol=1e-8)
+    assert not sphere.gradient(np.array([[0.1, -0.2, 0.3]])).any()
 
 
 def test_mesh_depth_field_is_exact_where_it_counts(monkeypatch):
