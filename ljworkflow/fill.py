@@ -748,16 +748,25 @@ class _Grower:
         sites = self.shape.corner_sites(lay.radius)
         return sites[S.thin(sites, MIN_GAP * lay.spacing)] if len(sites) else sites
 
-    def _snap(self, lay, cand):
+    def _snap(self, lay, cand, src):
         """Candidates within SNAP radii of a wall move onto the contact surface (depth = wall + r),
-        in place.
+        in place.  ``cand``: one spacing from each of ``src`` in turn (:func:`_candidates`).
 
         A random packing otherwise blocks the contact sites with particles half a radius
         deeper; the outer particles must touch the surface (coverage, outer-layer targets).
+        Only the candidates of sources less than SNAP radii and one spacing (times the depth's
+        Lipschitz bound) deep can be that near: the depth of the others is never evaluated
+        (a sphere's growth at 100k: 20 % of them are).
         """
         lo = lay.band[0]
-        near = self.depth(cand) < lo + SNAP * lay.radius
-        if near.any():
+        reach = lo + SNAP * lay.radius
+        maybe = np.arange(len(cand))
+        if len(src) and math.isfinite(self.shape.lipschitz):
+            mult = len(cand) // len(src)
+            shallow = self.depth(src) < reach + self.shape.lipschitz * lay.spacing * (1 + 1e-9)
+            maybe = (np.flatnonzero(shallow)[:, None] * mult + np.arange(mult)).ravel()
+        near = maybe[self.depth(cand[maybe]) < reach]
+        if len(near):
             # -inf depths beyond a mesh's field: a mesh's depth field ends a few spacings outside
             # the surface, and a candidate from there has no gradient to follow: NaN, dropped
             with np.errstate(invalid="ignore"):
@@ -801,7 +810,7 @@ class _Grower:
             ref = mine
             g = gap * lay.spacing
             if gap == MIN_GAP:
-                self._snap(lay, pts)
+                self._snap(lay, pts, src)
                 # the layer's own particles reject most candidates: that filter first, around
                 # the sources, the depth after
                 pts = pts[_clear_around(tree, src, pts, g)]

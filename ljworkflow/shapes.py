@@ -65,6 +65,9 @@ class Shape:
     """A closed region of space.  Subclasses implement ``depth``, ``bounds`` and ``offset``."""
 
     dimension: int = 3
+    #: a bound on |grad depth|: a point moved by s changes depth by at most lipschitz * s.  1 for
+    #: a distance, exact or a min / max of exact ones; inf where the depth is an estimate
+    lipschitz: float = 1.0
 
     def depth(self, points: np.ndarray) -> np.ndarray:
         raise NotImplementedError
@@ -163,6 +166,10 @@ class Offset(Shape):
 
     def gradient(self, points, eps=1e-6):
         return self.base.gradient(points, eps)
+
+    @property
+    def lipschitz(self):
+        return self.base.lipschitz
 
     @property
     def bounds(self):
@@ -482,6 +489,8 @@ class Ellipsoid(CSG):
             _check_pos("ellipsoid semi-axis", a)
         object.__setattr__(self, "axes", axes)
 
+    lipschitz = math.inf  # the estimate's gradient exceeds 1 on an elongated ellipsoid
+
     def depth(self, points):
         # first-order distance estimate (Quilez): exact on the surface and at the centre
         q = (_as_points(points) - self.center)
@@ -647,6 +656,10 @@ class Complement(CSG):
         return -self.shape.depth(points)
 
     @property
+    def lipschitz(self):
+        return self.shape.lipschitz
+
+    @property
     def bounds(self):
         return np.array([[-np.inf] * 3, [np.inf] * 3])
 
@@ -683,6 +696,10 @@ class Union(CSG):
 
     def depth(self, points):
         return np.max([s.depth(points) for s in self.shapes], axis=0)
+
+    @property
+    def lipschitz(self):
+        return max(s.lipschitz for s in self.shapes)
 
     @property
     def bounds(self):
@@ -1426,6 +1443,12 @@ class DepthField(Shape):
     @property
     def dimension(self):
         return self.shape.dimension
+
+    @property
+    def lipschitz(self):
+        """Per axis, the interpolation's slope is a mean of node differences, each at most the
+        shape's bound times the spacing: sqrt(D) times the shape's bound in all."""
+        return math.sqrt(self.shape.dimension) * self.shape.lipschitz
 
     @property
     def bounds(self):

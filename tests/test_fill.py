@@ -677,6 +677,33 @@ def test_clearance_around_the_sources_is_the_kd_trees():
     assert not F._clear_around(cKDTree(pair), pair[:1], edge, gap)[0]
 
 
+@pytest.mark.parametrize("kind", ["csg", "mesh field"])
+def test_the_snap_looks_only_near_the_wall_yet_snaps_the_same(kind, monkeypatch):
+    """_snap evaluates the depth only of candidates whose source lies within SNAP radii and one
+    spacing (times the Lipschitz bound: 1 for CSG, sqrt(3) for a mesh's field) of the wall;
+    the candidates it snaps, and where to, are those of a snap that evaluates every one."""
+    if kind == "csg":
+        shape, cls = S.cube_with_holes(40 * R_SKIN, 12 * R_SKIN), S.Union
+    else:
+        shape, cls = S.DepthField(S.check_mesh(trimesh.creation.torus(20 * R_SKIN, 8 * R_SKIN)), R_SKIN / 2), \
+            S.DepthField
+    lay = F._Layer(0, R_SKIN, 1.0, 1.956 * R_SKIN, (0.0, math.inf), 1.0, 1.0)
+    rng = np.random.default_rng(5)
+    lo, hi = shape.bounds
+    src = rng.uniform(lo, hi, (40000, 3))
+    d = shape.depth(src)
+    src = src[(d > 0) & (d < 6 * R_SKIN)]
+    cand = F._candidates(src, 24, lay.spacing, 3, rng)
+    grower = F._Grower(None, shape, None, None, 3, rng, None, 0)
+    got = cand.copy()
+    grower._snap(lay, got, src)
+    monkeypatch.setattr(cls, "lipschitz", math.inf)  # every candidate's depth evaluated
+    expect = cand.copy()
+    grower._snap(lay, expect, src)
+    moved = ~np.all(expect == cand, axis=1)
+    assert moved.sum() > 1000 and np.array_equal(got, expect, equal_nan=True)
+
+
 def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
     """The sampled depth field of a mesh ends a few spacings outside it (-inf beyond): a
     candidate projected from there has no gradient (NaN) and must be dropped, not passed to
@@ -687,7 +714,7 @@ def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
     lay = F._Layer(0, R_SKIN, 1.0, 2 * R_SKIN, (0.0, math.inf), 1.0, 1.0)
     cand = np.array([[10 * R_SKIN, 0, 3.5 * R_SKIN], [100 * R_SKIN, 0, 0], [10 * R_SKIN, 0, 0]])
     snapped = cand.copy()
-    grower._snap(lay, snapped)
+    grower._snap(lay, snapped, cand)  # each its own source
     src = np.array([[0.0, 0.0, 50 * R_SKIN]])  # far from all three
     kept = F._clear_around(cKDTree(src), src, snapped, R_SKIN)
     assert kept.tolist() == [True, False, True]
