@@ -14,10 +14,9 @@ inside), ``Intersect`` the min (exact inside), ``Complement`` (LAMMPS ``side out
 negation.  Offsets are exact for inward offsets of sphere, block, cylinder, cone, prism,
 plane and their intersections and of complements of spheres / cylinders; the others are
 conservative approximations and say so (:attr:`Shape.exact_offset`).  Mesh depths are the
-exact distance to the nearest triangle (candidates from a KD-tree of triangle centres of
-the mesh subdivided to a bounded edge length), signed with angle-weighted pseudonormals
-(Bærentzen & Aanæs 2005), so a query costs a few microseconds -- ``trimesh``'s own
-``contains`` ray test takes ~10 ms per point on a 20k-face mesh here.
+exact distance to the nearest triangle (libigl's AABB tree), signed with angle-weighted
+pseudonormals (Bærentzen & Aanæs 2005), so a query costs a few microseconds --
+``trimesh``'s own ``contains`` ray test takes ~10 ms per point on a 20k-face mesh here.
 
 Boundaries in LAMMPS.  A CSG shape renders as ``region`` commands
 (:meth:`CSG.region_commands`, template ``_regions.j2``) that ``fix wall/region`` uses
@@ -808,30 +807,37 @@ class Mesh(Shape):
 
 @dataclass(frozen=True)
 class _MeshQuery:
+    """libigl's AABB tree over the mesh's triangles, and the angle-weighted pseudonormals that
+    sign a closest point (Baerentzen and Aanaes): exact for every point, where the k nearest
+    triangle centres of trimesh's closest points missed the nearest triangle of 0.4 % of points
+    in the scan-like mesh's box (their depths up to 0.34 r too deep), at 2.8x the time."""
+
+    vertices: np.ndarray        # (v, 3) float
+    faces: np.ndarray           # (f, 3) int64
+    tree: object                # igl.AABB on them
     triangles: np.ndarray       # (f, 3, 3)
-    tree: cKDTree               # on triangle centres
     face_normals: np.ndarray    # (f, 3)
     edge_normals: np.ndarray    # (f, 3, 3) pseudonormal of face edge j (v_j -> v_j+1)
     vertex_normals: np.ndarray  # (f, 3, 3) pseudonormal at face vertex j
 
     @classmethod
-    def build(cls, mesh):
+    def build(cls, m):
+        import igl
         import trimesh
 
-        m = mesh
-        limit = float(np.linalg.norm(m.extents)) / 40.0
-        if m.edges_unique_length.max() > limit:  # big triangles: centres would be poor candidates
-            v, f = trimesh.remesh.subdivide_to_size(m.vertices, m.faces, max_edge=limit, max_iter=20)
-            m = trimesh.Trimesh(v, f, process=True)
+        v = np.ascontiguousarray(m.vertices, dtype=np.float64)
+        f = np.ascontiguousarray(m.faces, dtype=np.int64)
+        tree = igl.AABB()
+        tree.init(v, f)
         # from the triangles themselves: trimesh's cached face_normals came out flipped for a
         # marching-cubes mesh after check_mesh inverted it (every inside point read as outside)
-        fn = np.zeros((len(m.faces), 3))
+        fn = np.zeros((len(f), 3))
         valid_normals, valid = trimesh.triangles.normals(m.triangles)
         fn[valid] = valid_normals
         en = np.zeros((len(m.edges_unique), 3))
         np.add.at(en, m.faces_unique_edges.ravel(), np.repeat(fn, 3, axis=0))
-        vn = trimesh.geometry.weighted_vertex_normals(len(m.vertices), m.faces, fn, m.face_angles)
-        return cls(m.triangles.copy(), cKDTree(m.triangles_center), fn, en[m.faces_unique_edges], vn[m.faces])
+        vn = trimesh.geometry.weighted_vertex_normals(len(v), f, fn, m.face_angles)
+        return cls(v, f, tree, m.triangles.copy(), fn, en[m.faces_unique_edges], vn[f])
 
 
 def in_threads(work, n: int, chunk: int) -> None:
@@ -849,28 +855,14 @@ def in_threads(work, n: int, chunk: int) -> None:
             f.result()
 
 
-def _mesh_depth(q: _MeshQuery, p: np.ndarray, k: int = 8, chunk: int = 50000) -> np.ndarray:
-    """Exact signed depths, in chunks on every core (200k points on 2 cores: 3.1 -> 2.0 s, the
-    same values)."""
-    out = np.empty(len(p))
-    k = min(k, len(q.triangles))
-    in_threads(lambda lo, hi: _mesh_depth_chunk(q, p[lo:hi], k, out[lo:hi]), len(p), chunk)
-    return out
-
-
-def _mesh_depth_chunk(q: _MeshQuery, pc: np.ndarray, k: int, out: np.ndarray) -> None:
+def _mesh_depth(q: _MeshQuery, p: np.ndarray) -> np.ndarray:
+    """Exact signed depths: the closest point from the AABB tree (libigl, on every core; 3.4 us
+    a point on 2 cores), signed by the pseudonormal of the face, edge or vertex it lies on."""
     import trimesh
 
-    _, cand = q.tree.query(pc, k=k)
-    cand = cand.reshape(len(pc), k)
-    P = np.repeat(pc, k, axis=0)
-    T = q.triangles[cand.ravel()]
-    cp = trimesh.triangles.closest_point(T, P)
-    dist = np.linalg.norm(cp - P, axis=1).reshape(len(pc), k)
-    j = dist.argmin(axis=1)
-    rows = np.arange(len(pc))
-    face = cand[rows, j]
-    best = cp.reshape(len(pc), k, 3)[rows, j]
+    if len(p) == 0:
+        return np.zeros(0)
+    d2, face, best = q.tree.squared_distance(q.vertices, q.faces, np.ascontiguousarray(p, dtype=np.float64))
     bary = trimesh.triangles.points_to_barycentric(q.triangles[face], best)
     on = bary > 1e-9
     count = on.sum(axis=1)
@@ -882,8 +874,8 @@ def _mesh_depth_chunk(q: _MeshQuery, pc: np.ndarray, k: int, out: np.ndarray) ->
     vert = count <= 1
     if vert.any():
         normal[vert] = q.vertex_normals[face[vert], np.argmax(bary[vert], axis=1)]
-    sign = np.where(np.einsum("ij,ij->i", pc - best, normal) > 0, -1.0, 1.0)
-    out[:] = sign * dist[rows, j]
+    sign = np.where(np.einsum("ij,ij->i", p - best, normal) > 0, -1.0, 1.0)
+    return sign * np.sqrt(d2)
 
 
 def check_mesh(mesh, gap_tolerance: float | None = None, name: str = "mesh") -> Mesh:

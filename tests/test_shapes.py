@@ -121,6 +121,27 @@ def test_mesh_depth_matches_analytic_box_everywhere():
     np.testing.assert_allclose(mesh.depth(p), block.depth(p), atol=1e-9)
 
 
+def test_mesh_depth_is_the_distance_to_the_nearest_triangle_deep_inside_too():
+    """A scan-like blob (marching cubes of a bumpy ball, 12.7k small triangles): |depth| equals
+    trimesh's closest-point distance at points everywhere in its box, the deep ones included,
+    to trimesh's own error (1.6e-6 here; against a search of every triangle, ours is the
+    nearer by that much); the sign is inside-ness.  The k nearest triangle centres' depths
+    used before were 1.5e-4 too far at one point of these 20k (0.4 % of the scan-like mesh's
+    box, up to 0.34 particle radii)."""
+    from skimage import measure
+
+    g = np.linspace(-1.3, 1.3, 48)
+    X, Y, Z = np.meshgrid(g, g, g, indexing="ij")
+    f = np.sqrt(X**2 + Y**2 + Z**2) - 1 - 0.12 * np.sin(5 * X) * np.sin(4 * Y) * np.sin(3 * Z)
+    v, faces, _, _ = measure.marching_cubes(f, 0.0, spacing=(g[1] - g[0],) * 3)
+    mesh = S.check_mesh(trimesh.Trimesh(v + g[0], faces[:, ::-1]))
+    p = np.random.default_rng(4).uniform(-1.2, 1.2, (20000, 3))
+    _, dist, _ = trimesh.proximity.closest_point(mesh.mesh, p)
+    d = mesh.depth(p)
+    np.testing.assert_allclose(np.abs(d), dist, rtol=0, atol=1e-5)
+    assert (d > 0).sum() > 5000 and np.array_equal(d[:500] > 0, mesh.mesh.contains(p[:500]))
+
+
 def test_mesh_depth_sphere_and_volume():
     mesh = S.check_mesh(trimesh.creation.icosphere(4, radius=3.0))
     p = rng.uniform(-4, 4, (5000, 3))
