@@ -1293,7 +1293,7 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
         return sunk, len(voids), (up, raised, gone, voids, np.asarray(void_types, int))
 
     def relaxed_object():
-        m = read_data(rd.file("object.data"), Scales(dimension=dim))
+        m = read_data(rd.file("object.data"), Scales(dimension=dim), velocities=False)
         return replace(m.select(np.argsort(m.ids)), velocities=None)  # id order
 
     relaxed = relaxed_object()

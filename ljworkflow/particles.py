@@ -128,8 +128,9 @@ def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, nt
     return path
 
 
-def read_data(path: str | os.PathLike, scales: Scales | None = None) -> ParticleModel:
-    """Read an ``atom_style sphere`` data file (ours or LAMMPS ``write_data``) into SI units."""
+def read_data(path: str | os.PathLike, scales: Scales | None = None, velocities: bool = True) -> ParticleModel:
+    """Read an ``atom_style sphere`` data file (ours or LAMMPS ``write_data``) into SI units;
+    ``velocities=False`` leaves them at zero unread (a third of the parse of write_data's file)."""
     path = Path(path)
     scales = scales or Scales()
     try:
@@ -155,7 +156,7 @@ def read_data(path: str | os.PathLike, scales: Scales | None = None) -> Particle
     for h, nxt in zip(heads, heads[1:] + [None]):
         if h.group(1) == "Atoms" and "#" in h.group(2) and "sphere" not in h.group(2):
             raise InvalidInput("data file", str(path), f"atom style must be sphere, got {h.group(0).strip()!r}")
-        if h.group(1) not in ("Atoms", "Velocities"):
+        if h.group(1) not in ("Atoms", "Velocities") or (h.group(1) == "Velocities" and not velocities):
             continue
         chunk = text[h.end(): nxt.start() if nxt else len(text)]
         try:

@@ -95,6 +95,8 @@ def test_read_data_reads_lammps_write_data_exactly(run_dir):
     np.testing.assert_allclose(m.velocities, v[o], rtol=0, atol=1e-12)
     np.testing.assert_allclose(m.radii, r[o], rtol=1e-15)
     assert np.abs(v).max() > 0.1  # the velocities really were read, not left zero
+    still = read_data(run_dir.path / "out.data", Scales(), velocities=False)  # the positions only
+    assert not still.velocities.any() and np.array_equal(still.positions, m.positions)
 
 
 def test_write_data_round_trips_every_value_bit_for_bit_and_refuses_non_finite(tmp_path):
