@@ -309,11 +309,9 @@ class LayerPlan:
 
 
 def _band_volumes(shape: S.Shape, plan: LayerPlan, m: int = 15) -> list[float]:
-    from scipy.stats import qmc
-
     lo, hi = shape.bounds
     d = shape.dimension
-    u = qmc.Sobol(d, scramble=True, seed=3).random_base2(m)
+    u = S.quasi_random(1 << m, d, seed=3)
     p = np.zeros((len(u), 3))
     p[:, :d] = lo[:d] + u * (hi[:d] - lo[:d])
     depth = shape.depth(p)
@@ -377,10 +375,8 @@ def accuracy(shape: S.Shape, model: ParticleModel, plan: LayerPlan, samples: int
                max_crossing=float(np.max((r - depth_c) / r)) if len(x) else float("nan"))
     tree = cKDTree(x[:, :d])
     # deep holes
-    from scipy.stats import qmc
-
     lo, hi = shape.bounds
-    u = qmc.Sobol(d, scramble=True, seed=seed).random_base2(int(math.ceil(math.log2(max(samples, 2) * 4))))
+    u = S.quasi_random(1 << int(math.ceil(math.log2(max(samples, 2) * 4))), d, seed=seed)
     p = np.zeros((len(u), 3))
     p[:, :d] = lo[:d] + u * (hi[:d] - lo[:d])
     dep = shape.depth(p)
@@ -765,12 +761,14 @@ class _Grower:
             mult = len(cand) // len(src)
             shallow = self.depth(src) < reach + self.shape.lipschitz * lay.spacing * (1 + 1e-9)
             maybe = (np.flatnonzero(shallow)[:, None] * mult + np.arange(mult)).ravel()
-        near = maybe[self.depth(cand[maybe]) < reach]
-        if len(near):
+        d = self.depth(cand[maybe])
+        near = d < reach
+        if near.any():
             # -inf depths beyond a mesh's field: a mesh's depth field ends a few spacings outside
             # the surface, and a candidate from there has no gradient to follow: NaN, dropped
+            at = maybe[near]
             with np.errstate(invalid="ignore"):
-                cand[near] = S.project(self.shape, cand[near], lo + lay.radius, steps=2)
+                cand[at] = S.project(self.shape, cand[at], lo + lay.radius, steps=2, depths=d[near])
 
     def _contact_points(self, lay):
         """(n, 3) points on the contact surface one radius inside the input surface, CONTACT_SAMPLES
@@ -1462,11 +1460,12 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
         samples = samples[np.flatnonzero(look)[~found]]
     dist, near = (a.reshape(len(samples), k) for a in tree.query(samples, k=k, workers=-1))
     outer = sk[np.unique(near[dist - dist[:, :1] <= POLISH_MARGIN * radius])]
-    sunk = outer[shape.depth(x[outer]) > deep]
+    depth = shape.depth(x[outer])
+    sunk = outer[depth > deep]
     if len(sunk) == 0:
         return 0, sunk, np.zeros((0, 3)), sunk
     with np.errstate(invalid="ignore"):
-        raised = S.project(shape, x[sunk], radius, steps=3)
+        raised = S.project(shape, x[sunk], radius, steps=3, depths=depth[depth > deep])
     near, _ = cKDTree(np.delete(x, sunk, axis=0)).query(raised, workers=-1)
     room = np.isfinite(raised).all(axis=1) & (near >= POLISH_ROOM * spacing)
     up = np.flatnonzero(room)

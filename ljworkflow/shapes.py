@@ -137,12 +137,23 @@ def row_norm(v: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("ij,ij->i", v, v))
 
 
-def _qmc_volume(shape: Shape, m: int = 17) -> float:
-    from scipy.stats import qmc
+def quasi_random(n: int, d: int, seed: int) -> np.ndarray:
+    """(n, d) points of [0, 1)^d, evenly spread: Roberts' R_d sequence (the additive recurrence on
+    the generalised golden ratio, x_i = frac(s + i alpha)), shifted by a random s per ``seed``.
+    Its integration error falls as ~1/n, as scrambled Sobol's does; scipy.stats.qmc cost 0.7 s
+    of import in every fill."""
+    phi = 2.0
+    for _ in range(60):  # the root of x^(d+1) = x + 1, to round-off
+        phi = (1.0 + phi) ** (1.0 / (d + 1))
+    alpha = phi ** -np.arange(1.0, d + 1)
+    shift = np.random.default_rng(seed).random(d)
+    return (shift + np.arange(1, n + 1)[:, None] * alpha) % 1.0
 
+
+def _qmc_volume(shape: Shape, m: int = 17) -> float:
     lo, hi = shape.bounds
     d = shape.dimension
-    u = qmc.Sobol(d, scramble=True, seed=1).random_base2(m)
+    u = quasi_random(1 << m, d, seed=1)
     p = np.zeros((len(u), 3))
     p[:, :d] = lo[:d] + u * (hi[:d] - lo[:d])
     frac = float(np.mean(shape.contains(p)))
@@ -1158,11 +1169,9 @@ def _check_enclosed_volume(shape: Mesh, name: str, fix: str, m: int = 14):
     plane) count that volume twice in the divergence-theorem volume, while the pseudonormal
     sign test sees it once.  Quasi-Monte Carlo with 2**m points: 4 sigma plus 2 % tolerance.
     """
-    from scipy.stats import qmc
-
     lo, hi = shape.bounds
     box = float(np.prod(hi - lo))
-    p = lo + qmc.Sobol(3, scramble=True, seed=2).random_base2(m) * (hi - lo)
+    p = lo + quasi_random(1 << m, 3, seed=2) * (hi - lo)
     frac = float(np.mean(shape.depth(p) > 0))
     enclosed = frac * box
     sigma = math.sqrt(max(frac * (1 - frac), 1e-12) / len(p)) * box
@@ -1475,25 +1484,31 @@ class DepthField(Shape):
         return [c * h + origin for c in measure.find_contours(self.values, level)]
 
 
-def project(shape: Shape, points: np.ndarray, level: float = 0.0, steps: int = 3, eps: float = 1e-6) -> np.ndarray:
-    """Move points onto ``depth == level`` by Newton steps along :meth:`Shape.gradient`.
+def project(shape: Shape, points: np.ndarray, level: float = 0.0, steps: int = 3, eps: float = 1e-6,
+            depths: np.ndarray | None = None) -> np.ndarray:
+    """Move points onto ``depth == level`` by Newton steps along :meth:`Shape.gradient`;
+    ``depths``: the points' depths if known.
 
-    A point already on the level to 1e-12 of the shape's size takes no further step: on a
-    distance field one step lands most points exactly (the gradient is constant along the
-    normal), and a finite-difference gradient, 2D depth evaluations per point, was 6/7 of the
-    cost (the polish's 3.4M samples of a CSG surface: 2.3x faster)."""
+    A point on the level to 1e-12 of the shape's size takes no further step, and its depth is
+    not evaluated again: on a distance field one step lands most points exactly (the gradient
+    is constant along the normal), and a finite-difference gradient, 2D depth evaluations per
+    point, was 6/7 of the cost (the polish's 3.4M samples of a CSG surface: 2.3x faster)."""
     p = _as_points(points).copy()
     d = shape.dimension
     scale = float(np.linalg.norm(np.subtract(*shape.bounds)[:d])) or 1.0
-    for _ in range(steps):
-        res = shape.depth(p) - level
-        act = np.flatnonzero(~(np.abs(res) <= 1e-12 * scale))  # NaN / inf stay in: they fail as before
+    act = np.arange(len(p))
+    res = (shape.depth(p) if depths is None else np.asarray(depths, dtype=float)) - level
+    for step in range(steps):
+        moving = ~(np.abs(res) <= 1e-12 * scale)  # NaN / inf stay in: they fail as before
+        act, res = act[moving], res[moving]
         if len(act) == 0:
             break
         q = p[act]
         g = shape.gradient(q, eps)
         n2 = np.maximum(np.einsum("ij,ij->i", g, g), 1e-12)
-        p[act] = q - (res[act] / n2)[:, None] * g
+        p[act] = q - (res / n2)[:, None] * g
+        if step + 1 < steps:
+            res = shape.depth(p[act]) - level
     return p
 
 

@@ -477,3 +477,35 @@ def test_candidate_pairs_are_every_overlapping_box_pair():
     found = np.sort(S._candidate_pairs(tri), axis=1)
     assert len(found) == brute.sum()
     assert {tuple(p) for p in found} == set(zip(i[brute].tolist(), j[brute].tolist()))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_quasi_random_points_integrate_better_than_random_ones(dim):
+    """The R_d sequence's estimate of a ball's share of the unit box, 2^14 points: within 0.4 of
+    Monte Carlo's standard deviation on each of 5 seeds (random points pass that with a
+    chance of 0.3 %), in [0, 1)^d, and another seed gives other points."""
+    exact = math.pi * 0.16 if dim == 2 else 4 / 3 * math.pi * 0.064
+    sigma = math.sqrt(exact * (1 - exact) / (1 << 14))
+    for seed in range(5):
+        u = S.quasi_random(1 << 14, dim, seed)
+        assert u.shape == (1 << 14, dim) and u.min() >= 0 and u.max() < 1
+        assert abs(np.mean(np.sum((u - 0.5) ** 2, axis=1) < 0.16) - exact) < 0.4 * sigma
+    assert not np.allclose(S.quasi_random(100, dim, 0), S.quasi_random(100, dim, 1))
+
+
+def test_project_lands_on_the_level_and_known_depths_change_nothing():
+    """Newton steps along the gradient put points of a CSG shape and of a mesh's sampled field
+    on depth == level (to 1e-7 of the size in 3 steps); passing the depths already known gives
+    the same points bit for bit; NaN rows stay NaN."""
+    mesh = S.check_mesh(trimesh.creation.torus(1.0, 0.4))
+    for shape in (S.cube_with_holes(1.0, 0.25), S.DepthField(mesh, 0.02)):
+        lo, hi = shape.bounds
+        p = np.random.default_rng(6).uniform(lo, hi, (4000, 3))
+        d = shape.depth(p)
+        p = p[np.abs(d - 0.1) < 0.08]
+        p[0] = np.nan
+        with np.errstate(invalid="ignore"):
+            a = S.project(shape, p, 0.1, steps=3)
+            b = S.project(shape, p, 0.1, steps=3, depths=shape.depth(p))
+        assert np.array_equal(a, b, equal_nan=True) and np.isnan(a[0]).all()
+        assert len(a) > 500 and np.abs(shape.depth(a[1:]) - 0.1).max() < 1e-7
