@@ -420,7 +420,7 @@ class Simulation:
         # under `mpirun python`, every rank runs this: one writes, all read
         comm = self._comm()
         if comm.Get_rank() == 0:
-            write_data(model, scratch, Scales(dimension=self.dimension), ntypes=self.ntypes)
+            write_data(model, scratch, Scales(dimension=self.dimension), ntypes=self.ntypes, scratch=True)
         comm.Barrier()
         try:
             extra = f" group {ident(group)}" if group else ""

@@ -648,8 +648,12 @@ class _Grower:
         x, ids = mine if mine is not None else self._mine(lay)[:2]
         near = ~np.isin(ids, self.held) if len(self.held) else np.ones(len(ids), bool)
         if centres is not None:
-            near &= np.isfinite(cKDTree(centres).query(x, distance_upper_bound=ACTIVE_RANGE * lay.spacing,
-                                                        workers=-1)[0])
+            reach = ACTIVE_RANGE * lay.spacing
+            # only atoms in the centres' box, widened by the reach, can be that near: a late
+            # round's few creations need no query of the whole layer
+            box = np.all((x >= centres.min(axis=0) - reach) & (x <= centres.max(axis=0) + reach), axis=1)
+            near[~box] = False
+            near[box] &= np.isfinite(cKDTree(centres).query(x[box], distance_upper_bound=reach, workers=-1)[0])
         t0 = time.perf_counter()
         self.sim.set_flags("ljw_mobile", ids, near)
         self.sim.commands(self._regroup)
@@ -1376,11 +1380,11 @@ def _relaxed_near(sim, model, sites, *, rd, setup, walls, nobject, ntypes, reach
     d = tree.query(model.positions, distance_upper_bound=halo[0], workers=-1)[0]
     sub = model.select(np.isfinite(d))
     write_data(sub, rd.file(POLISH_STATE), Scales(dimension=model.dimension), ntypes=ntypes,
-               title="ljworkflow fill: the polish's sub-system")
+               title="ljworkflow fill: the polish's sub-system", scratch=True)
     if walls is not None:
         w = walls.select(np.isfinite(tree.query(walls.positions, distance_upper_bound=halo[1], workers=-1)[0]))
         write_data(w, rd.file(POLISH_WALLS), Scales(dimension=model.dimension), ntypes=ntypes,
-                   title="ljworkflow fill: the polish's wall particles")
+                   title="ljworkflow fill: the polish's wall particles", scratch=True)
     try:
         with in_lammps:
             sim.command("clear")

@@ -92,8 +92,10 @@ class ParticleModel:
 
 
 def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, ntypes: int | None = None,
-               title: str = "ljworkflow particle model") -> Path:
-    """Write ``model`` as a LAMMPS ``atom_style sphere`` data file in reduced units, atomically."""
+               title: str = "ljworkflow particle model", scratch: bool = False) -> Path:
+    """Write ``model`` as a LAMMPS ``atom_style sphere`` data file in reduced units, atomically;
+    ``scratch``: a file LAMMPS reads at once and that is deleted then, written in place without
+    the fsync (53 of them took 0.18 s of a mesh fill)."""
     path = Path(path)
     L, M = scales.length, scales.mass
     ntypes = max(ntypes or 0, model.ntypes, 1)
@@ -124,7 +126,10 @@ def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, nt
         lines += [f"{i} {a} {b} {c} 0 0 0" for i, (a, b, c) in zip(model.ids.tolist(), v.tolist())]
     from .rundir import atomic_write_text
 
-    atomic_write_text(path, "\n".join(lines) + "\n")
+    if scratch:
+        path.write_text("\n".join(lines) + "\n")
+    else:
+        atomic_write_text(path, "\n".join(lines) + "\n")
     return path
 
 

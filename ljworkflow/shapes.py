@@ -88,6 +88,11 @@ class Shape:
             g[:, k] = (self.depth(q + dp) - self.depth(q - dp)) / (2 * e)
         return g
 
+    def depth_and_gradient(self, points: np.ndarray, eps: float = 1e-6):
+        """(depths, gradients or None): the gradient only where it comes with the depth at little
+        cost (a sampled field's); :func:`project` asks for it where a point still moves."""
+        return self.depth(points), None
+
     @property
     def bounds(self) -> np.ndarray:
         raise NotImplementedError
@@ -176,6 +181,10 @@ class Offset(Shape):
 
     def gradient(self, points, eps=1e-6):
         return self.base.gradient(points, eps)
+
+    def depth_and_gradient(self, points, eps=1e-6):
+        d, g = self.base.depth_and_gradient(points, eps)
+        return d - self.d, g
 
     @property
     def lipschitz(self):
@@ -1409,6 +1418,9 @@ class DepthField(Shape):
         grid); from the same corners as the depth, so 1.2x one depth's time, not 2D times."""
         return self._interpolated(points, gradient=True)[1]
 
+    def depth_and_gradient(self, points, eps=1e-6):
+        return self._interpolated(points, gradient=True)
+
     def _interpolated(self, points, gradient: bool):
         """(depths, gradients or None): the cell's corners gathered at once, then lerped one axis
         after the other, each lerp's difference its axis's derivative.  400k points: 0.050 s,
@@ -1497,18 +1509,20 @@ def project(shape: Shape, points: np.ndarray, level: float = 0.0, steps: int = 3
     d = shape.dimension
     scale = float(np.linalg.norm(np.subtract(*shape.bounds)[:d])) or 1.0
     act = np.arange(len(p))
-    res = (shape.depth(p) if depths is None else np.asarray(depths, dtype=float)) - level
+    res, g = shape.depth_and_gradient(p, eps) if depths is None else (np.asarray(depths, dtype=float), None)
+    res = res - level
     for step in range(steps):
         moving = ~(np.abs(res) <= 1e-12 * scale)  # NaN / inf stay in: they fail as before
         act, res = act[moving], res[moving]
         if len(act) == 0:
             break
         q = p[act]
-        g = shape.gradient(q, eps)
+        g = shape.gradient(q, eps) if g is None else g[moving]
         n2 = np.maximum(np.einsum("ij,ij->i", g, g), 1e-12)
         p[act] = q - (res / n2)[:, None] * g
         if step + 1 < steps:
-            res = shape.depth(p[act]) - level
+            res, g = shape.depth_and_gradient(p[act], eps)
+            res = res - level
     return p
 
 

@@ -263,6 +263,8 @@ def test_depth_field_interpolates_its_grid(dim):
         fd = (ref(p[inner, :dim] + dp) - ref(p[inner, :dim] - dp)) / (2 * e)
         np.testing.assert_allclose(g[inner, k], fd, atol=1e-6)
     assert np.abs(g[inner, :dim]).max() > 0.5 and not g[:, dim:].any() and not g[np.isinf(a)].any()
+    both = f.depth_and_gradient(p)  # one pass, the same numbers
+    assert np.array_equal(both[0], b) and np.array_equal(both[1], g)
 
 
 def test_a_sphere_s_gradient_is_the_differences_one():
