@@ -796,3 +796,30 @@ def test_final_relaxation_through_mpirun_two_ranks(tmp_path):
     assert np.abs(by_id[0] - by_id[1]).max() < 0.05 * R_SKIN
     again = F.fill(shape, R_SKIN, 1, "lattice", out=tmp_path / "again", progress=False, samples=4000, np=2)
     assert (again.run_dir / "grown.data").read_text() == (two.run_dir / "grown.data").read_text()
+
+
+def test_a_creation_mobilises_exactly_the_atoms_within_reach_of_it():
+    """_mobilise flags mobile the layer's atoms within ACTIVE_RANGE spacings of the new centres
+    (and not those held), the others still: the box around the centres that spares a late
+    round's query of the whole layer changes none of them (brute force over all pairs)."""
+    class Flags:
+        def set_flags(self, name, ids, values):
+            self.flags = dict(zip(ids.tolist(), np.asarray(values, bool).tolist()))
+
+        def commands(self, text):
+            pass
+
+    rng = np.random.default_rng(8)
+    x = rng.uniform(0, 20, (4000, 3))
+    ids = np.arange(1, len(x) + 1)
+    lay = F._Layer(0, 0.5, 1.0, 1.0, (0.0, math.inf), 1.0, 1.0)
+    reach = F.ACTIVE_RANGE * lay.spacing
+    for centres in (rng.uniform(0, 20, (300, 3)), rng.uniform(8, 9, (3, 3))):  # a front round, a late one
+        sim = Flags()
+        grower = F._Grower(sim, S.Sphere((10, 10, 10), 10.0), None, None, 3, rng, None, 0)
+        grower.held = ids[::50]
+        grower._mobilise(lay, centres, (x, ids))
+        d = np.sqrt(((x[:, None, :] - centres[None]) ** 2).sum(-1)).min(axis=1)
+        expect = (d < reach) & ~np.isin(ids, grower.held)
+        got = np.array([sim.flags[i] for i in ids.tolist()])
+        assert 0 < expect.sum() < len(x) and np.array_equal(got, expect)
