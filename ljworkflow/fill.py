@@ -563,6 +563,21 @@ def _clear(tree, pts, gap) -> np.ndarray:
     return dist >= gap
 
 
+def _in_threads(work, n: int, chunk: int) -> None:
+    """``work(lo, hi)`` over [0, n) in chunks, on every core: numpy's and scipy's array kernels
+    release the GIL."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    starts = range(0, n, chunk)
+    if len(starts) < 2:
+        if n:
+            work(0, n)
+        return
+    with ThreadPoolExecutor(min(len(starts), len(os.sched_getaffinity(0)))) as pool:
+        for f in [pool.submit(work, lo, min(lo + chunk, n)) for lo in starts]:
+            f.result()
+
+
 def _clear_around(tree, src, cand, gap, chunk: int = 8192) -> np.ndarray:
     """:func:`_clear` of candidates made around ``src`` (points of ``tree``; source-major,
     len(cand) // len(src) each, as :func:`_candidates` makes them, moved or NaN rows allowed),
@@ -586,7 +601,7 @@ def _clear_around(tree, src, cand, gap, chunk: int = 8192) -> np.ndarray:
         d2 -= 2 * np.matmul(w, e.transpose(0, 2, 1))
         out[lo * m:hi * m] = (d2 >= g2).all(axis=2).ravel()
 
-    S.in_threads(part, len(src), chunk)
+    _in_threads(part, len(src), chunk)
     rest = np.flatnonzero(out)
     out[rest] = _clear(tree, cand[rest], gap)
     return out

@@ -828,9 +828,10 @@ class Mesh(Shape):
 @dataclass(frozen=True)
 class _MeshQuery:
     """libigl's AABB tree over the mesh's triangles, and the angle-weighted pseudonormals that
-    sign a closest point (Baerentzen and Aanaes): exact for every point, where the k nearest
-    triangle centres of trimesh's closest points missed the nearest triangle of 0.4 % of points
-    in the scan-like mesh's box (their depths up to 0.34 r too deep), at 2.8x the time."""
+    sign a closest point (Baerentzen and Aanaes): exact for every point.  The k nearest triangle
+    centres used before (trimesh's closest points on those) missed the nearest triangle of 0.4 %
+    of points in the scan-like mesh's box (their depths up to 0.34 r too far), and took 2.3x the
+    time."""
 
     vertices: np.ndarray        # (v, 3) float
     faces: np.ndarray           # (f, 3) int64
@@ -858,21 +859,6 @@ class _MeshQuery:
         np.add.at(en, m.faces_unique_edges.ravel(), np.repeat(fn, 3, axis=0))
         vn = trimesh.geometry.weighted_vertex_normals(len(v), f, fn, m.face_angles)
         return cls(v, f, tree, m.triangles.copy(), fn, en[m.faces_unique_edges], vn[f])
-
-
-def in_threads(work, n: int, chunk: int) -> None:
-    """``work(lo, hi)`` over [0, n) in chunks, on every core: numpy's, scipy's and trimesh's array
-    kernels release the GIL."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    starts = range(0, n, chunk)
-    if len(starts) < 2:
-        if n:
-            work(0, n)
-        return
-    with ThreadPoolExecutor(min(len(starts), len(os.sched_getaffinity(0)))) as pool:
-        for f in [pool.submit(work, lo, min(lo + chunk, n)) for lo in starts]:
-            f.result()
 
 
 def _mesh_depth(q: _MeshQuery, p: np.ndarray) -> np.ndarray:
