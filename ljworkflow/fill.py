@@ -563,21 +563,6 @@ def _clear(tree, pts, gap) -> np.ndarray:
     return dist >= gap
 
 
-def _in_threads(work, n: int, chunk: int) -> None:
-    """``work(lo, hi)`` over [0, n) in chunks, on every core: numpy's and scipy's array kernels
-    release the GIL."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    starts = range(0, n, chunk)
-    if len(starts) < 2:
-        if n:
-            work(0, n)
-        return
-    with ThreadPoolExecutor(min(len(starts), len(os.sched_getaffinity(0)))) as pool:
-        for f in [pool.submit(work, lo, min(lo + chunk, n)) for lo in starts]:
-            f.result()
-
-
 def _clear_around(tree, src, cand, gap, chunk: int = 8192) -> np.ndarray:
     """:func:`_clear` of candidates made around ``src`` (points of ``tree``; source-major,
     len(cand) // len(src) each, as :func:`_candidates` makes them, moved or NaN rows allowed),
@@ -601,7 +586,7 @@ def _clear_around(tree, src, cand, gap, chunk: int = 8192) -> np.ndarray:
         d2 -= 2 * np.matmul(w, e.transpose(0, 2, 1))
         out[lo * m:hi * m] = (d2 >= g2).all(axis=2).ravel()
 
-    _in_threads(part, len(src), chunk)
+    S.in_threads(part, len(src), chunk)
     rest = np.flatnonzero(out)
     out[rest] = _clear(tree, cand[rest], gap)
     return out
@@ -1038,7 +1023,7 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
     try:
         record = _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress, render,
                            Simulation, tables, ranks, probe)
-        model = read_data(rd.file("object.data"), material.scales)
+        model = record.pop("object").in_si(material.scales)  # object.data, as the polish read it last
         t_acc = time.perf_counter()
         acc = accuracy(shape, model, plan, samples=samples)
         acc["misses"] = acceptance(acc)
@@ -1055,8 +1040,9 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
 
 def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress, render, Simulation, tables,
               ranks, probe):
-    """Grow every layer in LAMMPS in-process, write grown.data and in.lmp, run in.lmp.  ``probe``:
-    the shape's depth field of the resolution checks (SI), a mesh's depths while it fills."""
+    """Grow every layer in LAMMPS in-process, write grown.data and in.lmp, run in.lmp, polish.  ``probe``:
+    the shape's depth field of the resolution checks (SI), a mesh's depths while it fills.  Returns
+    the manifest's records and ``object``: object.data's model (reduced units)."""
     sc = material.scales
     L = sc.length
     dim = shape.dimension
@@ -1234,8 +1220,9 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
                                                   walls=final_walls and dict(final_walls, file=walls_file),
                                                   title="ljworkflow fill: the skin's polish, a sub-system"))
 
-    polished = _polish(rd, Simulation, polish_setup, surface_walls, rs, fast, lays, dim, ntypes, surface, rng,
-                       final_relaxation, in_lammps, cutoffs=(rc_max, walls_info["cutoff"] if walls_info else 0.0))
+    polished, relaxed = _polish(rd, Simulation, polish_setup, surface_walls, rs, fast, lays, dim, ntypes, surface,
+                                rng, final_relaxation, in_lammps,
+                                cutoffs=(rc_max, walls_info["cutoff"] if walls_info else 0.0))
     t_final = time.perf_counter() - t1
     lammps_time += in_lammps.seconds  # the polish's searches are Python
     python_grow = sum(r["python_s"] for r in grower.rounds)
@@ -1246,7 +1233,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
                                              lattice_core={k + 1: len(c) for k, c in grower.cores.items()},
                                              sweeps={k + 1: g for k, g in sorted(grower.gains.items())},
                                              polished=polished),
-                boundary=boundary_info)
+                boundary=boundary_info, object=relaxed)
 
 
 class _Stopwatch:
@@ -1279,9 +1266,9 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
     where a raised particle pushes another down).  ``setup(grown, walls file)``: fill_relax.lmp.j2
     in polish mode; ``walls``: the input surface's wall particles (reduced units), None for CSG;
     ``cutoffs``: the pairs' and the wall pairs' longest.
-    ``in_lammps`` times the LAMMPS calls (the searches are Python).  Returns the manifest's
+    ``in_lammps`` times the LAMMPS calls (the searches are Python).  Returns (the manifest's
     ``rounds.polished``: particles raised, removed, created in voids; in.lmp reruns; sunk
-    particles and voids the last of them left."""
+    particles and voids the last of them left;  object.data's model as read, reduced units)."""
     from .rundir import atomic_write_text
 
     spacings, radii, masses = (np.array([getattr(lay, a) for lay in lays]) for a in ("spacing", "radius", "mass"))
@@ -1313,10 +1300,10 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
         m = read_data(rd.file("object.data"), Scales(dimension=dim), velocities=False)
         return replace(m.select(np.argsort(m.ids)), velocities=None)  # id order
 
-    relaxed = relaxed_object()
+    relaxed = first = relaxed_object()
     sunk, nvoids, change = defects(relaxed.ids, relaxed.positions, relaxed.types)
     if sunk + nvoids == 0:
-        return dict(raised=0, removed=0, voids_filled=0, reruns=0, sunk_left=0, voids_left=0)
+        return dict(raised=0, removed=0, voids_filled=0, reruns=0, sunk_left=0, voids_left=0), relaxed
     before = (sunk, nvoids), {name: rd.file(name).read_text() for name in ("grown.data", "object.data", "log.lammps")}
     polished = np.zeros(3, int)
     reruns = 0
@@ -1361,9 +1348,9 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
     if sunk + nvoids > sum(before[0]):
         for name, text in before[1].items():
             atomic_write_text(rd.file(name), text)
-        polished[:], (sunk, nvoids) = 0, before[0]
+        polished[:], (sunk, nvoids), relaxed = 0, before[0], first
     return dict(raised=int(polished[0]), removed=int(polished[1]), voids_filled=int(polished[2]), reruns=reruns,
-                sunk_left=int(sunk), voids_left=int(nvoids))
+                sunk_left=int(sunk), voids_left=int(nvoids)), relaxed
 
 
 def _sub_system(rd, setup, walls, lays, ntypes, cutoffs, in_lammps) -> dict:
@@ -1422,11 +1409,13 @@ def _relaxed_near(sim, model, sites, *, rd, setup, walls, nobject, ntypes, reach
 class _SurfaceSamples:
     """The polish's surface samples for :func:`_sunk_skin`: ``points`` (n, 3); ``off``, how far they
     may lie off the surface; ``near``, per sample, the id of a skin particle that was nearer than
-    the sunk search's bound at the last search (-1: none)."""
+    the sunk search's bound at the last search (FAR: none; UNSEEN: no search yet)."""
+
+    FAR, UNSEEN = -1, -2
 
     def __init__(self, points: np.ndarray, off: float):
         self.points, self.off = points, off
-        self.near = np.full(len(points), -1, np.int64)
+        self.near = np.full(len(points), self.UNSEEN, np.int64)
 
 
 def _polish_samples(shape: S.Shape, n: int, seed: int) -> _SurfaceSamples:
@@ -1460,24 +1449,33 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
     # no deeper than that plus ``off``: only the samples with nothing nearer than deep - margin - off
     # can have a sunk one (the scan-like mesh at 100k: 254k of 1.5M; the k nearest of all took 1.1 s)
     bound = (deep - POLISH_MARGIN * radius - surface.off) * (1 - 1e-9)
+    far = np.zeros(len(samples), bool)  # queried for their k nearest straight away
     if bound > 0 and len(sk):
         look = np.ones(len(samples), bool)
         if ids is not None:  # a sample whose particle of the last search is still that near needs no query
             sid = ids[sk]
-            # id -> row of the skin, -1 for an id gone (the last slot: -1, and ids beyond it);
-            # 1.5M look-ups, a gather instead of a search (0.1 s a search on the scan-like mesh)
+            # id -> row of the skin, -1 for an id gone (the last slot: -1, for ids beyond it and
+            # for no id); 1.5M look-ups, a gather instead of a search (0.1 s a search on the scan-like mesh)
             row = np.full(int(sid.max()) + 2, -1)
             row[sid] = np.arange(len(sid))
-            j = row[np.where(surface.near <= sid.max(), surface.near, -1)]
+            j = row[np.where((surface.near >= 0) & (surface.near <= sid.max()), surface.near, -1)]
             kept = j >= 0
             kept[kept] = S.row_norm(samples[kept] - x[sk[j[kept]]]) < bound
-            look = ~kept
+            # a sample with none that near last time mostly has none again (the scan-like mesh at
+            # 100k: 245k of 1.5M): its k nearest tell, without a bounded query first
+            far = surface.near == surface.FAR
+            look = ~kept & ~far
         d, i = tree.query(samples[look], distance_upper_bound=bound, workers=-1)
         found = np.isfinite(d)
         if ids is not None:
-            surface.near[look] = np.where(found, ids[sk[np.minimum(i, len(sk) - 1)]], -1)
-        samples = samples[np.flatnonzero(look)[~found]]
+            surface.near[look] = np.where(found, ids[sk[np.minimum(i, len(sk) - 1)]], surface.FAR)
+        far[np.flatnonzero(look)[~found]] = True
+        samples = samples[far]
     dist, near = (a.reshape(len(samples), k) for a in tree.query(samples, k=k, workers=-1))
+    if ids is not None and bound > 0 and len(sk):
+        found = dist[:, 0] < bound  # far no more: those samples have no sunk particle
+        surface.near[np.flatnonzero(far)[found]] = ids[sk[near[found, 0]]]
+        dist, near = dist[~found], near[~found]
     outer = sk[np.unique(near[dist - dist[:, :1] <= POLISH_MARGIN * radius])]
     depth = shape.depth(x[outer])
     sunk = outer[depth > deep]

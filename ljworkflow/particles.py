@@ -85,6 +85,13 @@ class ParticleModel:
     def ntypes(self) -> int:
         return int(self.types.max()) if len(self) else 0
 
+    def in_si(self, scales: Scales) -> "ParticleModel":
+        """This model, held in LAMMPS reduced units (read with unit scales), in SI units: the same
+        numbers as :func:`read_data` with ``scales`` would give."""
+        L = scales.length
+        return replace(self, positions=self.positions * L, radii=self.radii * L, masses=self.masses * scales.mass,
+                       velocities=self.velocities * scales.velocity, box=self.box * L)
+
     def select(self, mask: np.ndarray) -> "ParticleModel":
         """Subset of particles (boolean mask or index array), same box."""
         return replace(self, positions=self.positions[mask], radii=self.radii[mask], types=self.types[mask],

@@ -1340,6 +1340,26 @@ class Polygon(Shape):
 # fields, iso-surfaces, sampling
 
 
+def in_threads(work, n: int, chunk: int) -> None:
+    """``work(lo, hi)`` over [0, n) in chunks, on every core: numpy's and scipy's array kernels
+    release the GIL (the fill's Python runs while LAMMPS, in the same process, waits)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    starts = range(0, n, chunk)
+    if len(starts) < 2:
+        if n:
+            work(0, n)
+        return
+    with ThreadPoolExecutor(min(len(starts), len(os.sched_getaffinity(0)))) as pool:
+        for f in [pool.submit(work, lo, min(lo + chunk, n)) for lo in starts]:
+            f.result()
+
+
+#: Points per chunk of a depth field's interpolation on every core (:func:`in_threads`): 400k
+#: points in 7 chunks took 0.52x the time of one on 2 cores.
+FIELD_CHUNK = 65536
+
+
 def _grid_spacing(shape: Shape, target: float | None = None, max_points: float = 4e5) -> float:
     lo, hi = shape.bounds
     d = shape.dimension
@@ -1409,10 +1429,22 @@ class DepthField(Shape):
 
     def _interpolated(self, points, gradient: bool):
         """(depths, gradients or None): the cell's corners gathered at once, then lerped one axis
-        after the other, each lerp's difference its axis's derivative.  400k points: 0.050 s,
-        0.061 s with the gradient (ndimage.map_coordinates: 0.065 s for the depth alone; scipy's
-        RegularGridInterpolator searches each axis, 2.3x that)."""
+        after the other, each lerp's difference its axis's derivative; chunks of FIELD_CHUNK
+        points on every core.  400k points, one core: 0.050 s, 0.061 s with the gradient
+        (ndimage.map_coordinates: 0.065 s for the depth alone; scipy's RegularGridInterpolator
+        searches each axis, 2.3x that); two cores: 0.52x the time."""
         p = _as_points(points)
+        out = np.full(len(p), -np.inf)
+        g = np.zeros((len(p), 3)) if gradient else None
+
+        def part(lo, hi):
+            self._lerp(p[lo:hi], out[lo:hi], None if g is None else g[lo:hi])
+
+        in_threads(part, len(p), FIELD_CHUNK)
+        return out, g
+
+    def _lerp(self, p, out, g):
+        """:meth:`_interpolated` of the points ``p``, into ``out`` (and ``g``: None, no gradient)."""
         d = self.shape.dimension
         c = (p[:, :d] - self.origin) / self.spacing
         n = np.array(self.values.shape)
@@ -1426,18 +1458,14 @@ class DepthField(Shape):
         derivatives = []
         for k in range(d):  # lerp along axis k, v's leading axis and that of the derivatives so far
             tk = t[:, k]
-            derivatives = [g[0] + tk * (g[1] - g[0]) for g in derivatives]
+            derivatives = [q[0] + tk * (q[1] - q[0]) for q in derivatives]
             step = v[1] - v[0]
-            if gradient:
+            if g is not None:
                 derivatives.append(step)
             v = v[0] + tk * step
-        out = np.full(len(p), -np.inf)
         out[inside] = v
-        if not gradient:
-            return out, None
-        g = np.zeros((len(p), 3))
-        g[inside, :d] = np.stack(derivatives, 1) / self.spacing
-        return out, g
+        if g is not None:
+            g[inside, :d] = np.stack(derivatives, 1) / self.spacing
 
     @property
     def dimension(self):

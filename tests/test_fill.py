@@ -59,6 +59,9 @@ def test_run_directory_contract(sphere_fill):
     assert len(model) == m["natoms"] and set(model.types) == {1}
     np.testing.assert_allclose(model.radii, R_SKIN, rtol=1e-12)
     np.testing.assert_allclose(model.masses, sphere_fill.material.masses[0], rtol=1e-12)
+    # the fill returns object.data as written (from the polish's last read of it), to the bit
+    for name in ("ids", "types", "positions", "radii", "masses", "velocities", "box"):
+        assert np.array_equal(getattr(sphere_fill.model, name), getattr(model, name)), name
     back = F.load_fill(d)
     assert len(back.model) == len(sphere_fill.model) and back.accuracy == m["accuracy"]
     assert "fix             ljw_wall1 ljw_t1 wall/region" in (d / "in.lmp").read_text()
@@ -484,11 +487,13 @@ def test_sunk_skin_search_skips_only_samples_that_cannot_see_one():
     sheet = np.flatnonzero(x[:, 2] > -1.2)
     y = x.copy()
     y[sheet[::7], 2] -= 0.6
+    y[np.flatnonzero(x[:, 2] <= -1.2)[::4], 2] = -r  # and sunk ones raised: samples far before are not
     keep = np.setdiff1d(np.arange(len(x)), sheet[3::11])
     found = F._sunk_skin(box, y[keep], np.ones(len(keep), bool), r, a, cached, ids[keep])
     fresh = F._sunk_skin(box, y[keep], np.ones(len(keep), bool), r, a, F._SurfaceSamples(s, 0.05))
     assert found[0] == fresh[0] > expected and all(np.array_equal(u, v) for u, v in zip(found[1:], fresh[1:]))
     assert (cached.near >= 0).mean() > 0.3  # the premise: the last search's particles were reused
+    assert (cached.near == cached.FAR).any()  # ... and samples far at it were queried for their nearest
 
 
 @pytest.mark.parametrize("removed", [0, 13])
