@@ -78,7 +78,6 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from . import lattice
 from . import shapes as S
@@ -373,7 +372,7 @@ def accuracy(shape: S.Shape, model: ParticleModel, plan: LayerPlan, samples: int
                sphere_volume=sv, packing_fraction=sv / vol if vol else float("nan"),
                centres_outside=int(np.sum(depth_c <= 0)),
                max_crossing=float(np.max((r - depth_c) / r)) if len(x) else float("nan"))
-    tree = cKDTree(x[:, :d])
+    tree = S.kd_tree(x[:, :d])
     # deep holes
     lo, hi = shape.bounds
     u = S.quasi_random(1 << int(math.ceil(math.log2(max(samples, 2) * 4))), d, seed=seed)
@@ -653,7 +652,7 @@ class _Grower:
             # round's few creations need no query of the whole layer
             box = np.all((x >= centres.min(axis=0) - reach) & (x <= centres.max(axis=0) + reach), axis=1)
             near[~box] = False
-            near[box] &= np.isfinite(cKDTree(centres).query(x[box], distance_upper_bound=reach, workers=-1)[0])
+            near[box] &= np.isfinite(S.kd_tree(centres).query(x[box], distance_upper_bound=reach, workers=-1)[0])
         t0 = time.perf_counter()
         self.sim.set_flags("ljw_mobile", ids, near)
         self.sim.commands(self._regroup)
@@ -805,7 +804,7 @@ class _Grower:
         """
         lo = lay.band[0]
         out = []
-        tree = cKDTree(mine) if len(mine) else None  # both passes test against the layer
+        tree = S.kd_tree(mine) if len(mine) else None  # both passes test against the layer
         for pts, gap in ((holes, SHEET_GAP), (cand, MIN_GAP)):
             if pts is None or len(pts) == 0:
                 continue
@@ -824,13 +823,13 @@ class _Grower:
                 pts = pts[_clear(tree, pts, INNER_MARGIN * lay.inner)]
                 ref = mine[self._sheet(lay, mine)]
                 if len(ref) and len(pts):
-                    pts = pts[_clear(cKDTree(ref), pts, g)]
+                    pts = pts[_clear(S.kd_tree(ref), pts, g)]
             pts = pts[self._in_band(lay, pts)]
             for op, og in others:
                 if len(pts):
-                    pts = pts[_clear(cKDTree(op), pts, og)]
+                    pts = pts[_clear(S.kd_tree(op), pts, og)]
             if out and len(pts):
-                pts = pts[_clear(cKDTree(np.concatenate(out)), pts, g)]
+                pts = pts[_clear(S.kd_tree(np.concatenate(out)), pts, g)]
             out.append(pts[S.thin(pts, gap * lay.spacing, seed=int(self.rng.integers(1 << 31)))])
         n_holes = len(out[0]) if holes is not None and len(holes) else 0
         return (np.concatenate(out) if out else np.zeros((0, 3))), n_holes
@@ -873,7 +872,7 @@ class _Grower:
         # the corner sites come first: dropped for a random seed near them, they left a
         # 24 x 16 r rectangle a bare corner (coverage p99 1.2 r) in 1 seed of 6
         if len(corners) and len(seeds):
-            keep = _clear(cKDTree(corners), seeds, MIN_GAP * lay.spacing)
+            keep = _clear(S.kd_tree(corners), seeds, MIN_GAP * lay.spacing)
             seeds, buffer = seeds[keep], buffer[keep]
         seeds, buffer = np.concatenate([corners, seeds]), np.concatenate([np.zeros(len(corners), bool), buffer])
         if len(seeds) and method != "lattice":
@@ -1378,7 +1377,7 @@ def _relaxed_near(sim, model, sites, *, rd, setup, walls, nobject, ntypes, reach
     forces and minimum are the whole object's; a minimisation over the whole scan-like mesh at
     100k (231k atoms with the walls) took 5 s for 60 iterations, most of it neighbour builds over
     atoms that never move.  ``sim`` is cleared and set up anew."""
-    tree = cKDTree(sites)
+    tree = S.kd_tree(sites)
     d = tree.query(model.positions, distance_upper_bound=halo[0], workers=-1)[0]
     sub = model.select(np.isfinite(d))
     write_data(sub, rd.file(POLISH_STATE), Scales(dimension=model.dimension), ntypes=ntypes,
@@ -1444,7 +1443,7 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
     k = min(POLISH_NEAREST, len(sk))
     samples = surface.points
     deep = (1 + 2 * TARGETS["outer_gap"]) * radius
-    tree = cKDTree(x[sk])
+    tree = S.kd_tree(x[sk])
     # a particle within the margin of a sample's nearest at d is at most d + margin from it, and
     # no deeper than that plus ``off``: only the samples with nothing nearer than deep - margin - off
     # can have a sunk one (the scan-like mesh at 100k: 254k of 1.5M; the k nearest of all took 1.1 s)
@@ -1458,9 +1457,15 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
             # for no id); 1.5M look-ups, a gather instead of a search (0.1 s a search on the scan-like mesh)
             row = np.full(int(sid.max()) + 2, -1)
             row[sid] = np.arange(len(sid))
-            j = row[np.where((surface.near >= 0) & (surface.near <= sid.max()), surface.near, -1)]
-            kept = j >= 0
-            kept[kept] = S.row_norm(samples[kept] - x[sk[j[kept]]]) < bound
+            kept = np.zeros(len(samples), bool)
+
+            def part(lo, hi):
+                last = surface.near[lo:hi]
+                j = row[np.where((last >= 0) & (last <= sid.max()), last, -1)]
+                at = np.flatnonzero(j >= 0)
+                kept[lo + at] = S.row_norm(samples[lo + at] - x[sk[j[at]]]) < bound
+
+            S.in_threads(part, len(samples), 1 << 18)
             # a sample with none that near last time mostly has none again (the scan-like mesh at
             # 100k: 245k of 1.5M): its k nearest tell, without a bounded query first
             far = surface.near == surface.FAR
@@ -1483,7 +1488,7 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
         return 0, sunk, np.zeros((0, 3)), sunk
     with np.errstate(invalid="ignore"):
         raised = S.project(shape, x[sunk], radius, steps=3, depths=depth[depth > deep])
-    near, _ = cKDTree(np.delete(x, sunk, axis=0)).query(raised, workers=-1)
+    near, _ = S.kd_tree(np.delete(x, sunk, axis=0)).query(raised, workers=-1)
     room = np.isfinite(raised).all(axis=1) & (near >= POLISH_ROOM * spacing)
     up = np.flatnonzero(room)
     up = up[S.thin(raised[up], POLISH_ROOM * spacing)]
@@ -1510,7 +1515,7 @@ def _voids(depth, x, types, lays, dim, rng, around=None):
     runs in.lmp again.  Candidates only around the particles ``around`` (bool; default all): a
     void opens only where particles moved since the last search.  Returns (positions (n, 3),
     types (n,))."""
-    trees = {lay.k + 1: cKDTree(x[types == lay.k + 1]) for lay in lays if (types == lay.k + 1).any()}
+    trees = {lay.k + 1: S.kd_tree(x[types == lay.k + 1]) for lay in lays if (types == lay.k + 1).any()}
     around = np.ones(len(x), bool) if around is None else around
     out, kinds = [], []
     for lay in lays:

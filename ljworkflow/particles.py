@@ -115,14 +115,15 @@ def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, nt
         lines.append(f"{fmt(box[0, k])} {fmt(box[1, k])} {ax}lo {ax}hi")
     lines += ["", "Atoms # sphere", ""]
     p = model.positions / L
-    # f"{x}" of a Python float is repr(x), fmt's text; per value through fmt a 230k-atom file
-    # took 0.8 s.  Diameters and densities repeat per type: each distinct value formatted once.
+    # coordinates by %.17g: exact as repr (fmt's text), 0.7x its time (100k rows: 0.17 s against
+    # 0.25 s; per value through fmt a 230k-atom file took 0.8 s).  Diameters and densities
+    # repeat per type: each distinct value formatted once, by fmt.
     for values in (r, dens):  # positions: checked by ParticleModel
         if not np.isfinite(values).all():
             fmt(values[~np.isfinite(values)].flat[0])  # raises: a deck value must be finite
     (d_val, d_of), (rho_val, rho_of) = (np.unique(v, return_inverse=True) for v in (2 * r, dens))
     d_txt, rho_txt = [fmt(v) for v in d_val], [fmt(v) for v in rho_val]
-    lines += [f"{i} {t} {d_txt[a]} {rho_txt[b]} {x} {y} {z}"
+    lines += ["%d %d %s %s %.17g %.17g %.17g" % (i, t, d_txt[a], rho_txt[b], x, y, z)
               for i, t, a, b, (x, y, z) in zip(model.ids.tolist(), model.types.tolist(), d_of.tolist(),
                                                rho_of.tolist(), p.tolist())]
     if np.any(model.velocities):
@@ -130,7 +131,7 @@ def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, nt
         if not np.isfinite(v).all():
             fmt(v[~np.isfinite(v)].flat[0])  # raises
         lines += ["", "Velocities", ""]
-        lines += [f"{i} {a} {b} {c} 0 0 0" for i, (a, b, c) in zip(model.ids.tolist(), v.tolist())]
+        lines += ["%d %.17g %.17g %.17g 0 0 0" % (i, a, b, c) for i, (a, b, c) in zip(model.ids.tolist(), v.tolist())]
     from .rundir import atomic_write_text
 
     if scratch:

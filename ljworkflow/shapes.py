@@ -1629,6 +1629,12 @@ def subdivided_vertices(surface, spacing: float, seed: int = 0) -> np.ndarray:
     return v[thin(v, 0.6 * spacing, seed)]
 
 
+def kd_tree(points: np.ndarray) -> cKDTree:
+    """scipy's KD tree of ``points``, built without balancing or compaction: 15 ms against 32 ms
+    for 100k fill particles, its queries as fast (a fill builds one or more per round)."""
+    return cKDTree(points, balanced_tree=False, compact_nodes=False)
+
+
 def thin(points: np.ndarray, min_distance: float, seed: int = 0, priority: np.ndarray | None = None) -> np.ndarray:
     """Indices of a subset of ``points`` no two closer than ``min_distance``, maximal.
 
@@ -1639,7 +1645,7 @@ def thin(points: np.ndarray, min_distance: float, seed: int = 0, priority: np.nd
     n = len(points)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    pairs = cKDTree(points).query_pairs(min_distance, output_type="ndarray")
+    pairs = kd_tree(points).query_pairs(min_distance, output_type="ndarray")
     pr = np.random.default_rng(seed).random(n) if priority is None else np.asarray(priority, float)
     state = np.zeros(n, dtype=np.int8)  # 0 undecided, 1 kept, -1 dropped
     i, j = pairs[:, 0], pairs[:, 1]
