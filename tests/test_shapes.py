@@ -238,10 +238,11 @@ def test_boundary_points_cover_the_surface():
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_depth_field_interpolates_its_grid(dim):
+def test_depth_field_interpolates_its_grid(dim, monkeypatch):
     """The field's own kernel against scipy's general interpolator on the same grid: equal to
     1e-12 everywhere inside the grid, -inf beyond it; its gradient that of the interpolation
-    (central differences of scipy's, within the cells), 0 beyond."""
+    (central differences of scipy's, within the cells), 0 beyond.  In chunks on every core (7
+    here), the same numbers as in one."""
     from scipy.interpolate import RegularGridInterpolator
 
     shape = S.cube_with_holes(1.0, 0.25) if dim == 3 else S.Polygon([(0, 0), (1, 0), (0.3, 0.8)])
@@ -250,7 +251,10 @@ def test_depth_field_interpolates_its_grid(dim):
     lo, hi = shape.bounds
     p = np.zeros((20000, 3))
     p[:, :dim] = np.random.default_rng(1).uniform(lo[:dim] - 0.3, hi[:dim] + 0.3, (20000, dim))
+    whole = f.depth_and_gradient(p)  # one chunk
+    monkeypatch.setattr(S, "FIELD_CHUNK", 3000)
     a, b = ref(p[:, :dim]), f.depth(p)
+    assert np.array_equal(b, whole[0]) and np.array_equal(f.gradient(p), whole[1])
     assert 0 < np.isinf(a).sum() < len(p)  # some points beyond the grid, most inside
     assert (np.isinf(a) == np.isinf(b)).all()
     np.testing.assert_allclose(b[np.isfinite(a)], a[np.isfinite(a)], atol=1e-12)
