@@ -89,6 +89,22 @@ def rank_executable() -> Path:
     return executable("lmp")
 
 
+#: What MPI launchers tell a process of its node's ranks: MPICH's Hydra, Open MPI.
+_LOCAL_RANKS = ("MPI_LOCALNRANKS", "OMPI_COMM_WORLD_LOCAL_SIZE")
+
+
+def cores() -> int:
+    """The cores this process may use for threads of its own (numpy's chunks, KD-tree queries,
+    libigl): those it may run on, shared among its node's ranks when an MPI launcher started it,
+    so that ``mpirun -np 2 python`` on 2 cores runs one thread per rank, not two."""
+    n = len(os.sched_getaffinity(0))
+    for var in _LOCAL_RANKS:
+        local = os.environ.get(var, "")
+        if local.isdigit() and int(local) > 0:
+            return max(1, n // int(local))
+    return n
+
+
 def subprocess_env() -> dict[str, str]:
     """Environment for child processes (``lmp``, ``mpirun``): the venv's lib on the loader path."""
     env = dict(os.environ)

@@ -81,6 +81,7 @@ import numpy as np
 
 from . import lattice
 from . import shapes as S
+from ._runtime import cores
 from .errors import InvalidInput, UnderResolved
 from .particles import ParticleModel, read_data, write_data
 from .units import Scales
@@ -558,7 +559,7 @@ def _lattice_points(lo, hi, spacing, dimension, rng) -> np.ndarray:
 def _clear(tree, pts, gap) -> np.ndarray:
     """(n,) bool: no point of ``tree`` closer than ``gap`` to ``pts`` (n, 3).  Every core: LAMMPS
     (in this process) waits meanwhile."""
-    dist, _ = tree.query(pts, distance_upper_bound=gap, workers=-1)
+    dist, _ = tree.query(pts, distance_upper_bound=gap, workers=cores())
     return dist >= gap
 
 
@@ -652,7 +653,7 @@ class _Grower:
             # round's few creations need no query of the whole layer
             box = np.all((x >= centres.min(axis=0) - reach) & (x <= centres.max(axis=0) + reach), axis=1)
             near[~box] = False
-            near[box] &= np.isfinite(S.kd_tree(centres).query(x[box], distance_upper_bound=reach, workers=-1)[0])
+            near[box] &= np.isfinite(S.kd_tree(centres).query(x[box], distance_upper_bound=reach, workers=cores())[0])
         t0 = time.perf_counter()
         self.sim.set_flags("ljw_mobile", ids, near)
         self.sim.commands(self._regroup)
@@ -1378,12 +1379,12 @@ def _relaxed_near(sim, model, sites, *, rd, setup, walls, nobject, ntypes, reach
     100k (231k atoms with the walls) took 5 s for 60 iterations, most of it neighbour builds over
     atoms that never move.  ``sim`` is cleared and set up anew."""
     tree = S.kd_tree(sites)
-    d = tree.query(model.positions, distance_upper_bound=halo[0], workers=-1)[0]
+    d = tree.query(model.positions, distance_upper_bound=halo[0], workers=cores())[0]
     sub = model.select(np.isfinite(d))
     write_data(sub, rd.file(POLISH_STATE), Scales(dimension=model.dimension), ntypes=ntypes,
                title="ljworkflow fill: the polish's sub-system", scratch=True)
     if walls is not None:
-        w = walls.select(np.isfinite(tree.query(walls.positions, distance_upper_bound=halo[1], workers=-1)[0]))
+        w = walls.select(np.isfinite(tree.query(walls.positions, distance_upper_bound=halo[1], workers=cores())[0]))
         write_data(w, rd.file(POLISH_WALLS), Scales(dimension=model.dimension), ntypes=ntypes,
                    title="ljworkflow fill: the polish's wall particles", scratch=True)
     try:
@@ -1470,13 +1471,13 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
             # 100k: 245k of 1.5M): its k nearest tell, without a bounded query first
             far = surface.near == surface.FAR
             look = ~kept & ~far
-        d, i = tree.query(samples[look], distance_upper_bound=bound, workers=-1)
+        d, i = tree.query(samples[look], distance_upper_bound=bound, workers=cores())
         found = np.isfinite(d)
         if ids is not None:
             surface.near[look] = np.where(found, ids[sk[np.minimum(i, len(sk) - 1)]], surface.FAR)
         far[np.flatnonzero(look)[~found]] = True
         samples = samples[far]
-    dist, near = (a.reshape(len(samples), k) for a in tree.query(samples, k=k, workers=-1))
+    dist, near = (a.reshape(len(samples), k) for a in tree.query(samples, k=k, workers=cores()))
     if ids is not None and bound > 0 and len(sk):
         found = dist[:, 0] < bound  # far no more: those samples have no sunk particle
         surface.near[np.flatnonzero(far)[found]] = ids[sk[near[found, 0]]]
@@ -1488,7 +1489,7 @@ def _sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
         return 0, sunk, np.zeros((0, 3)), sunk
     with np.errstate(invalid="ignore"):
         raised = S.project(shape, x[sunk], radius, steps=3, depths=depth[depth > deep])
-    near, _ = S.kd_tree(np.delete(x, sunk, axis=0)).query(raised, workers=-1)
+    near, _ = S.kd_tree(np.delete(x, sunk, axis=0)).query(raised, workers=cores())
     room = np.isfinite(raised).all(axis=1) & (near >= POLISH_ROOM * spacing)
     up = np.flatnonzero(room)
     up = up[S.thin(raised[up], POLISH_ROOM * spacing)]

@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ._runtime import cores
 from .errors import InvalidInput, MeshDefect
 
 # --------------------------------------------------------------------------------------
@@ -843,6 +844,8 @@ class _MeshQuery:
 
     @classmethod
     def build(cls, m):
+        # libigl threads on every core it sees, unless told (read at its first parallel loop)
+        os.environ.setdefault("IGL_NUM_THREADS", str(cores()))
         import igl
         import trimesh
 
@@ -1342,7 +1345,8 @@ class Polygon(Shape):
 
 def in_threads(work, n: int, chunk: int) -> None:
     """``work(lo, hi)`` over [0, n) in chunks, on every core: numpy's and scipy's array kernels
-    release the GIL (the fill's Python runs while LAMMPS, in the same process, waits)."""
+    release the GIL (the fill's Python runs while LAMMPS, in the same process, waits); one per
+    core of :func:`~ljworkflow._runtime.cores`."""
     from concurrent.futures import ThreadPoolExecutor
 
     starts = range(0, n, chunk)
@@ -1350,7 +1354,7 @@ def in_threads(work, n: int, chunk: int) -> None:
         if n:
             work(0, n)
         return
-    with ThreadPoolExecutor(min(len(starts), len(os.sched_getaffinity(0)))) as pool:
+    with ThreadPoolExecutor(min(len(starts), cores())) as pool:
         for f in [pool.submit(work, lo, min(lo + chunk, n)) for lo in starts]:
             f.result()
 

@@ -113,3 +113,22 @@ def test_ljw_info_lists_required_styles():
                   "fix gravity", "fix deform"):
         assert info["styles"][style] is True, style
     assert "MPICH" in info["mpi"]
+
+
+def test_threads_shared_among_the_ranks_of_a_node():
+    """A process started by mpirun threads on its share of the cores (numpy chunks, KD queries,
+    libigl): each of 2 ranks on this machine's n cores gets max(1, n // 2), a plain process n; a
+    mesh's depth query then tells libigl as much (IGL_NUM_THREADS)."""
+    script = ("import os, trimesh; from ljworkflow import _runtime, shapes as S; "
+              "S.check_mesh(trimesh.creation.icosphere(1)).depth([[0, 0, 0]]); "
+              "print('cores', _runtime.cores(), os.environ['IGL_NUM_THREADS'], flush=True)")
+    n = len(os.sched_getaffinity(0))
+    env = {k: v for k, v in clean_env().items() if k not in ("IGL_NUM_THREADS", *_runtime._LOCAL_RANKS)}
+    plain = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=120)
+    assert plain.returncode == 0, plain.stderr
+    assert plain.stdout.split() == ["cores", str(n), str(n)]
+    cmd = [str(_runtime.executable("mpirun")), "-np", "2", sys.executable, "-c", script]
+    out = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stderr
+    share = str(max(1, n // 2))
+    assert sorted(out.stdout.splitlines()) == [f"cores {share} {share}"] * 2
