@@ -1296,9 +1296,8 @@ def _polish(rd, Simulation, setup, walls, shape, depth, lays, dim, ntypes, surfa
                                    lays, dim, rng, np.concatenate([around, np.zeros(len(removed[1]), bool)]))
         return sunk, len(voids), (up, raised, gone, voids, np.asarray(void_types, int))
 
-    def relaxed_object():
-        m = read_data(rd.file("object.data"), Scales(dimension=dim), velocities=False)
-        return replace(m.select(np.argsort(m.ids)), velocities=None)  # id order
+    def relaxed_object():  # in id order (read_data's), velocities zero after the minimisation
+        return read_data(rd.file("object.data"), Scales(dimension=dim), velocities=False)
 
     relaxed = first = relaxed_object()
     sunk, nvoids, change = defects(relaxed.ids, relaxed.positions, relaxed.types)

@@ -86,8 +86,8 @@ class ParticleModel:
         return int(self.types.max()) if len(self) else 0
 
     def in_si(self, scales: Scales) -> "ParticleModel":
-        """This model, held in LAMMPS reduced units (read with unit scales), in SI units: the same
-        numbers as :func:`read_data` with ``scales`` would give."""
+        """This model, held in LAMMPS reduced units (read with unit scales), in SI units, as
+        :func:`read_data` with ``scales`` gives it."""
         L = scales.length
         return replace(self, positions=self.positions * L, radii=self.radii * L, masses=self.masses * scales.mass,
                        velocities=self.velocities * scales.velocity, box=self.box * L)
@@ -188,7 +188,7 @@ def read_data(path: str | os.PathLike, scales: Scales | None = None, velocities:
     a = a[order]
     ids, types, r, dens = a[:, 0].astype(np.int64), a[:, 1].astype(np.int64), a[:, 2] / 2, a[:, 3]
     dim = scales.dimension
-    masses = dens * _sphere_volume(r, dim) * scales.mass
+    masses = dens * _sphere_volume(r, dim)
     v = np.zeros((len(a), 3))
     if len(vels):
         vid = vels[:, 0].astype(np.int64)
@@ -196,6 +196,5 @@ def read_data(path: str | os.PathLike, scales: Scales | None = None, velocities:
         if len(ids) == 0 or np.any(ids[k] != vid):
             raise InvalidInput("data file", str(path), "lists velocities of atoms it does not have")
         v[k] = vels[:, 1:4]
-    L = scales.length
-    return ParticleModel(positions=a[:, 4:7] * L, radii=r * L, types=types, masses=masses, ids=ids,
-                         velocities=v * scales.velocity, box=box * L, dimension=dim)
+    return ParticleModel(positions=a[:, 4:7], radii=r, types=types, masses=masses, ids=ids, velocities=v, box=box,
+                         dimension=dim).in_si(scales)
