@@ -36,12 +36,13 @@ from .units import Scales
 
 #: Default tolerance F(rc)/F_min: 12-6 cut at 2.35 sigma (2.09 r0), first four fcc shells.
 DEFAULT_ETA_C = 0.02
-#: dt = TIME_STEP_FACTOR / omega_max, omega_max = max_ij sqrt(k_ij / min(m_i, m_j)).
-#: Measured (elasticity.measure_time_step; benchmarks/results/pair_speed_dt.csv): velocity
-#: Verlet on a 256-particle fcc solid at kT = 0.1 eps loses atoms from C = 0.35 on (12-6 and
-#: 11.3-5.7) and is still bounded at C = 0.3; at C = 0.1 the energy drifts < 0.004 kT per
-#: particle in 2000 steps.  C = 0.1 is a safety factor 3.5 below the blow-up.
-TIME_STEP_FACTOR = 0.1
+#: dt = TIME_STEP_FACTOR / omega_max, omega_max the stiffest pair's frequency (:func:`stiffest_pair`,
+#: reduced mass).  Measured (elasticity.measure_time_step; benchmarks/results/pair_speed_dt.csv, whose
+#: factor column is on sqrt(k / m), i.e. this one / sqrt(2)): velocity Verlet on a 256-particle fcc
+#: solid at kT = 0.1 eps loses atoms from C = 0.35 sqrt(2) on (12-6 and 11.3-5.7) and is still
+#: bounded at C = 0.3 sqrt(2); at C = 0.1 sqrt(2) the energy drifts < 0.004 kT per particle in 2000
+#: steps.  This C is a safety factor 3.5 below the blow-up (docs/paper-notes.md, "time step").
+TIME_STEP_FACTOR = 0.1 * math.sqrt(2.0)
 #: Largest cutoff tolerance accepted.  A solid near rest does not feel eta_c (its bonds stay
 #: far inside rc: benchmarks/results/pair_speed_eta.csv shows no NVE drift trend up to 0.5), but
 #: a bond stretched to rc snaps with a force jump eta_c |F_min|: as eta_c -> 1, rc -> r_fmin
@@ -213,13 +214,32 @@ def _solve_exponents(ratio: float, eta_c: float, dimension: int, binding: str, r
                             f"its value), or {'raise' if want == 'lower' else 'lower'} young by that factor")
 
 
-def time_step(pairs, masses, factor: float = TIME_STEP_FACTOR) -> float:
-    """``dt = factor / omega_max``, ``omega_max = max_ij sqrt(k_ij / min(m_i, m_j))``, SI seconds.
+def pair_frequency(stiffness: float, m_i: float, m_j: float) -> float:
+    """rad/s: the frequency of two particles bound by a pair of curvature ``stiffness`` at its minimum.
 
-    ``k_ij = n m eps / r0^2`` is the curvature of pair (i, j) at its minimum.
+    The two-body problem: the separation oscillates as one body of reduced mass
+    ``mu = m_i m_j / (m_i + m_j)`` on a spring ``k``, so ``omega = sqrt(k / mu)``; for equal masses
+    ``sqrt(2 k / m)``, sqrt(2) above a spring holding one particle to a fixed point.
     """
-    omega = max(math.sqrt(p.potential.stiffness / min(masses[i - 1], masses[j - 1])) for i, j, p in pairs)
-    return factor / omega
+    return math.sqrt(stiffness * (m_i + m_j) / (m_i * m_j))
+
+
+def stiffest_pair(pairs, masses, stiffness: float = 1.0) -> tuple[float, float]:
+    """(omega_max rad/s, mu_min kg): the highest :func:`pair_frequency` over the type pairs, and the
+    lightest reduced mass.
+
+    pairs : ((i, j, PairParams), ...); masses : kg per type; stiffness : factor on every epsilon
+    (a scene's softening), so ``omega`` scales with its square root.
+    """
+    omega = max(pair_frequency(p.potential.stiffness * stiffness, masses[i - 1], masses[j - 1]) for i, j, p in pairs)
+    mu = min(masses[i - 1] * masses[j - 1] / (masses[i - 1] + masses[j - 1]) for i, j, _ in pairs)
+    return omega, mu
+
+
+def time_step(pairs, masses, factor: float = TIME_STEP_FACTOR) -> float:
+    """``dt = factor / omega_max``, SI seconds; ``omega_max`` of :func:`stiffest_pair`, whose pair
+    curvature at the minimum is ``k_ij = n m eps / r0^2``."""
+    return factor / stiffest_pair(pairs, masses)[0]
 
 
 def derive(radii, *, young: float | None = None, eta_c: float = DEFAULT_ETA_C, n: float | None = None,

@@ -1,12 +1,15 @@
 """Targets -> Material: moduli and binding energies reproduced, both directions, infeasible targets."""
 
 import json
+import math
 
+import numpy as np
 import pytest
 
 from ljworkflow import lattice
 from ljworkflow.errors import InfeasibleTargets, InvalidInput
-from ljworkflow.targets import Material, default_material, derive
+from ljworkflow.potentials import LJnm
+from ljworkflow.targets import Material, default_material, derive, pair_frequency
 
 
 def test_young_target_reproduced_by_lattice_sums_every_pair():
@@ -108,3 +111,39 @@ def test_binding_energy_young_and_cutoff_range_fix_n_and_m_separately():
     assert (p.n, p.m) == pytest.approx((14.0, 5.0), rel=1e-6)
     assert p.rc == pytest.approx(ref.pair(1, 1).rc, rel=1e-9) and p.eta_c == pytest.approx(0.02, rel=1e-6)
     assert lattice.extraction_energy(p.potential, p.rc, "fcc", "surface") == pytest.approx(ref.binding_energy, rel=1e-6)
+
+
+@pytest.mark.parametrize("m_i, m_j", [(1.0, 1.0), (1.0, 8.0)])
+def test_pair_frequency_is_the_two_body_frequency(m_i, m_j):
+    """Two particles on the real n-m force, integrated by velocity Verlet from a 1e-4 r0 stretch:
+    the period is 2 pi / sqrt(k / mu), mu the reduced mass (not sqrt(k / min m): sqrt(2) apart for
+    equal masses)."""
+    u = LJnm(1.0, 1.0, 11.3, 5.7)
+    omega = pair_frequency(u.stiffness, m_i, m_j)
+    x = np.array([0.0, 1.0 + 1e-4])  # positions on a line
+    v = np.zeros(2)
+    m = np.array([m_i, m_j])
+    dt = 2 * math.pi / omega / 2000
+    acc = lambda x: np.array([-1.0, 1.0]) * float(u.force(x[1] - x[0])) / m  # noqa: E731 - F > 0 repels
+    a, t, crossings, prev = acc(x), 0.0, [], x[1] - x[0] - 1.0
+    while len(crossings) < 5:
+        v += 0.5 * dt * a
+        x += dt * v
+        a = acc(x)
+        v += 0.5 * dt * a
+        t += dt
+        s = x[1] - x[0] - 1.0
+        if prev > 0 >= s or prev < 0 <= s:
+            crossings.append(t - dt * s / (s - prev))
+        prev = s
+    period = 2 * (crossings[-1] - crossings[0]) / (len(crossings) - 1)
+    assert period == pytest.approx(2 * math.pi / omega, rel=1e-5)
+    assert abs(period * math.sqrt(u.stiffness / min(m_i, m_j)) / (2 * math.pi) - 1) > 0.05  # the old rule fails
+
+
+def test_time_step_keeps_its_value_on_the_reduced_mass():
+    # one rule for the stiffest pair (targets.stiffest_pair): for one type dt = 0.1 / sqrt(k / m), as
+    # measured before the frequency moved to the reduced mass (TIME_STEP_FACTOR carries the sqrt(2))
+    mat = derive(1e-3, young=3e5, eta_c=0.02, n=12, m=6)
+    k = mat.pair(1, 1).potential.stiffness
+    assert mat.dt == pytest.approx(0.1 / math.sqrt(k / mat.masses[0]), rel=1e-14)
