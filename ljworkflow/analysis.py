@@ -3,7 +3,7 @@
 Works on any run directory, however the deck was run (in-process, ``mpirun``, a batch job):
 it reads only what LAMMPS wrote and the scales in ``manifest.json``.
 
-* :func:`frames` -- dump frames read lazily with MDAnalysis (``LAMMPSDUMP``);
+* :func:`frames` -- dump frames read lazily (:class:`~ljworkflow.trajectory.Trajectory`);
 * :func:`aligned_rmsd` -- RMSD after the optimal rigid alignment (MDAnalysis ``rms.rmsd``
   with centring and Kabsch superposition);
 * :func:`volume` -- the object's volume from the dilated skin mesh (ljworkflow.surface,
@@ -24,6 +24,7 @@ import numpy as np
 from .errors import InvalidInput
 from .particles import read_data
 from .rundir import atomic_write_text, read_manifest
+from .trajectory import Trajectory
 from .units import Scales
 
 
@@ -48,30 +49,17 @@ def read_thermo(run_dir: str | os.PathLike) -> dict[str, np.ndarray]:
 
 
 def frames(run_dir: str | os.PathLike, dump: str = "traj.lammpstrj", scales: Scales | None = None):
-    """Yield ``(step, positions (n, 3) float m, radii (n,) float m)`` per dump frame, lazily.
+    """Yield ``(step, positions (n, 3) float m, radii (n,) float m)`` per dump frame, lazily, in
+    LAMMPS's own coordinates (those of the deck's floor and plates).
 
-    Atoms sorted by id (the deck dumps with ``sort id``); duplicate steps (a resumed run)
-    are yielded once.
+    Read by :class:`~ljworkflow.trajectory.Trajectory` (atoms by id); a step written twice (a
+    resumed run) is yielded once.
     """
-    import warnings
-
-    import MDAnalysis as mda
-
-    run_dir = Path(run_dir)
-    S = scales or _scales(run_dir)
-    with warnings.catch_warnings():  # MDAnalysis guesses masses and a 1 ps dt: both unused here
-        warnings.simplefilter("ignore", UserWarning)
-        u = mda.Universe(str(run_dir / dump), format="LAMMPSDUMP", additional_columns=["radius"],
-                         lammps_coordinate_convention="unscaled")
     seen = set()
-    warnings.filterwarnings("ignore", message="Reader has no dt information")
-    for ts in u.trajectory:
-        step = int(ts.data.get("step", ts.frame)) if hasattr(ts, "data") else ts.frame
-        if step in seen:
-            continue
-        seen.add(step)
-        order = np.argsort(u.atoms.ids)
-        yield step, ts.positions[order].astype(float) * S.length, np.asarray(ts.data["radius"])[order] * S.length
+    for frame in Trajectory(Path(run_dir) / dump, scales=scales or _scales(Path(run_dir))):
+        if frame.timestep not in seen:
+            seen.add(frame.timestep)
+            yield frame.timestep, frame.model.positions, frame.model.radii
 
 
 def aligned_rmsd(a: np.ndarray, b: np.ndarray) -> float:

@@ -185,9 +185,16 @@ class RunDirectory:
         self.set_status("complete", **record, finished=now(), wall_time=time.perf_counter() - t0)
 
 
-def read_manifest(path: str | os.PathLike) -> dict:
+def read_manifest(path: str | os.PathLike, missing: dict | None = None) -> dict:
+    """The manifest of run directory ``path`` (or the manifest file itself).
+
+    missing : returned when there is no manifest file; without it a missing or unreadable
+        manifest raises :class:`~ljworkflow.errors.RunDirectoryError`.
+    """
     p = Path(path)
     p = p / MANIFEST if p.is_dir() else p
+    if missing is not None and not p.exists():
+        return missing
     try:
         return json.loads(p.read_text())
     except (OSError, json.JSONDecodeError) as exc:

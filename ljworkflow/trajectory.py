@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 import warnings
 from dataclasses import dataclass
@@ -26,6 +25,7 @@ import numpy as np
 
 from .errors import InvalidInput
 from .particles import ParticleModel, read_data
+from .rundir import read_manifest
 from .units import Scales
 
 _DUMP_GLOBS = ("*.lammpstrj", "dump*", "*.dump")
@@ -41,16 +41,6 @@ class Frame:
     timestep: int
     time: float
     model: ParticleModel
-
-
-def _manifest(path: Path) -> dict:
-    m = path / "manifest.json" if path.is_dir() else path.parent / "manifest.json"
-    if m.exists():
-        try:
-            return json.loads(m.read_text())
-        except (OSError, ValueError) as exc:
-            raise InvalidInput("manifest.json", str(m), f"cannot be read ({exc})") from exc
-    return {}
 
 
 def _type_radii(spec) -> dict[int, float] | None:
@@ -102,7 +92,7 @@ class Trajectory:
         path = Path(source)
         if not path.exists():
             raise InvalidInput("source", str(path), "does not exist: give a run directory, a dump or a data file")
-        manifest = _manifest(path)
+        manifest = read_manifest(path if path.is_dir() else path.parent, missing={})
         if path.is_dir():
             files = sorted({f for g in _DUMP_GLOBS for f in path.glob(g) if f.is_file()})
             kind = "dump"

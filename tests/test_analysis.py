@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -100,3 +101,19 @@ def test_area_of_discs_fills_enclosed_pores():
     ring = np.stack([R * np.cos(phi), R * np.sin(phi), 0 * phi], 1)
     a = analysis.area(ring, np.full(24, r))
     assert math.pi * (R + r) ** 2 > a > math.pi * (R - r) ** 2 + 0.5 * 24 * math.pi * r**2
+
+
+def test_frames_are_in_the_decks_coordinates(tmp_path):
+    """A drop's contact test compares the lowest particle with the floor's level, both LAMMPS
+    coordinates: frames must not shift the box to the origin as MDAnalysis does (the contact was
+    never found while they did), and a step written twice is read once."""
+    S = Scales(length=1e-3, energy=1e-6, mass=1e-6)
+    (tmp_path / "manifest.json").write_text(json.dumps({"scales": S.to_dict()}))
+    frame = ("ITEM: TIMESTEP\n{step}\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS mm mm mm\n-5 5\n-6 4\n-7 3\n"
+             "ITEM: ATOMS id type x y z radius\n2 1 1.0 0.0 -1.5 0.5\n1 1 0.5 0.25 -1.0 0.5\n")
+    (tmp_path / "traj.lammpstrj").write_text("".join(frame.format(step=s) for s in (0, 10, 10, 20)))
+    got = list(analysis.frames(tmp_path))
+    assert [s for s, *_ in got] == [0, 10, 20]
+    step, pos, rad = got[0]
+    assert np.allclose(pos, [[0.5e-3, 0.25e-3, -1.0e-3], [1.0e-3, 0.0, -1.5e-3]], rtol=0, atol=1e-15)
+    assert np.allclose(rad, 0.5e-3)
