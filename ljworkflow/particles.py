@@ -98,6 +98,45 @@ class ParticleModel:
                        masses=self.masses[mask], ids=self.ids[mask], velocities=self.velocities[mask])
 
 
+def particle_arrays(particles, radii=None, dimension=None):
+    """The arrays of a model or of plain positions, checked for the skin and mesh methods.
+
+    Parameters
+    ----------
+    particles : ParticleModel or (n, 2|3) float
+    radii : (n,) float or float, needed with plain positions
+    dimension : 2 or 3, default the model's (or the positions' width)
+
+    Returns
+    -------
+    positions : (n, D) float; radii : (n,) float; ids : (n,) int; D : int
+    """
+    if isinstance(particles, ParticleModel):
+        pos, rad, ids, dim = particles.positions, particles.radii, particles.ids, particles.dimension
+    else:
+        pos = np.asarray(particles, dtype=float)
+        if pos.ndim != 2 or pos.shape[1] not in (2, 3):
+            raise InvalidInput("positions", f"shape {pos.shape}", "expected an (n, 3) or (n, 2) float array")
+        if radii is None:
+            raise InvalidInput("radii", None, "plain position arrays need radii (n,) or a scalar radius")
+        rad = np.ascontiguousarray(np.broadcast_to(np.asarray(radii, dtype=float), (len(pos),)))
+        ids = np.arange(1, len(pos) + 1)
+        dim = pos.shape[1] if dimension is None else dimension
+    dim = dimension or dim
+    pos = pos[:, :dim]
+    n = len(pos)
+    if n == 0:
+        raise InvalidInput("particles", "empty frame", "the frame holds no particles: choose another --frame")
+    if n == 1:
+        raise InvalidInput("particles", "1 particle", "a skin needs at least 2 particles (one particle is its own surface)")
+    if not np.all(np.isfinite(pos)):
+        bad = int(np.flatnonzero(~np.isfinite(pos).all(axis=1))[0])
+        raise InvalidInput("positions", f"row {bad}", "coordinates must be finite (the run may have blown up)")
+    if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
+        raise InvalidInput("radii", "non-positive or non-finite", "every particle needs a finite radius > 0")
+    return pos, rad, ids, dim
+
+
 def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, ntypes: int | None = None,
                title: str = "ljworkflow particle model", scratch: bool = False) -> Path:
     """Write ``model`` as a LAMMPS ``atom_style sphere`` data file in reduced units, atomically;

@@ -24,7 +24,7 @@ import numpy as np
 from scipy import ndimage
 
 from .errors import InvalidInput
-from .particles import ParticleModel
+from .particles import ParticleModel, particle_arrays
 
 #: step 3: a remaining voxel names the particles reaching into it within a quarter voxel of
 #: the deepest one.  Any contact (the literal wording) also names second-layer particles
@@ -40,34 +40,6 @@ DEFAULT_SHARE = 0.25
 #: layer and reach the second one; much coarser (>= 1.5) a voxel spans two layers itself.
 #: 1.0 keeps the stencil at 3^3 voxels: 1M particles in 2.4 s on one core.
 DEFAULT_VOXEL_FRACTION = 1.0
-
-
-def _arrays(particles, radii=None, dimension=None):
-    """positions (n, D) float, radii (n,) float, ids (n,) int, D from a model or plain arrays."""
-    if isinstance(particles, ParticleModel):
-        pos, rad, ids, dim = particles.positions, particles.radii, particles.ids, particles.dimension
-    else:
-        pos = np.asarray(particles, dtype=float)
-        if pos.ndim != 2 or pos.shape[1] not in (2, 3):
-            raise InvalidInput("positions", f"shape {pos.shape}", "expected an (n, 3) or (n, 2) float array")
-        if radii is None:
-            raise InvalidInput("radii", None, "plain position arrays need radii (n,) or a scalar radius")
-        rad = np.ascontiguousarray(np.broadcast_to(np.asarray(radii, dtype=float), (len(pos),)))
-        ids = np.arange(1, len(pos) + 1)
-        dim = pos.shape[1] if dimension is None else dimension
-    dim = dimension or dim
-    pos = pos[:, :dim]
-    n = len(pos)
-    if n == 0:
-        raise InvalidInput("particles", "empty frame", "the frame holds no particles: choose another --frame")
-    if n == 1:
-        raise InvalidInput("particles", "1 particle", "a skin needs at least 2 particles (one particle is its own surface)")
-    if not np.all(np.isfinite(pos)):
-        bad = int(np.flatnonzero(~np.isfinite(pos).all(axis=1))[0])
-        raise InvalidInput("positions", f"row {bad}", "coordinates must be finite (the run may have blown up)")
-    if not np.all(np.isfinite(rad)) or np.any(rad <= 0):
-        raise InvalidInput("radii", "non-positive or non-finite", "every particle needs a finite radius > 0")
-    return pos, rad, ids, dim
 
 
 class _Grid:
@@ -121,7 +93,7 @@ def default_voxel(radii: np.ndarray) -> float:
 def boundary_voxels(particles, radii=None, voxel: float | None = None, max_cavity: float | None = None,
                     dimension: int | None = None):
     """Both passes of §5.1; returns (grid, marked, boundary) with boolean voxel arrays of ``grid.shape``."""
-    pos, rad, _, dim = _arrays(particles, radii, dimension)
+    pos, rad, _, dim = particle_arrays(particles, radii, dimension)
     voxel = default_voxel(rad) if voxel is None else float(voxel)
     if not (math.isfinite(voxel) and voxel > 0):
         raise InvalidInput("voxel", voxel, "must be a finite length > 0 (default: the smallest radius)")

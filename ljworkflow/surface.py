@@ -39,7 +39,8 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import Delaunay, cKDTree
 
 from .errors import InvalidInput, MeshDefect
-from .skin import _arrays, skin_mask
+from .particles import particle_arrays
+from .skin import skin_mask
 
 METHODS = ("triples", "implicit")
 
@@ -167,7 +168,7 @@ def triangle_mesh(particles, radii=None, gap: float = DEFAULT_GAP, skin: np.ndar
     Every such face is a triple of mutually adjoining external particles (§5.2); the
     surface is closed by construction; enclosed voids of the packing are ignored.
     """
-    pos, rad, _, dim = _arrays(particles, radii)
+    pos, rad, _, dim = particle_arrays(particles, radii)
     if dim != 3:
         raise InvalidInput("dimension", dim, "triangle meshes are 3D; a 2D system's outline is its skin")
     if not (math.isfinite(gap) and gap >= 0):
@@ -358,7 +359,7 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
     from scipy import ndimage
     from skimage.measure import marching_cubes
 
-    pos, rad, _, dim = _arrays(particles, radii)
+    pos, rad, _, dim = particle_arrays(particles, radii)
     if dim != 3:
         raise InvalidInput("dimension", dim, "implicit meshes are 3D")
     voxel = IMPLICIT_VOXEL_FRACTION * float(rad.min()) if voxel is None else float(voxel)
@@ -391,7 +392,7 @@ def dilated_mesh(particles, radii=None, method: str = "triples", voxel: float | 
     ``voxel`` is the marching-cubes voxel of ``implicit`` (unused by ``triples``).
     """
     if method == "triples":
-        pos, rad, _, _ = _arrays(particles, radii)
+        pos, rad, _, _ = particle_arrays(particles, radii)
         return dilate(triangle_mesh(pos, rad, gap=gap), rad, mitre=mitre)
     if method == "implicit":
         return implicit_mesh(particles, radii, voxel=voxel)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from .skin import add_source_arguments, load
+from ._source import add_source_arguments, load
 
 NAME = "mesh"
 HELP = "dilated triangle mesh of one frame (adjoining triples, §5.2, or implicit marching cubes), SI units"

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .skin import add_source_arguments, load
+from ._source import add_source_arguments, load
 
 NAME = "render"
 HELP = "headless PNG of a frame (spheres, mesh, shaded mesh, or the paper's figure 5), or PNGs + GIF of all frames"
