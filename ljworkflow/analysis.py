@@ -20,10 +20,17 @@ import os
 from pathlib import Path
 
 import numpy as np
+from scipy import ndimage
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from .errors import InvalidInput
+from .lattice import elastic_constants
 from .particles import read_data
+from .potentials import LJnm
 from .rundir import atomic_write_text, read_manifest
+from .surface import dilated_mesh
 from .trajectory import Trajectory
 from .units import Scales
 
@@ -64,7 +71,7 @@ def frames(run_dir: str | os.PathLike, dump: str = "traj.lammpstrj", scales: Sca
 
 def aligned_rmsd(a: np.ndarray, b: np.ndarray) -> float:
     """RMSD between ``a`` and ``b`` : (n, 3) float after centring and optimal rotation (Kabsch)."""
-    from MDAnalysis.analysis import rms
+    from MDAnalysis.analysis import rms  # MDAnalysis takes ~1 s to import: only where it is used
 
     return float(rms.rmsd(np.asarray(a, float), np.asarray(b, float), center=True, superposition=True))
 
@@ -91,8 +98,6 @@ def volume(positions: np.ndarray, radii: np.ndarray, method: str = "implicit") -
     sits ~4 % inside the implicit surface on a 12-spacing fcc ball -- mixing the two in one
     series would show jumps that are not in the object.
     """
-    from .surface import dilated_mesh
-
     mesh = dilated_mesh(positions, radii, method=method)
     if method == "triples" and not mesh.watertight:
         return math.nan
@@ -106,9 +111,6 @@ def area(positions: np.ndarray, radii: np.ndarray, pixel: float | None = None) -
     positions : (n, 3) float (z ignored), radii : (n,) float; rasterised on pixels of
     ``pixel`` (default a tenth of the smallest radius: discretisation error ~0.1 %).
     """
-    from scipy import ndimage
-    from scipy.spatial import cKDTree
-
     xy = np.asarray(positions, float)[:, :2]
     radii = np.asarray(radii, float)
     h = 0.1 * float(radii.min()) if pixel is None else float(pixel)
@@ -129,12 +131,7 @@ def _extent(positions: np.ndarray, radii: np.ndarray, dimension: int) -> float:
 
 def largest_cluster(positions: np.ndarray, radii: np.ndarray, reach: float = 1.5) -> np.ndarray:
     """Indices (k,) int of the largest connected piece (particles closer than ``reach (r_i + r_j)``)."""
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
     pairs = cKDTree(positions).query_pairs(reach * 2 * float(radii.max()), output_type="ndarray")
-    from scipy.sparse import coo_matrix
-
     n = len(positions)
     graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
     _, labels = connected_components(graph, directed=False)
@@ -247,8 +244,6 @@ def measure(run_dir: str | os.PathLike) -> dict:
         area = _compress_area(ref, derived)
         omega = (derived["layer_spacing"] * math.sqrt(2.0)) ** 3 / math.sqrt(2.0) / S.length**3
         out.update(compression(th, area / S.length**2, S, atom_volume=omega))
-        from .lattice import elastic_constants
-
         out["reference"] = _reference_moduli(man, elastic_constants)
         out["young_error"] = out["young_modulus"] / out["reference"]["young_100"] - 1.0
         out["young_plates_error"] = out["young_modulus_plates"] / out["reference"]["young_100"] - 1.0
@@ -317,8 +312,6 @@ def _compress_area(ref, derived) -> float:
 
 def _reference_moduli(man: dict, elastic_constants) -> dict:
     """E[100] and nu[100] of the kernel packing (lattice sums, ljworkflow.lattice), SI, stiffness applied."""
-    from .potentials import LJnm
-
     p = man["deck"]["pairs"][-1]
     S = Scales.from_dict(man["scales"])
     el = elastic_constants(LJnm(p["epsilon"], p["r0"], p["n"], p["m"]), p["rc"])

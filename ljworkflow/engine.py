@@ -34,8 +34,9 @@ from markupsafe import Markup
 from . import _runtime
 from .errors import (InvalidInput, LammpsError, LammpsMissingFile, LammpsSyntaxError, LostAtoms,
                      NonFiniteEnergy, RunInterrupted, UnknownStyle, UnstableSimulation)
+from .particles import ParticleModel, write_data
 from .rundir import log_error, log_warnings
-from .units import fmt
+from .units import Scales, fmt
 
 # --------------------------------------------------------------------------------------
 # deck rendering
@@ -406,9 +407,6 @@ class Simulation:
         ``lammps_create_atoms``, which crashed in ``Atom::map_set`` in this build after
         an ``mpirun`` child process had run.
         """
-        from .particles import ParticleModel, write_data
-        from .units import Scales
-
         n = len(types)
         if n == 0:
             return 0
@@ -432,7 +430,7 @@ class Simulation:
         return self.natoms - before
 
     def _comm(self):
-        from mpi4py import MPI
+        from mpi4py import MPI  # importing it initialises MPI: only where a communicator is needed
 
         return self.comm if self.comm is not None else MPI.COMM_WORLD
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InvalidInput
+from .rundir import atomic_write_text
 from .units import Scales, fmt
 
 
@@ -171,8 +172,6 @@ def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, nt
             fmt(v[~np.isfinite(v)].flat[0])  # raises
         lines += ["", "Velocities", ""]
         lines += ["%d %.17g %.17g %.17g 0 0 0" % (i, a, b, c) for i, (a, b, c) in zip(model.ids.tolist(), v.tolist())]
-    from .rundir import atomic_write_text
-
     if scratch:
         path.write_text("\n".join(lines) + "\n")
     else:

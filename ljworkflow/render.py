@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InvalidInput
+from .rundir import atomic_write_bytes
 
 STYLES = ("spheres", "mesh", "shaded")
 _LAYER_COLORS = ("tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -24,8 +25,6 @@ _LAYER_COLORS = ("tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple",
 
 def _write_image(path, save) -> Path:
     """Encode an image with ``save(file_object)`` into memory, then write it to ``path`` atomically."""
-    from .rundir import atomic_write_bytes
-
     buf = io.BytesIO()
     save(buf)
     return atomic_write_bytes(path, buf.getvalue())

@@ -20,7 +20,10 @@ import tempfile
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass
+from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
+
+import numpy as np
 
 from .errors import LjwError, RunDirectoryError, RunInterrupted
 
@@ -66,8 +69,6 @@ def atomic_write_json(path: str | os.PathLike, obj) -> Path:
 
 
 def _json_default(o):
-    import numpy as np
-
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -84,8 +85,6 @@ def now() -> str:
 
 
 def software_versions() -> dict:
-    from importlib.metadata import PackageNotFoundError, version
-
     out = {"python": platform.python_version()}
     for dist in ("ljworkflow", "lammps", "mpich", "mpi4py", "numpy", "scipy", "trimesh", "MDAnalysis",
                  "scikit-image", "matplotlib"):

@@ -31,15 +31,18 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import trimesh
-from scipy import sparse
+from scipy import ndimage, sparse
 from scipy.sparse.csgraph import connected_components
+from scipy.signal import fftconvolve
 from scipy.spatial import Delaunay, cKDTree
 
 from .errors import InvalidInput, MeshDefect
 from .particles import particle_arrays
+from .rundir import atomic_write_text
 from .skin import skin_mask
 
 METHODS = ("triples", "implicit")
@@ -108,9 +111,6 @@ class SurfaceMesh:
 
     def export(self, path) -> None:
         """Write PLY / STL / OBJ / OFF (by extension) atomically."""
-        from pathlib import Path
-
-        from .rundir import atomic_write_text
 
         path = Path(path)
         ext = path.suffix.lower().lstrip(".")
@@ -324,8 +324,6 @@ def implicit_field(pos: np.ndarray, rad: np.ndarray, voxel: float, support: floa
     Particles are spread on the grid nodes with trilinear weights, then convolved (FFT)
     with the kernel, one pass per distinct radius (one per layer).
     """
-    from scipy.signal import fftconvolve
-
     pad = support * float(rad.max()) + 2.0 * voxel
     origin = pos.min(axis=0) - pad
     shape = tuple(int(s) for s in np.ceil((pos.max(axis=0) + pad - origin) / voxel).astype(int) + 1)
@@ -356,8 +354,7 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
         filled (a real fill has some: without this they come out as inner bubbles, wrong
         Euler characteristic); default 8 volumes of the largest particle
     """
-    from scipy import ndimage
-    from skimage.measure import marching_cubes
+    from skimage.measure import marching_cubes  # scikit-image takes ~0.5 s to import: only the implicit mesh needs it
 
     pos, rad, _, dim = particle_arrays(particles, radii)
     if dim != 3:

@@ -35,7 +35,8 @@ from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
 from .errors import InvalidInput
-from .potentials import LJnm
+from .engine import render
+from .potentials import LJnm, PairwiseFriction
 from .rundir import atomic_write_text
 from .units import fmt
 
@@ -226,8 +227,6 @@ class PairTables:
 
     def lines(self) -> list[str]:
         """The pair_style / pair_coeff / pair_modify lines, exactly as ``_pair.j2`` renders them."""
-        from .engine import render
-
         return [ln for ln in render("pair_lines.j2", tables=self).splitlines() if ln.strip()]
 
     def to_dict(self) -> dict:
@@ -343,8 +342,6 @@ def friction_overlay(tables: PairTables, k_d: float, contact: float = 1.0, cutof
     units of each pair's r0: the dpd/tstat weight ``(1 - r/rc)^2`` gives exactly ``k_d`` at
     ``contact * r0`` (:meth:`PairwiseFriction.dpd_gamma`) and vanishes at ``cutoff * r0``.
     """
-    from .potentials import PairwiseFriction
-
     fr = PairwiseFriction(k_d)
     pairs = [dict(i=s.i, j=s.j, gamma=fr.dpd_gamma(contact * s.r0, cutoff * s.r0), rc=cutoff * s.r0)
              for s in tables.sections]

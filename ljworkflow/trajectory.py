@@ -22,10 +22,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from .errors import InvalidInput
 from .particles import ParticleModel, read_data
-from .rundir import read_manifest
+from .rundir import atomic_write_text, read_manifest
+from .skin import skin_mask
+from .surface import dilated_mesh
 from .units import Scales
 
 _DUMP_GLOBS = ("*.lammpstrj", "dump*", "*.dump")
@@ -185,18 +188,12 @@ def surface_series(trajectory: Trajectory, out_csv: str | os.PathLike, method: s
 
     frames : iterable of frame indices (default all); mesh_dir : write ``frame_<k>.<mesh_format>`` there.
     """
-    from .rundir import atomic_write_text
-    from .skin import skin_mask
-    from .surface import dilated_mesh
-
     frames = range(len(trajectory)) if frames is None else list(frames)
     if mesh_dir is not None:
         Path(mesh_dir).mkdir(parents=True, exist_ok=True)
     rows = []
     it = frames
     if progress:
-        from tqdm import tqdm
-
         it = tqdm(frames, desc="frames", unit="frame")
     for k in it:
         f = trajectory[k]

@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+from .errors import InvalidInput
+
 
 @dataclass(frozen=True)
 class Scales:
@@ -26,12 +28,8 @@ class Scales:
         for name in ("length", "energy", "mass"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                from .errors import InvalidInput
-
                 raise InvalidInput(f"Scales.{name}", v, "must be a finite positive SI value")
         if self.dimension not in (2, 3):
-            from .errors import InvalidInput
-
             raise InvalidInput("Scales.dimension", self.dimension, "must be 2 or 3")
 
     @property
@@ -88,7 +86,5 @@ def fmt(x: float) -> str:
     """Round-trip (shortest exact) text of a float, the only way numbers enter a deck."""
     x = float(x)
     if not math.isfinite(x):
-        from .errors import InvalidInput
-
         raise InvalidInput("number", x, "a deck value must be finite")
     return repr(x)

@@ -3,9 +3,6 @@ directory, dump or data file."""
 
 from __future__ import annotations
 
-from ..trajectory import Trajectory
-from ..units import Scales
-
 
 def add_source_arguments(p):
     """SOURCE, --frame, --length-scale, --radius: shared by skin, mesh and render."""
@@ -18,6 +15,10 @@ def add_source_arguments(p):
 
 
 def load(args):
+    # every command module is imported to build the parser: the readers only when one runs
+    from ..trajectory import Trajectory
+    from ..units import Scales
+
     scales = Scales(length=args.length_scale) if args.length_scale else None
     radii = args.radius[0] if args.radius and len(args.radius) == 1 else args.radius
     return Trajectory(args.source, scales=scales, radii=radii)
