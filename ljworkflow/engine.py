@@ -36,7 +36,7 @@ from .errors import (InvalidInput, LammpsError, LammpsMissingFile, LammpsSyntaxE
                      NonFiniteEnergy, RunInterrupted, UnknownStyle, UnstableSimulation)
 from .particles import ParticleModel, write_data
 from .rundir import log_error, log_warnings
-from .units import Scales, fmt
+from .units import fmt
 
 # --------------------------------------------------------------------------------------
 # deck rendering
@@ -413,12 +413,13 @@ class Simulation:
         before = self.natoms
         box = self.box()
         model = ParticleModel(positions=positions, radii=radii, types=types, masses=masses,
-                              ids=np.arange(1, n + 1), velocities=velocities, box=box, dimension=self.dimension)
+                              ids=np.arange(1, n + 1), velocities=velocities, box=box, dimension=self.dimension,
+                              units="lj")
         scratch = self.directory / ".ljw_add.data"
         # under `mpirun python`, every rank runs this: one writes, all read
         comm = self._comm()
         if comm.Get_rank() == 0:
-            write_data(model, scratch, Scales(dimension=self.dimension), ntypes=self.ntypes, scratch=True)
+            write_data(model, scratch, ntypes=self.ntypes, scratch=True)
         comm.Barrier()
         try:
             extra = f" group {ident(group)}" if group else ""

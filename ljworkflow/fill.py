@@ -1023,7 +1023,7 @@ def fill(shape: S.Shape, radius: float | None = None, layers: int = 1, method: s
     try:
         record = _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress, render,
                            Simulation, tables, ranks, probe)
-        model = record.pop("object").in_si(material.scales)  # object.data, as the polish read it last
+        model = replace(record.pop("object"), units="lj").to_si(material.scales)  # interim  # object.data, as the polish read it last
         t_acc = time.perf_counter()
         acc = accuracy(shape, model, plan, samples=samples)
         acc["misses"] = acceptance(acc)

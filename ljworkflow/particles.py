@@ -3,6 +3,12 @@
 Data files use ``atom_style sphere`` (``id type diameter density x y z``), so the per-atom
 radius travels with the file and OVITO / MDAnalysis read it; values are in LAMMPS reduced
 units, converted with the :class:`~ljworkflow.units.Scales` recorded beside the file.
+
+Units.  A :class:`ParticleModel` says which units it holds (``units``: ``"si"`` or ``"lj"``, the
+reduced units of a deck) and is converted in exactly one place each way:
+:meth:`ParticleModel.to_reduced` and :meth:`ParticleModel.to_si`.  :func:`write_data` writes a
+reduced model as it is and converts an SI one with the scales it is given; :func:`read_data`
+returns the file's reduced values, or SI ones when given the scales.
 """
 
 from __future__ import annotations
@@ -27,9 +33,13 @@ def _sphere_volume(r: np.ndarray, dimension: int) -> np.ndarray:
     return (4.0 / 3.0) * math.pi * r**3 if dimension == 3 else math.pi * r**2
 
 
+#: the units a model can hold: SI, or a deck's reduced ``units lj``
+UNITS = ("si", "lj")
+
+
 @dataclass(frozen=True, eq=False)
 class ParticleModel:
-    """Particles of one object, SI units.
+    """Particles of one object, in SI units (``units="si"``, the default) or reduced (``"lj"``).
 
     positions : (n, 3) float, m (z = 0 in 2D)
     radii : (n,) float, m
@@ -39,6 +49,7 @@ class ParticleModel:
     velocities : (n, 3) float, m/s
     box : (2, 3) float, m, lower and upper corner of the simulation box
     dimension : 2 or 3
+    units : "si" (the units above) or "lj" (the same quantities in one deck's reduced units)
     """
 
     positions: np.ndarray
@@ -49,8 +60,11 @@ class ParticleModel:
     velocities: np.ndarray = field(default=None)
     box: np.ndarray = field(default=None)
     dimension: int = 3
+    units: str = "si"
 
     def __post_init__(self):
+        if self.units not in UNITS:
+            raise InvalidInput("ParticleModel.units", self.units, "'si' or 'lj' (a deck's reduced units)")
         pos = np.ascontiguousarray(self.positions, dtype=float).reshape(-1, 3)
         n = len(pos)
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731 - frozen init
@@ -86,12 +100,27 @@ class ParticleModel:
     def ntypes(self) -> int:
         return int(self.types.max()) if len(self) else 0
 
-    def in_si(self, scales: Scales) -> "ParticleModel":
-        """This model, held in LAMMPS reduced units (read with unit scales), in SI units, as
-        :func:`read_data` with ``scales`` gives it."""
+    def require(self, units: str, where: str) -> "ParticleModel":
+        """This model if it holds ``units``; else an error naming the conversion that fixes it."""
+        if self.units != units:
+            fix = "to_si(scales)" if units == "si" else "to_reduced(scales)"
+            raise InvalidInput(f"{where}: model units", self.units, f"needs a model in {units!r} units: convert "
+                               f"it with ParticleModel.{fix}")
+        return self
+
+    def to_reduced(self, scales: Scales) -> "ParticleModel":
+        """This SI model in the reduced units of ``scales`` (the one conversion SI -> reduced)."""
+        self.require("si", "to_reduced")
+        L = scales.length
+        return replace(self, positions=self.positions / L, radii=self.radii / L, masses=self.masses / scales.mass,
+                       velocities=self.velocities / scales.velocity, box=self.box / L, units="lj")
+
+    def to_si(self, scales: Scales) -> "ParticleModel":
+        """This reduced model in SI units (the one conversion reduced -> SI)."""
+        self.require("lj", "to_si")
         L = scales.length
         return replace(self, positions=self.positions * L, radii=self.radii * L, masses=self.masses * scales.mass,
-                       velocities=self.velocities * scales.velocity, box=self.box * L)
+                       velocities=self.velocities * scales.velocity, box=self.box * L, units="si")
 
     def select(self, mask: np.ndarray) -> "ParticleModel":
         """Subset of particles (boolean mask or index array), same box."""
@@ -138,23 +167,32 @@ def particle_arrays(particles, radii=None, dimension=None):
     return pos, rad, ids, dim
 
 
-def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, ntypes: int | None = None,
+def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales | None = None, ntypes: int | None = None,
                title: str = "ljworkflow particle model", scratch: bool = False) -> Path:
-    """Write ``model`` as a LAMMPS ``atom_style sphere`` data file in reduced units, atomically;
-    ``scratch``: a file LAMMPS reads at once and that is deleted then, written in place without
-    the fsync (53 of them took 0.18 s of a mesh fill)."""
+    """Write ``model`` as a LAMMPS ``atom_style sphere`` data file in reduced units, atomically.
+
+    scales : the deck's units, to convert an SI model; a reduced model is written as it is (no scales)
+    scratch : a file LAMMPS reads at once and that is deleted then, written in place without the
+        fsync (53 of them took 0.18 s of a mesh fill)
+    """
     path = Path(path)
-    L, M = scales.length, scales.mass
+    if model.units == "si":
+        if scales is None:
+            raise InvalidInput("write_data scales", None, "an SI model needs the deck's Scales to be written in "
+                               "reduced units (or pass a model already reduced: ParticleModel.to_reduced)")
+        model = model.to_reduced(scales)
+    elif scales is not None:
+        raise InvalidInput("write_data scales", scales, "the model is already in reduced units: pass no scales")
     ntypes = max(ntypes or 0, model.ntypes, 1)
-    r = model.radii / L
-    dens = (model.masses / M) / _sphere_volume(r, model.dimension)
-    box = model.box / L
+    r = model.radii
+    dens = model.masses / _sphere_volume(r, model.dimension)
+    box = model.box
     lines = [f"# {title} (units lj; SI scales in manifest.json)", "",
              f"{len(model)} atoms", f"{ntypes} atom types", ""]
     for k, ax in enumerate("xyz"):
         lines.append(f"{fmt(box[0, k])} {fmt(box[1, k])} {ax}lo {ax}hi")
     lines += ["", "Atoms # sphere", ""]
-    p = model.positions / L
+    p = model.positions
     # coordinates by %.17g: exact as repr (fmt's text), 0.7x its time (100k rows: 0.17 s against
     # 0.25 s; per value through fmt a 230k-atom file took 0.8 s).  Diameters and densities
     # repeat per type: each distinct value formatted once, by fmt.
@@ -167,7 +205,7 @@ def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, nt
               for i, t, a, b, (x, y, z) in zip(model.ids.tolist(), model.types.tolist(), d_of.tolist(),
                                                rho_of.tolist(), p.tolist())]
     if np.any(model.velocities):
-        v = model.velocities / scales.velocity
+        v = model.velocities
         if not np.isfinite(v).all():
             fmt(v[~np.isfinite(v)].flat[0])  # raises
         lines += ["", "Velocities", ""]
@@ -179,11 +217,15 @@ def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales, nt
     return path
 
 
-def read_data(path: str | os.PathLike, scales: Scales | None = None, velocities: bool = True) -> ParticleModel:
-    """Read an ``atom_style sphere`` data file (ours or LAMMPS ``write_data``) into SI units;
-    ``velocities=False`` leaves them at zero unread (a third of the parse of write_data's file)."""
+def read_data(path: str | os.PathLike, scales: Scales | None = None, velocities: bool = True, *,
+              dimension: int | None = None) -> ParticleModel:
+    """Read an ``atom_style sphere`` data file (ours or LAMMPS ``write_data``).
+
+    scales : the deck's units: the model is returned in SI; without them, in the file's reduced units
+    velocities : False leaves them at zero unread (a third of the parse of write_data's file)
+    dimension : 2 or 3 (masses from the densities), default that of ``scales``, else 3
+    """
     path = Path(path)
-    scales = scales or Scales()
     try:
         text = path.read_text()
     except OSError as exc:
@@ -225,7 +267,7 @@ def read_data(path: str | os.PathLike, scales: Scales | None = None, velocities:
     order = np.argsort(a[:, 0], kind="stable")
     a = a[order]
     ids, types, r, dens = a[:, 0].astype(np.int64), a[:, 1].astype(np.int64), a[:, 2] / 2, a[:, 3]
-    dim = scales.dimension
+    dim = dimension or (scales.dimension if scales is not None else 3)
     masses = dens * _sphere_volume(r, dim)
     v = np.zeros((len(a), 3))
     if len(vels):
@@ -234,5 +276,6 @@ def read_data(path: str | os.PathLike, scales: Scales | None = None, velocities:
         if len(ids) == 0 or np.any(ids[k] != vid):
             raise InvalidInput("data file", str(path), "lists velocities of atoms it does not have")
         v[k] = vels[:, 1:4]
-    return ParticleModel(positions=a[:, 4:7], radii=r, types=types, masses=masses, ids=ids, velocities=v, box=box,
-                         dimension=dim).in_si(scales)
+    model = ParticleModel(positions=a[:, 4:7], radii=r, types=types, masses=masses, ids=ids, velocities=v, box=box,
+                          dimension=dim, units="lj")
+    return model if scales is None else model.to_si(scales)

@@ -12,6 +12,7 @@ import pytest
 
 from ljworkflow import engine, errors
 from ljworkflow.errors import InvalidInput
+from ljworkflow.particles import ParticleModel, read_data, write_data
 from ljworkflow.rundir import RunDirectory, read_manifest, read_status
 from ljworkflow.units import Scales
 
@@ -333,3 +334,28 @@ def test_flags_choose_which_atoms_move(run_dir):
         np.testing.assert_array_equal(moved, np.isin(ids, chosen))
         with pytest.raises(InvalidInput):
             sim.set_flags("mob", chosen, np.ones(len(chosen) + 1, int))
+
+
+def test_a_model_knows_its_units_and_is_converted_once_each_way(tmp_path):
+    """SI -> reduced -> SI through the one conversion each way; a data file holds the reduced
+    values whether the model was written from SI with its scales or reduced as it is; a model in
+    the wrong units is refused, not silently taken as the other."""
+    sc = Scales(length=2e-3, energy=3e-6, mass=5e-6, dimension=3)
+    rng = np.random.default_rng(1)
+    si = ParticleModel(rng.normal(size=(5, 3)) * 1e-2, 1e-3, [1, 1, 2, 2, 2], 2e-6, velocities=rng.normal(size=(5, 3)))
+    red = si.to_reduced(sc)
+    assert red.units == "lj" and np.allclose(red.positions * sc.length, si.positions, rtol=1e-15, atol=0)
+    back = red.to_si(sc)
+    assert back.units == "si" and np.allclose(back.velocities, si.velocities, rtol=1e-15, atol=0)
+    write_data(si, tmp_path / "a.data", sc)
+    write_data(red, tmp_path / "b.data")
+    assert (tmp_path / "a.data").read_text() == (tmp_path / "b.data").read_text()
+    raw = read_data(tmp_path / "a.data")
+    assert raw.units == "lj" and np.array_equal(raw.positions, red.positions)
+    assert read_data(tmp_path / "a.data", sc).units == "si"
+    with pytest.raises(InvalidInput, match="to_reduced"):
+        red.to_reduced(sc)
+    with pytest.raises(InvalidInput, match="needs the deck's Scales"):
+        write_data(si, tmp_path / "c.data")
+    with pytest.raises(InvalidInput, match="already in reduced units"):
+        write_data(red, tmp_path / "c.data", sc)
