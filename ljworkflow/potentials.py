@@ -91,6 +91,17 @@ class _Pair:
         return brentq(g, rf, hi, xtol=1e-15 * rf, rtol=1e-15, maxiter=500)
 
 
+#: where the energy of each LAMMPS wall (``fix wall/region``) or pair form has its minimum, the
+#: resting contact, in units of its sigma: lj126 ``2^(1/6)``; lj93 ``(2/5)^(1/6)`` (d/dr of
+#: ``2/15 (s/r)^9 - (s/r)^3`` vanishes there); lj1043, colloid and harmonic: taken at sigma
+RMIN_OVER_SIGMA = {"lj93": (2 / 5) ** (1 / 6), "lj126": 2 ** (1 / 6), "lj1043": 1.0, "colloid": 1.0, "harmonic": 1.0}
+
+
+def sigma_at_minimum(r_min: float, style: str = "lj126") -> float:
+    """sigma of a ``style`` wall or pair whose minimum (the contact) lies at ``r_min``, same units."""
+    return r_min / RMIN_OVER_SIGMA[style]
+
+
 @dataclass(frozen=True)
 class LJnm(_Pair):
     """Generalized Lennard-Jones n-m (eq. 5-6), any real ``n > m > 0``.

@@ -36,7 +36,7 @@ from scipy.optimize import brentq
 
 from .errors import InvalidInput
 from .engine import render
-from .potentials import LJnm, PairwiseFriction
+from .potentials import LJnm, PairwiseFriction, sigma_at_minimum
 from .rundir import atomic_write_text
 from .units import fmt
 
@@ -187,7 +187,7 @@ class TableSection:
 
     @property
     def sigma(self) -> float:
-        return self.r0 * 2.0 ** (-1.0 / 6.0)
+        return sigma_at_minimum(self.r0)
 
 
 @dataclass(frozen=True)

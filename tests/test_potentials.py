@@ -5,9 +5,10 @@ import math
 import numpy as np
 import pytest
 import sympy as sp
+from scipy.optimize import minimize_scalar
 
 from ljworkflow.errors import InvalidInput
-from ljworkflow.potentials import LJnm, Morse, Murrell, PairwiseFriction, Spring
+from ljworkflow.potentials import LJnm, Morse, Murrell, PairwiseFriction, Spring, sigma_at_minimum
 
 r, r0, eps, n, m, eta = sp.symbols("r r0 epsilon n m eta", positive=True)
 PHI = eps / (n - m) * (m * (r0 / r) ** n - n * (r0 / r) ** m)
@@ -138,3 +139,13 @@ def test_close_exponents_keep_accuracy_down_to_the_gap_limit():
             fexact = mp.mpf(n_) * m_ / (mp.mpf(n_) - m_) * (mp.mpf(1 / x) ** (n_ + 1) - mp.mpf(1 / x) ** (m_ + 1))
             assert float(p.energy(x)) == pytest.approx(float(exact), rel=1e-8, abs=1e-12)
             assert float(p.force(x)) == pytest.approx(float(fexact), rel=1e-8, abs=1e-12)
+
+
+@pytest.mark.parametrize("style, energy", [
+    ("lj126", lambda r: 4 * (r**-12 - r**-6)),                 # pair lj/cut and fix wall/region lj126, sigma = 1
+    ("lj93", lambda r: 2 / 15 * r**-9 - r**-3),                 # fix wall/region lj93
+])
+def test_sigma_at_minimum_puts_the_minimum_there(style, energy):
+    r_min = minimize_scalar(energy, bounds=(0.5, 2.0), method="bounded", options={"xatol": 1e-12}).x
+    assert sigma_at_minimum(r_min, style) == pytest.approx(1.0, rel=1e-8)
+    assert sigma_at_minimum(3.0, style) * r_min == pytest.approx(3.0, rel=1e-8)
