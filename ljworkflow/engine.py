@@ -459,16 +459,16 @@ class Simulation:
 # out of process
 
 
-def mpirun_command(np_: int, deck: str = "in.lmp", log: str = "log.lammps") -> list[str]:
+def mpirun_command(ranks: int, deck: str = "in.lmp", log: str = "log.lammps") -> list[str]:
     """``mpirun -np N lmp -in in.lmp -log log.lammps`` with this environment's executables (the
     LAMMPS binary itself: :func:`_runtime.rank_executable`)."""
-    if int(np_) < 1:
-        raise InvalidInput("np", np_, "number of MPI ranks must be >= 1")
-    return [str(_runtime.executable("mpirun")), "-np", str(int(np_)), str(_runtime.rank_executable()),
+    if int(ranks) < 1:
+        raise InvalidInput("ranks", ranks, "number of MPI ranks must be >= 1")
+    return [str(_runtime.executable("mpirun")), "-np", str(int(ranks)), str(_runtime.rank_executable()),
             "-nocite", "-in", deck, "-log", log]
 
 
-def run_mpirun(directory: str | os.PathLike, np: int = 1, deck: str = "in.lmp", log: str = "log.lammps",
+def run_mpirun(directory: str | os.PathLike, ranks: int = 1, deck: str = "in.lmp", log: str = "log.lammps",
                timeout: float | None = None) -> dict:
     """Run a deck with ``mpirun`` in its directory; return ``{wall_time, warnings, returncode}``.
 
@@ -479,7 +479,7 @@ def run_mpirun(directory: str | os.PathLike, np: int = 1, deck: str = "in.lmp", 
     directory = Path(directory).absolute()
     if not (directory / deck).exists():
         raise LammpsMissingFile(f"deck {deck} not found in {directory}", None, "prepare the run directory first")
-    cmd = mpirun_command(np, deck, log)
+    cmd = mpirun_command(ranks, deck, log)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=directory, env=_runtime.subprocess_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
@@ -504,19 +504,19 @@ def run_mpirun(directory: str | os.PathLike, np: int = 1, deck: str = "in.lmp", 
     return {"wall_time": wall, "warnings": log_warnings(text), "returncode": proc.returncode, "command": cmd}
 
 
-def run_deck(rundir, deck: str = "in.lmp", np: int = 1, inprocess: bool | None = None, kind: str = "deck",
+def run_deck(rundir, deck: str = "in.lmp", ranks: int = 1, inprocess: bool | None = None, kind: str = "deck",
              inputs: dict | None = None) -> dict:
     """Run a prepared deck in its run directory with status bookkeeping; return the record.
 
-    ``inprocess`` (default: ``np == 1``) runs it through :class:`Simulation` in this
+    ``inprocess`` (default: ``ranks == 1``) runs it through :class:`Simulation` in this
     process, otherwise ``mpirun -np N lmp``.  The manifest goes ``running`` ->
     ``complete`` / ``failed`` (with the LAMMPS message and log) / ``interrupted``; LAMMPS
     warnings are kept in it.
     """
-    inprocess = (np == 1) if inprocess is None else inprocess
-    if inprocess and np != 1:
-        raise InvalidInput("np", np, "an in-process run uses 1 rank; use inprocess=False for mpirun")
-    with rundir.job(kind, inputs or {"deck": deck}, mode="inprocess" if inprocess else "mpirun", np=np) as record:
+    inprocess = (ranks == 1) if inprocess is None else inprocess
+    if inprocess and ranks != 1:
+        raise InvalidInput("ranks", ranks, "an in-process run uses 1 rank; use inprocess=False for mpirun")
+    with rundir.job(kind, inputs or {"deck": deck}, mode="inprocess" if inprocess else "mpirun", np=ranks) as record:
         if inprocess:
             t0 = time.perf_counter()
             try:
@@ -527,6 +527,6 @@ def run_deck(rundir, deck: str = "in.lmp", np: int = 1, inprocess: bool | None =
             finally:
                 record["lammps_wall_time"] = time.perf_counter() - t0
         else:
-            out = run_mpirun(rundir.path, np, deck)
+            out = run_mpirun(rundir.path, ranks, deck)
             record.update(lammps_wall_time=out["wall_time"], warnings=out["warnings"], command=out["command"])
     return rundir.manifest

@@ -715,7 +715,7 @@ class _Grower:
         (d / SWEEP_DECK).write_text(render("fill_sweep.lmp.j2", **context, steps=steps, **self.minimisation))
         try:
             self.sim.command(f"write_data {path(SWEEP_STATE)} nocoeff")
-            run_mpirun(d, np=ranks, deck=SWEEP_DECK, log=SWEEP_LOG)
+            run_mpirun(d, ranks=ranks, deck=SWEEP_DECK, log=SWEEP_LOG)
             out = np.loadtxt(d / SWEEP_OUT, skiprows=9, ndmin=2)
         finally:
             log = (d / SWEEP_LOG).read_text(errors="replace") if (d / SWEEP_LOG).exists() else ""
@@ -1203,7 +1203,7 @@ def _run_fill(rd, shape, plan, material, method, seed, relax_steps, final_steps,
             if ranks > 1:
                 from .engine import run_mpirun
 
-                run_mpirun(rd.path, np=ranks)
+                run_mpirun(rd.path, ranks=ranks)
             else:
                 with Simulation(rd.path) as sim:
                     sim.file("in.lmp")

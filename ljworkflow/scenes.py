@@ -832,7 +832,7 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, np: int = 1, mpirun:
     t0 = time.perf_counter()
     try:
         if use_mpirun:
-            res = engine.run_mpirun(rd.path, np=np, deck=deck, log="log.lammps" if deck == DECK else "log.resume.lammps")
+            res = engine.run_mpirun(rd.path, ranks=np, deck=deck, log="log.lammps" if deck == DECK else "log.resume.lammps")
             timing = {"wall_time": res["wall_time"]}
         else:
             import threading

@@ -43,8 +43,8 @@ def thermo_rows(log: Path) -> np.ndarray:
 def test_same_deck_inprocess_and_mpirun(tmp_path):
     a = write_block(RunDirectory.create(tmp_path / "inproc"))
     b = write_block(RunDirectory.create(tmp_path / "mpi"))
-    ma = engine.run_deck(a, np=1)
-    mb = engine.run_deck(b, np=2)
+    ma = engine.run_deck(a, ranks=1)
+    mb = engine.run_deck(b, ranks=2)
     assert ma["status"] == mb["status"] == "complete" and mb["mode"] == "mpirun" and mb["np"] == 2
     ta, tb = thermo_rows(a.file("log.lammps")), thermo_rows(b.file("log.lammps"))
     assert ta.shape == tb.shape == (5, 6)
@@ -163,7 +163,7 @@ def test_lammps_errors_are_distinct(run_dir, deck, exc, words):
     m = read_manifest(run_dir.path)
     assert m["status"] == "failed" and words in m["error"]
     with pytest.raises(exc):  # same class through mpirun, parsed from the log
-        engine.run_deck(run_dir, np=2)
+        engine.run_deck(run_dir, ranks=2)
 
 
 def test_lost_atoms_and_non_finite_energy(run_dir):
@@ -197,7 +197,7 @@ import sys
 from ljworkflow import engine
 from ljworkflow.rundir import RunDirectory
 rd = RunDirectory.create(sys.argv[1], overwrite=True)
-engine.run_deck(rd, np=int(sys.argv[2]))
+engine.run_deck(rd, ranks=int(sys.argv[2]))
 """
 
 
@@ -285,7 +285,7 @@ def test_missing_executable_is_clear(monkeypatch):
 
 def test_oversubscribed_mpirun_still_runs(run_dir):
     write_block(run_dir, steps=20)
-    m = engine.run_deck(run_dir, np=(os.cpu_count() or 2) + 1)
+    m = engine.run_deck(run_dir, ranks=(os.cpu_count() or 2) + 1)
     assert m["status"] == "complete"
 
 

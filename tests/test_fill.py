@@ -284,7 +284,7 @@ def test_standalone_deck_under_mpirun_two_ranks(sphere_fill, tmp_path):
 
     for f in ("in.lmp", "grown.data", "pair.table"):
         shutil.copy(sphere_fill.run_dir / f, tmp_path / f)
-    run_mpirun(tmp_path, np=2)
+    run_mpirun(tmp_path, ranks=2)
     a = read_data(tmp_path / "object.data")
     assert len(a) == len(sphere_fill.model)
 

@@ -24,7 +24,7 @@ def add_arguments(p):
     p.add_argument("--overwrite", action="store_true", help="replace a complete earlier demo")
 
 
-def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth", np=1, overwrite=False) -> dict:
+def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth", ranks=1, overwrite=False) -> dict:
     """Run the demo; return its summary (also written to ``out/summary.json``)."""
     from pathlib import Path
 
@@ -33,7 +33,7 @@ def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth"
     from ..rundir import RunDirectory, atomic_write_json, atomic_write_text
 
     rd = RunDirectory.create(out, overwrite=overwrite)
-    inputs = dict(radius=radius, size=size, layers=layers, method=method, np=np)
+    inputs = dict(radius=radius, size=size, layers=layers, method=method, np=ranks)
     with rd.job("demo", inputs) as record:
         times = {}
         t = time.perf_counter()
@@ -42,7 +42,7 @@ def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth"
                                overwrite=True, progress=True)
         times["fill"] = time.perf_counter() - t
         t = time.perf_counter()
-        drop = scenes.drop(rd.path / "fill", kind="elastic", out=rd.path / "drop", np=np)
+        drop = scenes.drop(rd.path / "fill", kind="elastic", out=rd.path / "drop", np=ranks)
         times["drop"] = time.perf_counter() - t
         t = time.perf_counter()
         from ..trajectory import frame_model
@@ -71,7 +71,7 @@ def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth"
 
 
 def run(args) -> int:
-    m = demo(out=args.out, radius=args.radius, size=args.size, layers=args.layers, method=args.method, np=args.np,
+    m = demo(out=args.out, radius=args.radius, size=args.size, layers=args.layers, method=args.method, ranks=args.np,
              overwrite=args.overwrite)
     print(json.dumps({k: m.get(k) for k in ("status", "particles", "skin_particles", "final_mesh", "drop",
                                             "stage_seconds")}, indent=2, default=str))
