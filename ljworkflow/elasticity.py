@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 
 from . import engine, lattice
 from .errors import InvalidInput, LammpsError, UnderResolved, UnstableSimulation
-from .particles import ParticleModel, write_data
+from .particles import ParticleModel, ball_measure, write_data
 from . import tables
 from .tables import write_tables
 from .targets import Material, PairParams, time_step
@@ -303,7 +303,7 @@ def interior_sample(model: ParticleModel, material: Material, directory, *, edge
                                  f"table's inner limit {inner / pot.r0:.3g} r0", fix="a larger edge or another center")
     packing = lattice.default_packing(dim)
     v_lat = lattice.volume_per_particle(packing, a)
-    sphere = 4.0 / 3.0 * math.pi * (radius / sc.length) ** 3 if dim == 3 else math.pi * (radius / sc.length) ** 2
+    sphere = ball_measure(radius / sc.length, dim)
     return InteriorSample(directory, data_file, natoms, k, Lr * sc.length, natoms * sphere / vol,
                           natoms * v_lat / vol, stress, dmin / pot.r0, removed, Lr / carved - 1.0,
                           carved_density * v_lat)

@@ -27,10 +27,13 @@ from .rundir import atomic_write_text
 from .units import Scales, fmt
 
 
-def _sphere_volume(r: np.ndarray, dimension: int) -> np.ndarray:
-    # LAMMPS atom_style sphere always converts density to mass with the 3D ball volume
-    # in 3D; in 2D it uses the disc area (see the read_data doc, "density" column).
-    return (4.0 / 3.0) * math.pi * r**3 if dimension == 3 else math.pi * r**2
+def ball_measure(radius, dimension: int):
+    """Volume (3D) or area (2D) of a particle of ``radius``: float or (n,) float, same shape.
+
+    It is also how LAMMPS's ``atom_style sphere`` turns a data file's density into a mass: the
+    ball's volume in 3D, the disc's area in 2D (read_data doc, "density" column).
+    """
+    return (4.0 / 3.0) * math.pi * radius**3 if dimension == 3 else math.pi * radius**2
 
 
 #: the units a model can hold: SI, or a deck's reduced ``units lj``
@@ -185,7 +188,7 @@ def write_data(model: ParticleModel, path: str | os.PathLike, scales: Scales | N
         raise InvalidInput("write_data scales", scales, "the model is already in reduced units: pass no scales")
     ntypes = max(ntypes or 0, model.ntypes, 1)
     r = model.radii
-    dens = model.masses / _sphere_volume(r, model.dimension)
+    dens = model.masses / ball_measure(r, model.dimension)
     box = model.box
     lines = [f"# {title} (units lj; SI scales in manifest.json)", "",
              f"{len(model)} atoms", f"{ntypes} atom types", ""]
@@ -268,7 +271,7 @@ def read_data(path: str | os.PathLike, scales: Scales | None = None, velocities:
     a = a[order]
     ids, types, r, dens = a[:, 0].astype(np.int64), a[:, 1].astype(np.int64), a[:, 2] / 2, a[:, 3]
     dim = dimension or (scales.dimension if scales is not None else 3)
-    masses = dens * _sphere_volume(r, dim)
+    masses = dens * ball_measure(r, dim)
     v = np.zeros((len(a), 3))
     if len(vels):
         vid = vels[:, 0].astype(np.int64)

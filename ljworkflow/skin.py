@@ -24,7 +24,7 @@ import numpy as np
 from scipy import ndimage
 
 from .errors import InvalidInput
-from .particles import ParticleModel, particle_arrays
+from .particles import ParticleModel, ball_measure, particle_arrays
 
 #: step 3: a remaining voxel names the particles reaching into it within a quarter voxel of
 #: the deepest one.  Any contact (the literal wording) also names second-layer particles
@@ -109,7 +109,7 @@ def boundary_voxels(particles, radii=None, voxel: float | None = None, max_cavit
         outside = np.unique(np.concatenate([np.unique(np.take(labels, [0, -1], axis=a)) for a in range(dim)]))
         if max_cavity is None:
             # a packing void is smaller than the largest particle
-            max_cavity = (4.0 / 3.0 * math.pi if dim == 3 else math.pi) * float(rad.max()) ** dim
+            max_cavity = ball_measure(float(rad.max()), dim)
         small = sizes * voxel**dim <= max_cavity
         small[outside] = False
         small[0] = False

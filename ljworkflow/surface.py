@@ -41,7 +41,7 @@ from scipy.signal import fftconvolve
 from scipy.spatial import Delaunay, cKDTree
 
 from .errors import InvalidInput, MeshDefect
-from .particles import particle_arrays
+from .particles import ball_measure, particle_arrays
 from .rundir import atomic_write_text
 from .skin import skin_mask
 
@@ -367,7 +367,7 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
     labels, count = ndimage.label(F < level)
     if count > 1:
         if max_cavity is None:
-            max_cavity = 8.0 * (4.0 / 3.0) * math.pi * float(rad.max()) ** 3
+            max_cavity = 8.0 * ball_measure(float(rad.max()), 3)
         sizes = np.bincount(labels.ravel()) * voxel**3
         pocket = sizes <= max_cavity
         pocket[0] = False
