@@ -217,8 +217,8 @@ def interior_sample(model: ParticleModel, material: Material, directory, *, edge
     directory.mkdir(parents=True, exist_ok=True)
     dim, sc = material.dimension, material.scales
     k = int(model.types.max()) if type is None else int(type)
-    p = material.pair(k, k)
-    pot, rc = p.potential.scaled(sc.length, sc.energy), p.rc / sc.length  # reduced units from here
+    p = material.pair(k, k).reduced(sc)  # reduced units from here
+    pot, rc = p.potential, p.rc
     a = material.extras["spacing_over_r0"] * pot.r0
     x_all = model.positions[:, :dim] / sc.length
     mine = model.types == k

@@ -311,7 +311,7 @@ def write_tables(material, directory, filename: str = "pair.table",
     if os.sep in filename or filename in ("", ".", ".."):
         raise InvalidInput("filename", filename, "a plain file name; the directory is a separate argument")
     sc = material.scales
-    pots = [(i, j, p.potential.scaled(sc.length, sc.energy), p.rc / sc.length) for i, j, p in material.pairs]
+    pots = [(i, j, p.potential, p.rc) for i, j, p in material.reduced_pairs]
     return write_table_file(Path(directory) / filename, pots, force_tolerance, native, sc.length, sc.energy,
                             style=style, n=n, barrier=barrier)
 

@@ -81,6 +81,11 @@ class PairParams:
         p = self.potential
         return float(p.force(self.rc) / p.f_min)
 
+    def reduced(self, scales: Scales) -> "PairParams":
+        """This pair in the reduced units of ``scales``: the one conversion of a pair, SI -> deck."""
+        return PairParams(self.epsilon / scales.energy, self.r0 / scales.length, self.n, self.m,
+                          self.rc / scales.length)
+
     def to_dict(self) -> dict:
         return dict(epsilon=self.epsilon, r0=self.r0, n=self.n, m=self.m, rc=self.rc)
 
@@ -123,6 +128,11 @@ class Material:
     @property
     def packing(self) -> str:
         return lattice.default_packing(self.dimension)
+
+    @property
+    def reduced_pairs(self) -> tuple:
+        """((i, j, PairParams), ...) in the reduced units of :attr:`scales` (the decks')."""
+        return tuple((i, j, p.reduced(self.scales)) for i, j, p in self.pairs)
 
     def pair(self, i: int, j: int) -> PairParams:
         i, j = min(i, j), max(i, j)
