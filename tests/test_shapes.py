@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 import trimesh
 
-from ljworkflow import shapes as S
+from ljworkflow import geometry as S
+from ljworkflow import shapes
+from ljworkflow.geometry import base, mesh as geometry_mesh
 from ljworkflow.errors import InvalidInput, MeshDefect
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "shapes"
@@ -252,7 +254,7 @@ def test_depth_field_interpolates_its_grid(dim, monkeypatch):
     p = np.zeros((20000, 3))
     p[:, :dim] = np.random.default_rng(1).uniform(lo[:dim] - 0.3, hi[:dim] + 0.3, (20000, dim))
     whole = f.depth_and_gradient(p)  # one chunk
-    monkeypatch.setattr(S, "FIELD_CHUNK", 3000)
+    monkeypatch.setattr(base, "FIELD_CHUNK", 3000)
     a, b = ref(p[:, :dim]), f.depth(p)
     assert np.array_equal(b, whole[0]) and np.array_equal(f.gradient(p), whole[1])
     assert 0 < np.isinf(a).sum() < len(p)  # some points beyond the grid, most inside
@@ -290,12 +292,12 @@ def test_mesh_depth_field_is_exact_where_it_counts(monkeypatch):
     rod.apply_transform(trimesh.geometry.align_vectors([0, 0, 1], [1, 1, 1]))
     mesh = S.check_mesh(rod)
     calls = []
-    depth = S._mesh_depth
-    monkeypatch.setattr(S, "_mesh_depth", lambda q, p, **kw: calls.append(len(p)) or depth(q, p, **kw))
-    monkeypatch.setattr(S, "FAR_FIELD_FROM", 1000)
+    depth = S.mesh_depth
+    monkeypatch.setattr(geometry_mesh, "mesh_depth", lambda q, p, **kw: calls.append(len(p)) or depth(q, p, **kw))
+    monkeypatch.setattr(base, "FAR_FIELD_FROM", 1000)
     far = S.DepthField(mesh, 0.04, pad=0.1)
     exact_count = sum(calls)
-    monkeypatch.setattr(S, "FAR_FIELD_FROM", 10**12)
+    monkeypatch.setattr(base, "FAR_FIELD_FROM", 10**12)
     full = S.DepthField(mesh, 0.04, pad=0.1)
     assert far.values.shape == full.values.shape
     a, b = far.values.ravel(), full.values.ravel()
@@ -372,7 +374,7 @@ def test_dent_through_a_thin_box_refused_though_the_volume_passes():
     m = trimesh.Trimesh(*trimesh.remesh.subdivide_to_size(box.vertices, box.faces, max_edge=0.05))
     k = np.argmin(np.linalg.norm(m.vertices - [0, 0, top], axis=1))
     m.vertices[k] = [0, 0, tip]  # a grid vertex of the top pushed through the bottom
-    S._check_enclosed_volume(S.Mesh(m), "dent", "")  # the volume check alone lets it through
+    S.check_enclosed_volume(S.Mesh(m), "dent", "")  # the volume check alone lets it through
     with pytest.raises(MeshDefect, match="within one body: the surface passes through itself") as exc:
         S.check_mesh(m)
     lo, hi, p = _where(exc)
@@ -403,7 +405,7 @@ def _hollow_ball():
 def test_clean_meshes_have_no_crossings_and_are_accepted(make):
     mesh = make()
     tol = 1e-6 * np.linalg.norm(mesh.extents)
-    pairs, _ = S._crossing_pairs(mesh.triangles, mesh.faces, tol)
+    pairs, _ = S.crossing_pairs(mesh.triangles, mesh.faces, tol)
     assert len(pairs) == 0
     assert S.check_mesh(mesh).volume == pytest.approx(mesh.volume)
 
@@ -436,14 +438,14 @@ def test_crossing_test_on_hand_made_pairs():
                        [[0.2, 0.2, 0], [0.6, 0.2, 0], [0.4, 0.2, 1]],     # edge on the face
                        [[2, 2, -1], [2, 3, 1], [3, 2, 1]]], float)        # crosses the plane elsewhere
     A = np.broadcast_to(a, others.shape)
-    hit, seg = S._triangles_cross(A, others, 1e-9)
+    hit, seg = S.triangles_cross(A, others, 1e-9)
     assert hit.tolist() == [True, False, False, False, False]
     np.testing.assert_allclose(np.sort(seg[0], axis=0), [[0, 0, 0], [0.3, 0.3, 0]], atol=1e-12)
-    assert S._triangles_cross(others, A, 1e-9)[0].tolist() == hit.tolist()
+    assert S.triangles_cross(others, A, 1e-9)[0].tolist() == hit.tolist()
     # through the broad phase: the pair sharing vertex 0 is tested, not skipped
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0.3, 0.3, 1], [0.3, 0.3, -1]], float)
     faces = np.array([[0, 1, 2], [0, 3, 4]])
-    assert S._crossing_pairs(v[faces], faces, 1e-9)[0].tolist() == [[0, 1]]
+    assert S.crossing_pairs(v[faces], faces, 1e-9)[0].tolist() == [[0, 1]]
 
 
 def _segment_hits_triangle(p, q, t):
@@ -462,7 +464,7 @@ def test_crossing_test_agrees_with_edge_piercing_on_random_pairs():
     for T, U in ((A, B), (B, A)):
         for e in range(3):
             ref |= _segment_hits_triangle(T[:, e], T[:, (e + 1) % 3], U)
-    hit, seg = S._triangles_cross(A, B, 1e-12)
+    hit, seg = S.triangles_cross(A, B, 1e-12)
     assert ref.sum() > 1000 and np.array_equal(hit, ref)
     # the common segment lies on both triangles' planes
     for T in (A, B):
@@ -480,7 +482,7 @@ def test_candidate_pairs_are_every_overlapping_box_pair():
     lo, hi = tri.min(axis=1), tri.max(axis=1)
     i, j = np.triu_indices(len(tri), 1)
     brute = np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
-    found = np.sort(S._candidate_pairs(tri), axis=1)
+    found = np.sort(S.candidate_pairs(tri), axis=1)
     assert len(found) == brute.sum()
     assert {tuple(p) for p in found} == set(zip(i[brute].tolist(), j[brute].tolist()))
 

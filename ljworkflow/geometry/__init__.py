@@ -1,0 +1,41 @@
+"""Shapes to fill (paper §4): closed triangle meshes, CSG of LAMMPS region primitives, 2D polygons.
+
+Every shape answers the same questions in its own length unit (:class:`Shape`): ``depth``
+(signed distance, positive inside), ``contains``, ``bounds``, ``volume``, ``offset``,
+``scaled``.  The modules, each using only those above it::
+
+    points      arrays of points: row norms, quasi-random points, KD trees, threaded chunks
+    base        Shape, Offset, the sampled DepthField, project onto a level
+    csg         CSG, Union, Intersect, Complement, Empty; LAMMPS region commands
+    primitives  Sphere, Block, Cylinder, Cone, Ellipsoid, Prism, Plane
+    mesh        Mesh and its exact signed distance (libigl)
+    mesh_check  check_mesh (repairs, refusals that say where), load_mesh
+    polygon     Polygon
+    sampling    surface samples, boundary (wall) points, thinning
+    resolution  under-resolved regions (thin material, narrow gaps)
+    files       description files (TOML / JSON), read_shape
+
+A mesh or polygon cannot be a LAMMPS region; :func:`boundary_points` gives the evenly spaced
+wall particles the fill puts on its surface (see :mod:`ljworkflow.fill`).
+"""
+
+from .base import FAR_FIELD_FROM, FIELD_CHUNK, DepthField, Offset, Shape, base_and_level, grid_spacing, project
+from .csg import CSG, SEAM, Complement, Empty, Intersect, RegionCommand, Union
+from .files import read_shape
+from .mesh import Mesh, MeshQuery, mesh_depth
+from .mesh_check import candidate_pairs, check_enclosed_volume, check_mesh, crossing_pairs, load_mesh, triangles_cross
+from .points import as_points, ball_measure, in_threads, kd_tree, quasi_random, row_norm
+from .polygon import Polygon
+from .primitives import FAR, Block, Cone, Cylinder, Ellipsoid, Plane, Prism, Sphere, cube_with_holes
+from .resolution import UnderResolvedRegion, probe_spacing, under_resolved
+from .sampling import boundary_points, polyline_points, subdivided_vertices, surface_samples, thin
+
+__all__ = [
+    "CSG", "FAR", "FAR_FIELD_FROM", "FIELD_CHUNK", "SEAM", "Block", "Complement", "Cone", "Cylinder", "DepthField",
+    "Ellipsoid", "Empty", "Intersect", "Mesh", "MeshQuery", "Offset", "Plane", "Polygon", "Prism", "RegionCommand",
+    "Shape", "Sphere", "UnderResolvedRegion", "Union", "as_points", "ball_measure", "base_and_level",
+    "boundary_points", "candidate_pairs", "check_enclosed_volume", "check_mesh", "crossing_pairs", "cube_with_holes",
+    "grid_spacing", "in_threads", "kd_tree", "load_mesh", "mesh_depth", "polyline_points", "probe_spacing", "project",
+    "quasi_random", "read_shape", "row_norm", "subdivided_vertices", "surface_samples", "thin", "triangles_cross",
+    "under_resolved",
+]

@@ -1,0 +1,134 @@
+"""Arrays of points: their layout, row norms, quasi-random points, KD trees, threaded chunks.
+
+The bottom of :mod:`ljworkflow.geometry`: numpy and scipy only, no shape.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .._runtime import cores
+
+
+def as_points(points) -> np.ndarray:
+    """Points as a float array of rows.
+
+    Parameters
+    ----------
+    points : (n, 3) float, or (3,) for one point
+        Anything ``np.asarray`` reads.
+
+    Returns
+    -------
+    (n, 3) float
+    """
+    p = np.asarray(points, dtype=float)
+    return p.reshape(-1, 3)
+
+
+def row_norm(v: np.ndarray) -> np.ndarray:
+    """Euclidean norm of each row: ``np.linalg.norm(v, axis=1)``, 5x faster (the depth of
+    millions of fill candidates goes through it).
+
+    Parameters
+    ----------
+    v : (n, d) float
+
+    Returns
+    -------
+    (n,) float
+    """
+    return np.sqrt(np.einsum("ij,ij->i", v, v))
+
+
+def ball_measure(radius, dimension: int):
+    """Measure of a ball: the area of a disc (``dimension`` 2) or the volume of a sphere (3).
+
+    The expression is applied to ``radius`` as given, so a float gives a float and an array an
+    array, rounded as the copies this replaces rounded them (numpy squares by a product, Python
+    by ``pow``).
+
+    Parameters
+    ----------
+    radius : float or (n,) float
+    dimension : int
+        2 or 3.
+
+    Returns
+    -------
+    float or (n,) float
+        ``pi r^2`` or ``4/3 pi r^3``.
+    """
+    return 4.0 / 3.0 * math.pi * radius**3 if dimension == 3 else math.pi * radius**2
+
+
+def quasi_random(n: int, d: int, seed: int) -> np.ndarray:
+    """Points of [0, 1)^d, evenly spread: Roberts' R_d sequence (the additive recurrence on the
+    generalised golden ratio, x_i = frac(s + i alpha)), shifted by a random s per ``seed``.
+
+    Its integration error falls as ~1/n, as scrambled Sobol's does; scipy.stats.qmc cost 0.7 s
+    of import in every fill.
+
+    Parameters
+    ----------
+    n : int
+        Number of points.
+    d : int
+        Dimension.
+    seed : int
+        Seed of the random shift.
+
+    Returns
+    -------
+    (n, d) float
+    """
+    phi = 2.0
+    for _ in range(60):  # the root of x^(d+1) = x + 1, to round-off
+        phi = (1.0 + phi) ** (1.0 / (d + 1))
+    alpha = phi ** -np.arange(1.0, d + 1)
+    shift = np.random.default_rng(seed).random(d)
+    return (shift + np.arange(1, n + 1)[:, None] * alpha) % 1.0
+
+
+def kd_tree(points: np.ndarray) -> cKDTree:
+    """scipy's KD tree of ``points``, built without balancing or compaction: 15 ms against 32 ms
+    for 100k fill particles, its queries as fast (a fill builds one or more per round).
+
+    Parameters
+    ----------
+    points : (n, d) float
+
+    Returns
+    -------
+    scipy.spatial.cKDTree
+    """
+    return cKDTree(points, balanced_tree=False, compact_nodes=False)
+
+
+def in_threads(work, n: int, chunk: int) -> None:
+    """Run ``work(lo, hi)`` over [0, n) in chunks, on every core.
+
+    numpy's and scipy's array kernels release the GIL (the fill's Python runs while LAMMPS, in
+    the same process, waits); one thread per core of :func:`~ljworkflow._runtime.cores`.
+
+    Parameters
+    ----------
+    work : callable ``(lo: int, hi: int) -> None``
+        Does rows ``lo:hi``; writes its results itself.
+    n : int
+        Number of rows.
+    chunk : int
+        Rows per call.
+    """
+    starts = range(0, n, chunk)
+    if len(starts) < 2:
+        if n:
+            work(0, n)
+        return
+    with ThreadPoolExecutor(min(len(starts), cores())) as pool:
+        for f in [pool.submit(work, lo, min(lo + chunk, n)) for lo in starts]:
+            f.result()
