@@ -186,6 +186,7 @@ class Offset(Shape):
 
     @property
     def dimension(self):
+        """The base's."""
         return self.base.dimension
 
     def depth(self, points):
@@ -200,6 +201,7 @@ class Offset(Shape):
 
     @property
     def lipschitz(self):
+        """The base's."""
         return self.base.lipschitz
 
     @property
@@ -403,6 +405,7 @@ class DepthField(Shape):
 
     @property
     def dimension(self):
+        """The shape's."""
         return self.shape.dimension
 
     @property

@@ -145,6 +145,7 @@ class Complement(CSG):
 
     @property
     def lipschitz(self):
+        """The shape's."""
         return self.shape.lipschitz
 
     @property
@@ -194,6 +195,7 @@ class Union(CSG):
 
     @property
     def lipschitz(self):
+        """The largest of the children's."""
         return max(s.lipschitz for s in self.shapes)
 
     @property

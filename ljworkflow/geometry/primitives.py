@@ -212,6 +212,7 @@ class Cylinder(CSG):
 
     @property
     def exact_complement_offset(self):
+        """Only an infinite cylinder's complement offsets exactly (no end caps)."""
         return math.isinf(self.lo) and math.isinf(self.hi)
 
     def offset(self, d):
