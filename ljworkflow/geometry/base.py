@@ -48,10 +48,11 @@ class Shape:
         Parameters
         ----------
         points : (n, 3) float
+            z = 0 for a 2D shape.
 
         Returns
         -------
-        (n,) float
+        depth : (n,) float
         """
         raise NotImplementedError
 
@@ -64,7 +65,8 @@ class Shape:
 
         Returns
         -------
-        (n,) bool
+        inside : (n,) bool
+            True where the depth is positive; a point on the surface is not inside.
         """
         return self.depth(points) > 0
 
@@ -126,10 +128,12 @@ class Shape:
         Parameters
         ----------
         d : float
+            The new surface's depth in this shape.
 
         Returns
         -------
         Shape
+            An :class:`Offset`, where a subclass has no exact erosion of its own.
         """
         return Offset(self, float(d))
 
@@ -143,6 +147,7 @@ class Shape:
         Returns
         -------
         Shape
+            Of the same kind.
         """
         raise NotImplementedError
 
@@ -332,15 +337,16 @@ class DepthField(Shape):
         return out
 
     def depth(self, points):
-        """Trilinear (bilinear in 2D) interpolation of the node depths; -inf beyond the grid.
+        """Trilinear (bilinear in 2D) interpolation of the node depths.
 
         Parameters
         ----------
         points : (n, 3) float
+            Anywhere; beyond the grid the depth is -inf.
 
         Returns
         -------
-        (n,) float
+        depth : (n,) float
         """
         return self._interpolated(points, gradient=False)[0]
 

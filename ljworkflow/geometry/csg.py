@@ -231,13 +231,7 @@ class Union(CSG):
 
 @dataclass(frozen=True)
 class Intersect(Union):
-    """Points inside all of ``shapes``: the min of their depths.
-
-    Parameters
-    ----------
-    shapes : tuple of CSG
-        At least one.
-    """
+    """Points inside all of ``shapes``: the min of their depths (parameters as :class:`Union`'s)."""
 
     _style = "intersect"
 

@@ -44,10 +44,11 @@ class Mesh(Shape):
         Parameters
         ----------
         points : (n, 3) float
+            Anywhere: the distance is exact far outside too.
 
         Returns
         -------
-        (n,) float
+        depth : (n,) float
         """
         return mesh_depth(self._query, as_points(points))
 

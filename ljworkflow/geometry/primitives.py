@@ -41,6 +41,14 @@ def _check_vec(name, v, n=3):
     return tuple(float(x) for x in a)
 
 
+def _check_box(what, lo, hi):
+    """``lo`` and ``hi`` as the corners of a box: 3 finite floats each, ``hi > lo`` on every axis."""
+    lo, hi = _check_vec(f"{what} lo", lo), _check_vec(f"{what} hi", hi)
+    if not all(h > l for l, h in zip(lo, hi)):
+        raise InvalidInput(what, (lo, hi), "hi must exceed lo on every axis")
+    return lo, hi
+
+
 def _check_pos(name, v):
     """``v`` as a finite positive float, else :class:`InvalidInput` naming ``name``."""
     if not (math.isfinite(v) and v > 0):
@@ -108,9 +116,7 @@ class Block(CSG):
     _style = "block"
 
     def __post_init__(self):
-        lo, hi = _check_vec("block lo", self.lo), _check_vec("block hi", self.hi)
-        if not all(h > l for l, h in zip(lo, hi)):
-            raise InvalidInput("block", (lo, hi), "hi must exceed lo on every axis")
+        lo, hi = _check_box("block", self.lo, self.hi)
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
 
@@ -383,9 +389,7 @@ class Prism(CSG):
     _style = "prism"
 
     def __post_init__(self):
-        lo, hi = _check_vec("prism lo", self.lo), _check_vec("prism hi", self.hi)
-        if not all(h > l for l, h in zip(lo, hi)):
-            raise InvalidInput("prism", (lo, hi), "hi must exceed lo on every axis")
+        lo, hi = _check_box("prism", self.lo, self.hi)
         object.__setattr__(self, "lo", lo)
         object.__setattr__(self, "hi", hi)
         object.__setattr__(self, "tilt", _check_vec("prism tilt", self.tilt))
@@ -449,6 +453,7 @@ class Plane(CSG):
     Parameters
     ----------
     point : (3,) float
+        On the boundary.
     normal : (3,) float
         Non-zero; stored normalised.
     """
