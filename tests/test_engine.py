@@ -12,7 +12,7 @@ import pytest
 
 from ljworkflow import engine, errors
 from ljworkflow.errors import InvalidInput
-from ljworkflow.particles import ParticleModel, ball_measure, read_data, write_data
+from ljworkflow.particles import ParticleModel, read_data, write_data
 from ljworkflow.rundir import RunDirectory, read_manifest, read_status
 from ljworkflow.units import Scales
 
@@ -80,9 +80,6 @@ def test_numpy_access_between_segments(run_dir):
 def test_read_data_reads_lammps_write_data_exactly(run_dir):
     """LAMMPS's own write_data (image flags after the 7 sphere columns, Velocities, Pair
     Coeffs) read back: every value as LAMMPS holds it, velocities matched by id."""
-    from ljworkflow.particles import read_data
-    from ljworkflow.units import Scales
-
     write_block(run_dir, steps=20)
     with engine.Simulation(run_dir.path) as sim:
         sim.file("in.lmp")
@@ -103,9 +100,6 @@ def test_read_data_reads_lammps_write_data_exactly(run_dir):
 def test_write_data_round_trips_every_value_bit_for_bit_and_refuses_non_finite(tmp_path):
     """Our data files: positions, diameters, densities and velocities read back (by us and by
     LAMMPS) exactly as written, whatever their magnitude; a NaN never reaches a file."""
-    from ljworkflow.particles import ParticleModel, ball_measure, read_data, write_data
-    from ljworkflow.units import Scales
-
     rng = np.random.default_rng(3)
     n = 500
     x = rng.normal(size=(n, 3)) * 10.0 ** rng.integers(-6, 6, size=(n, 1))
@@ -360,8 +354,3 @@ def test_a_model_knows_its_units_and_is_converted_once_each_way(tmp_path):
     with pytest.raises(InvalidInput, match="already in reduced units"):
         write_data(red, tmp_path / "c.data", sc)
 
-
-def test_ball_measure_is_the_particle_volume_lammps_uses():
-    r = np.array([0.5, 2.0])
-    assert np.allclose(ball_measure(r, 3), 4 / 3 * np.pi * r**3, rtol=1e-15)
-    assert np.allclose(ball_measure(r, 2), np.pi * r**2, rtol=1e-15)

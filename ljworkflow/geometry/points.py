@@ -5,13 +5,13 @@ The bottom of :mod:`ljworkflow.geometry`: numpy and scipy only, no shape.
 
 from __future__ import annotations
 
-import math
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from scipy.spatial import cKDTree
 
 from .._runtime import cores
+from ..particles import ball_measure  # noqa: F401 - one definition, re-exported with the geometry
 
 
 def as_points(points) -> np.ndarray:
@@ -43,27 +43,6 @@ def row_norm(v: np.ndarray) -> np.ndarray:
     (n,) float
     """
     return np.sqrt(np.einsum("ij,ij->i", v, v))
-
-
-def ball_measure(radius, dimension: int):
-    """Measure of a ball: the area of a disc (``dimension`` 2) or the volume of a sphere (3).
-
-    The expression is applied to ``radius`` as given, so a float gives a float and an array an
-    array, rounded as the copies this replaces rounded them (numpy squares by a product, Python
-    by ``pow``).
-
-    Parameters
-    ----------
-    radius : float or (n,) float
-    dimension : int
-        2 or 3.
-
-    Returns
-    -------
-    float or (n,) float
-        ``pi r^2`` or ``4/3 pi r^3``.
-    """
-    return 4.0 / 3.0 * math.pi * radius**3 if dimension == 3 else math.pi * radius**2
 
 
 def quasi_random(n: int, d: int, seed: int) -> np.ndarray:
