@@ -41,6 +41,39 @@ def default_packing(dimension: int) -> str:
     return "fcc" if dimension == 3 else "hex"
 
 
+def points(packing: str, spacing: float, cells: int) -> np.ndarray:
+    """Sites of the fcc (3D) or hexagonal (2D) lattice around the origin, one a site at the origin.
+
+    Parameters
+    ----------
+    packing : {"fcc", "hex"}
+        fcc: cubic axes, cubic cell ``spacing * sqrt(2)``, 4 sites per cell.  hex: x along a
+        close-packed row, z = 0.
+    spacing : float
+        Nearest-neighbour distance.
+    cells : int
+        Cell indices ``-cells .. cells`` along each axis: cubic cells for fcc; for hex the
+        rhombus ``(i + j / 2, j sqrt(3) / 2) * spacing``, ``|i|, |j| <= cells``.
+
+    Returns
+    -------
+    (n, 3) float
+        n = 4 (2 cells + 1)^3 for fcc (cell-major, the 4 sites of a cell in a row), (2 cells + 1)^2
+        for hex (i-major).
+    """
+    _check(packing)
+    if packing == "fcc":
+        a = spacing * math.sqrt(2)
+        basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]]) * a
+        k = np.arange(-cells, cells + 1)
+        g = np.stack(np.meshgrid(k, k, k, indexing="ij"), -1).reshape(-1, 3) * a
+        return (g[:, None] + basis[None]).reshape(-1, 3)
+    k = np.arange(-cells, cells + 1)
+    i, j = np.meshgrid(k, k, indexing="ij")
+    return np.column_stack([(i + 0.5 * j).ravel() * spacing, (j * math.sqrt(3) / 2).ravel() * spacing,
+                            np.zeros(i.size)])
+
+
 def _check(packing: str) -> int:
     if packing not in PACKINGS:
         raise InvalidInput("packing", packing, f"one of {sorted(PACKINGS)}")

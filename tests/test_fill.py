@@ -15,6 +15,12 @@ from scipy.spatial import cKDTree
 
 from ljworkflow import fill as F
 from ljworkflow import shapes as S
+from ljworkflow.filling import candidates as fcand
+from ljworkflow.filling import grow as fgrow
+from ljworkflow.filling import plan as fplan
+from ljworkflow.filling import polish as fpolish
+from ljworkflow.filling import run as frun
+from ljworkflow.filling import walls as fwalls
 from ljworkflow.errors import InvalidInput, UnderResolved
 from ljworkflow.particles import read_data
 from ljworkflow.units import Scales
@@ -151,12 +157,12 @@ def test_polish_finds_a_sunk_skin_particle_and_where_it_fits(sphere_fill):
     shape = S.Sphere((0, 0, 0), 10 * R_SKIN)
     x = sphere_fill.model.positions.copy()
     spacing = sphere_fill.material.extras["spacing_over_r0"] * sphere_fill.material.pair(1, 1).r0
-    surface = F._polish_samples(shape, 20000, seed=3)
+    surface = fpolish.polish_samples(shape, 20000, seed=3)
     skin = np.ones(len(x), bool)
-    assert F._sunk_skin(shape, x, skin, R_SKIN, spacing, surface)[0] == 0  # the fill itself: none
+    assert fpolish.sunk_skin(shape, x, skin, R_SKIN, spacing, surface)[0] == 0  # the fill itself: none
     i = int(np.argmin(shape.depth(x)))
     x[i] *= 1 - 0.7 * R_SKIN / np.linalg.norm(x[i])
-    count, up, raised, gone = F._sunk_skin(shape, x, skin, R_SKIN, spacing, surface)
+    count, up, raised, gone = fpolish.sunk_skin(shape, x, skin, R_SKIN, spacing, surface)
     assert count == 1 and up.tolist() == [i] and len(gone) == 0
     np.testing.assert_allclose(shape.depth(raised), R_SKIN, rtol=1e-9)
     assert cKDTree(np.delete(x, i, axis=0)).query(raised)[0][0] >= F.POLISH_ROOM * spacing
@@ -165,7 +171,7 @@ def test_polish_finds_a_sunk_skin_particle_and_where_it_fits(sphere_fill):
 def test_clipped_lattice_alone_misses_the_coverage():
     """The reference the issue quotes: an fcc lattice merely clipped leaves ~1.5 r at the surface."""
     shape = S.Sphere((0, 0, 0), 10.0)
-    p = F._lattice_points(*shape.bounds, 2.0, 3, np.random.default_rng(1))
+    p = fgrow.oriented_lattice(*shape.bounds, 2.0, 3, np.random.default_rng(1))
     p = p[shape.depth(p) >= 1.0]
     from ljworkflow.particles import ParticleModel
 
@@ -378,7 +384,7 @@ def test_a_table_pair_fills(tmp_path, kind, method):
     shape = S.Sphere((0, 0, 0), 6 * R_SKIN) if kind == "sphere" else \
         S.check_mesh(trimesh.creation.icosphere(3, radius=6 * R_SKIN))
     res = F.fill(shape, R_SKIN, 1, method, material=derive(R_SKIN, young=2e5, n=11.3, m=5.7),
-                 out=tmp_path / "f", progress=False, samples=4000, np=1 if kind == "sphere" else 2)
+                 out=tmp_path / "f", progress=False, samples=4000, ranks=1 if kind == "sphere" else 2)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
     deck = (tmp_path / "f" / "in.lmp").read_text()
     assert " table linear " in deck or " table spline " in deck
@@ -433,7 +439,7 @@ def test_sunk_skin_in_a_window_too_small_goes_one_with_room_rises():
     sunk = np.array([[*hole, -1.6 * r], [*tight, -1.6 * r]])
     x = np.concatenate([sheet[keep], sunk])
     surface = np.array([[*hole, 0.0], [*tight, 0.0]])
-    count, up, raised, gone = F._sunk_skin(box, x, np.ones(len(x), bool), r, a, F._SurfaceSamples(surface, 0.0))
+    count, up, raised, gone = fpolish.sunk_skin(box, x, np.ones(len(x), bool), r, a, fpolish.SurfaceSamples(surface, 0.0))
     assert count == 2
     assert list(up) == [len(x) - 2] and np.allclose(raised, [[*hole, -r]], atol=1e-9)
     assert list(gone) == [len(x) - 1]
@@ -449,7 +455,7 @@ def test_sunk_skin_nearly_outermost_counts():
     s = np.array([[1.46, 0.0, 0.0]])
     d = np.linalg.norm(x - s, axis=1)
     assert 0 < d[1] - d[0] < F.POLISH_MARGIN  # the premise: the deep one second, and close
-    count, up, raised, gone = F._sunk_skin(box, x, np.ones(2, bool), 1.0, 2 * 0.978, F._SurfaceSamples(s, 0.0))
+    count, up, raised, gone = fpolish.sunk_skin(box, x, np.ones(2, bool), 1.0, 2 * 0.978, fpolish.SurfaceSamples(s, 0.0))
     assert count == 1 and list(up) == [1] and len(gone) == 0
     np.testing.assert_allclose(raised, [[2.0, 0.0, -1.0]], atol=1e-9)
 
@@ -466,8 +472,8 @@ def test_sunk_skin_search_skips_only_samples_that_cannot_see_one():
     box = S.Block((-30, -30, -30), (30, 30, 0))
     s = np.array([[0.0, 0.0, -0.05]])
     x = np.array([[1.0, 0.0, -0.05 - np.sqrt(1.38**2 - 1.0)], [0.0, 0.0, -1.52]])
-    assert F._sunk_skin(box, x, np.ones(2, bool), r, a, F._SurfaceSamples(s, 0.05))[0] == 1
-    assert F._sunk_skin(box, x, np.ones(2, bool), r, a, F._SurfaceSamples(s, 0.0))[0] == 0  # the premise: at the bound
+    assert fpolish.sunk_skin(box, x, np.ones(2, bool), r, a, fpolish.SurfaceSamples(s, 0.05))[0] == 1
+    assert fpolish.sunk_skin(box, x, np.ones(2, bool), r, a, fpolish.SurfaceSamples(s, 0.0))[0] == 0  # the premise: at the bound
 
     rng = np.random.default_rng(5)
     g = np.arange(-6, 7) * a
@@ -479,9 +485,9 @@ def test_sunk_skin_search_skips_only_samples_that_cannot_see_one():
     outer = np.unique(np.nonzero((d <= d3[:, :1] + F.POLISH_MARGIN * r) & (d <= d3[:, 2:3]))[1])
     expected = int((box.depth(x[outer]) > (1 + 2 * F.TARGETS["outer_gap"]) * r).sum())
     assert expected >= 10  # the premise: many sunk particles are outermost
-    cached = F._SurfaceSamples(s, 0.05)
+    cached = fpolish.SurfaceSamples(s, 0.05)
     ids = np.arange(1, len(x) + 1)
-    assert F._sunk_skin(box, x, np.ones(len(x), bool), r, a, cached, ids)[0] == expected
+    assert fpolish.sunk_skin(box, x, np.ones(len(x), bool), r, a, cached, ids)[0] == expected
     # again after changes, reusing each sample's particle of the last search (cached.near): as a
     # search from scratch.  Sheet particles sunk (so samples' last particles moved away), some gone
     sheet = np.flatnonzero(x[:, 2] > -1.2)
@@ -489,8 +495,8 @@ def test_sunk_skin_search_skips_only_samples_that_cannot_see_one():
     y[sheet[::7], 2] -= 0.6
     y[np.flatnonzero(x[:, 2] <= -1.2)[::4], 2] = -r  # and sunk ones raised: samples far before are not
     keep = np.setdiff1d(np.arange(len(x)), sheet[3::11])
-    found = F._sunk_skin(box, y[keep], np.ones(len(keep), bool), r, a, cached, ids[keep])
-    fresh = F._sunk_skin(box, y[keep], np.ones(len(keep), bool), r, a, F._SurfaceSamples(s, 0.05))
+    found = fpolish.sunk_skin(box, y[keep], np.ones(len(keep), bool), r, a, cached, ids[keep])
+    fresh = fpolish.sunk_skin(box, y[keep], np.ones(len(keep), bool), r, a, fpolish.SurfaceSamples(s, 0.05))
     assert found[0] == fresh[0] > expected and all(np.array_equal(u, v) for u, v in zip(found[1:], fresh[1:]))
     assert (cached.near >= 0).mean() > 0.3  # the premise: the last search's particles were reused
     assert (cached.near == cached.FAR).any()  # ... and samples far at it were queried for their nearest
@@ -503,14 +509,14 @@ def test_polish_finds_the_voids_in_a_relaxed_object(removed):
     (a void of one spacing's radius holds 1 to 13); the intact ball has no void (its widest
     interstice, the octahedral site, is 0.71 a from its neighbours)."""
     r = 1.0
-    lay = F._Layer(0, r, 1.0, 2 * 0.978 * r, (0.0, math.inf), 1.0, 1.0)
+    lay = fplan.Layer(0, r, 1.0, 2 * 0.978 * r, (0.0, math.inf), 1.0, 1.0)
     a = lay.spacing
-    p = F._lattice_points(np.full(3, -8 * a), np.full(3, 8 * a), a, 3, np.random.default_rng(2))
+    p = fgrow.oriented_lattice(np.full(3, -8 * a), np.full(3, 8 * a), a, 3, np.random.default_rng(2))
     p -= p[np.argmin(S.row_norm(p))]  # a lattice site at the centre
     p = p[S.row_norm(p) <= 6 * a]
     x = p[np.argsort(S.row_norm(p))[removed:]] if removed else p
     shape = S.Sphere((0, 0, 0), 6 * a + 0.5 * r)  # the clipped ball's outermost sites 0.5 r in
-    voids, types = F._voids(shape, x, np.ones(len(x), int), [lay], 3, np.random.default_rng(3))
+    voids, types = fpolish.find_voids(shape, x, np.ones(len(x), int), [lay], 3, np.random.default_rng(3))
     if not removed:
         assert len(voids) == 0
         return
@@ -519,12 +525,12 @@ def test_polish_finds_the_voids_in_a_relaxed_object(removed):
     assert cKDTree(x).query(voids)[0].min() >= F.MIN_GAP * a
     if len(voids) > 1:
         assert cKDTree(voids).query(voids, k=2)[0][:, 1].min() >= F.MIN_GAP * a
-    # later passes search only around the particles that moved (F._moved): the void's rim finds
+    # later passes search only around the particles that moved (fcand.moved): the void's rim finds
     # it, the rest of the ball does not
     rim = S.row_norm(x) < 2.5 * a
     rng = np.random.default_rng(3)
-    assert len(F._voids(shape, x, np.ones(len(x), int), [lay], 3, rng, around=~rim)[0]) == 0
-    assert len(F._voids(shape, x, np.ones(len(x), int), [lay], 3, rng, around=rim)[0]) >= 1
+    assert len(fpolish.find_voids(shape, x, np.ones(len(x), int), [lay], 3, rng, around=~rim)[0]) == 0
+    assert len(fpolish.find_voids(shape, x, np.ones(len(x), int), [lay], 3, rng, around=rim)[0]) >= 1
 
 
 @pytest.mark.slow
@@ -550,12 +556,12 @@ def test_a_change_relaxes_in_a_sub_system_as_in_the_whole_object(tmp_path, monke
     from ljworkflow.engine import Simulation
 
     args = {}
-    polish = F._polish
-    monkeypatch.setattr(F, "_polish", lambda *a, **k: args.update(a=a, k=k) or polish(*a, **k))
+    polish = frun.polish
+    monkeypatch.setattr(frun, "polish", lambda *a, **k: args.update(a=a, k=k) or polish(*a, **k))
     mesh = S.check_mesh(trimesh.creation.icosphere(4, radius=16 * R_SKIN))
     F.fill(mesh, R_SKIN, 1, "lattice", out=tmp_path / "m", progress=False, samples=4000)
-    rd, _, setup, walls, shape, _, lays, _, ntypes, *_ = args["a"]
-    near = F._sub_system(rd, setup, walls, lays, ntypes, args["k"]["cutoffs"], args["a"][-1])
+    rd, setup, walls, shape, _, lays, _, ntypes, *_ = args["a"]
+    near = fpolish.sub_system(rd, setup, walls, lays, ntypes, args["k"]["cutoffs"], args["a"][-1])
     model = read_data(tmp_path / "m" / "object.data", Scales(dimension=3))
     model = model.select(np.argsort(model.ids))
     r = lays[0].radius
@@ -568,7 +574,7 @@ def test_a_change_relaxes_in_a_sub_system_as_in_the_whole_object(tmp_path, monke
     out, atoms = {}, {}
     for name, halo in (("sub", near["halo"]), ("whole", (np.inf, np.inf)), ("short", (near["reach"],) * 2)):
         with Simulation(tmp_path / "m", log=f"log.{name}.lammps") as sim:
-            out[name] = F._relaxed_near(sim, model, x[pick], **dict(near, halo=halo)).positions
+            out[name] = fpolish.relaxed_near(sim, model, x[pick], **dict(near, halo=halo)).positions
         log = (tmp_path / "m" / f"log.{name}.lammps").read_text()
         atoms[name] = int(re.findall(r"Loop time of .* with (\d+) atoms", log)[-1])
     assert atoms["sub"] < 0.5 * atoms["whole"]  # the premise: a sub-system
@@ -586,17 +592,17 @@ def test_wall_depth_is_the_binding_a_surface_particle_misses():
 
     sigma = 1e-3
     pair = PairParams(epsilon=2e-5, r0=2 ** (1 / 6) * sigma, n=12.0, m=6.0, rc=2.5 * sigma)
-    assert F._wall_depth(pair, "fcc") / pair.epsilon == pytest.approx(14.9265 - 10.6025, abs=2e-3)
-    hex_ = F._wall_depth(pair, "hex") / pair.epsilon
+    assert fwalls.wall_depth(pair, "fcc") / pair.epsilon == pytest.approx(14.9265 - 10.6025, abs=2e-3)
+    hex_ = fwalls.wall_depth(pair, "hex") / pair.epsilon
     nearest = -LJnm(n=12.0, m=6.0, epsilon=1.0, r0=1.0).energy(1.0)  # one bond at the minimum
     assert 2 * nearest < hex_ < 2.3 * nearest
 
 
 def test_wall_integral_matches_the_analytic_walls():
     """Summed LJ 12-6 points: plane -> 10-4 wall (min at sigma, depth 1.2 pi), line -> min at 1.063 sigma."""
-    h3, d3 = F._wall_integral(3, 12.0)
+    h3, d3 = fwalls.wall_integral(3, 12.0)
     assert h3 == pytest.approx(1.0, abs=1e-5) and d3 == pytest.approx(1.2 * math.pi, rel=2e-3)
-    h2, d2 = F._wall_integral(2, 12.0)
+    h2, d2 = fwalls.wall_integral(2, 12.0)
     assert h2 == pytest.approx((15 / 8 / (693 / 256)) ** (-1 / 6), abs=1e-5) and d2 == pytest.approx(1.8926, rel=2e-3)
 
 
@@ -617,7 +623,7 @@ def test_lattice_core_held_outside_lammps_rejoins_intact(tmp_path):
     from scipy.spatial import cKDTree
 
     res = F.fill(S.Sphere((0, 0, 0), 20 * R_SKIN), R_SKIN, 1, "lattice", out=tmp_path / "lat", progress=False,
-                 samples=8000, np=1)
+                 samples=8000, ranks=1)
     m = json.loads((res.run_dir / "manifest.json").read_text())
     core = m["rounds"]["lattice_core"]["1"]
     assert core > 200, core  # the case must exercise the core
@@ -642,15 +648,15 @@ def test_lattice_first_sweep_looks_only_near_the_clipped_faces(dim):
     inner face too; fcc, and hexagonal in 2D)."""
     shape = S.Sphere((0, 0, 0), 14.0) if dim == 3 else S.Polygon(14.0 * np.column_stack(
         [np.cos(np.linspace(0, 2 * np.pi, 90, endpoint=False)), np.sin(np.linspace(0, 2 * np.pi, 90, endpoint=False))]))
-    grower = F._Grower(None, shape, None, None, dim, np.random.default_rng(0), None, 0)
-    lay = F._Layer(0, 0.5, 1.0, 0.978, (0.0, 9.0), 1.0, 1.0, reach=2.0)
+    grower = fgrow.Grower(None, shape, None, None, dim, np.random.default_rng(0), None, 0)
+    lay = fplan.Layer(0, 0.5, 1.0, 0.978, (0.0, 9.0), 1.0, 1.0, reach=2.0)
     x, _ = grower.seeds(lay, "lattice")
     core = grower.cores.get(0, np.zeros((0, 3)))
     near = grower._near_clipped_face(lay, x)
     assert 0.2 < near.mean() < 0.9  # the premise: some atoms are left out
     mult = 2 * F.DIRECTIONS[dim]
-    cand = F._candidates(x, mult, lay.spacing, dim, np.random.default_rng(1))
-    free = F._clear(cKDTree(np.concatenate([x, core])), cand, F.MIN_GAP * lay.spacing)
+    cand = fcand.candidates(x, mult, lay.spacing, dim, np.random.default_rng(1))
+    free = fcand.clear(cKDTree(np.concatenate([x, core])), cand, F.MIN_GAP * lay.spacing)
     source = np.repeat(np.arange(len(x)), mult)[free]
     assert len(source) > 100 and near[source].all()
 
@@ -661,25 +667,25 @@ def test_clearance_around_the_sources_is_the_kd_trees():
     candidate 1e-11 past the gap from a neighbour (kept by _clear; a round-off margin of the
     wrong sign rejects it)."""
     rng = np.random.default_rng(3)
-    x = F._lattice_points(np.full(3, -6.0), np.full(3, 6.0), 1.0, 3, rng)
+    x = fgrow.oriented_lattice(np.full(3, -6.0), np.full(3, 6.0), 1.0, 3, rng)
     x += rng.normal(scale=0.08, size=x.shape)
     tree, gap = cKDTree(x), F.MIN_GAP
     src = x[rng.choice(len(x), 300, replace=False)]
-    cand = F._candidates(src, 48, 1.0, 3, rng)
+    cand = fcand.candidates(src, 48, 1.0, 3, rng)
     moved = rng.random(len(cand)) < 0.2
     cand[moved] += rng.normal(scale=0.3, size=(moved.sum(), 3))
     cand[rng.random(len(cand)) < 0.01] = np.nan
     ok = np.isfinite(cand).all(axis=1)
     expect = np.zeros(len(cand), bool)
-    expect[ok] = F._clear(tree, cand[ok], gap)
-    got = F._clear_around(tree, src, cand, gap, chunk=64)
+    expect[ok] = fcand.clear(tree, cand[ok], gap)
+    got = fcand.clear_around(tree, src, cand, gap, chunk=64)
     assert got.sum() > 20 and np.array_equal(got, expect)
     # at the gap: a source, one neighbour, a candidate just clear of it on the far side
     pair = np.array([[0.0, 0.0, 0.0], [1.2, 0.0, 0.0]])
     edge = np.array([[1.2 + gap * (1 + 1e-11), 0.0, 0.0]])
-    assert F._clear(cKDTree(pair), edge, gap)[0] and F._clear_around(cKDTree(pair), pair[:1], edge, gap)[0]
+    assert fcand.clear(cKDTree(pair), edge, gap)[0] and fcand.clear_around(cKDTree(pair), pair[:1], edge, gap)[0]
     edge = np.array([[1.2 + gap * (1 - 1e-7), 0.0, 0.0]])
-    assert not F._clear_around(cKDTree(pair), pair[:1], edge, gap)[0]
+    assert not fcand.clear_around(cKDTree(pair), pair[:1], edge, gap)[0]
 
 
 @pytest.mark.parametrize("kind", ["csg", "mesh field"])
@@ -692,14 +698,14 @@ def test_the_snap_looks_only_near_the_wall_yet_snaps_the_same(kind, monkeypatch)
     else:
         shape, cls = S.DepthField(S.check_mesh(trimesh.creation.torus(20 * R_SKIN, 8 * R_SKIN)), R_SKIN / 2), \
             S.DepthField
-    lay = F._Layer(0, R_SKIN, 1.0, 1.956 * R_SKIN, (0.0, math.inf), 1.0, 1.0)
+    lay = fplan.Layer(0, R_SKIN, 1.0, 1.956 * R_SKIN, (0.0, math.inf), 1.0, 1.0)
     rng = np.random.default_rng(5)
     lo, hi = shape.bounds
     src = rng.uniform(lo, hi, (40000, 3))
     d = shape.depth(src)
     src = src[(d > 0) & (d < 6 * R_SKIN)]
-    cand = F._candidates(src, 24, lay.spacing, 3, rng)
-    grower = F._Grower(None, shape, None, None, 3, rng, None, 0)
+    cand = fcand.candidates(src, 24, lay.spacing, 3, rng)
+    grower = fgrow.Grower(None, shape, None, None, 3, rng, None, 0)
     got = cand.copy()
     grower._snap(lay, got, src)
     monkeypatch.setattr(cls, "lipschitz", math.inf)  # every candidate's depth evaluated
@@ -715,13 +721,13 @@ def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
     the KD-tree (it crashed a torus fill)."""
     torus = S.check_mesh(trimesh.creation.torus(10 * R_SKIN, 4 * R_SKIN))
     field = S.DepthField(torus, R_SKIN / 2)
-    grower = F._Grower(None, field, None, None, 3, np.random.default_rng(0), None, 0)
-    lay = F._Layer(0, R_SKIN, 1.0, 2 * R_SKIN, (0.0, math.inf), 1.0, 1.0)
+    grower = fgrow.Grower(None, field, None, None, 3, np.random.default_rng(0), None, 0)
+    lay = fplan.Layer(0, R_SKIN, 1.0, 2 * R_SKIN, (0.0, math.inf), 1.0, 1.0)
     cand = np.array([[10 * R_SKIN, 0, 3.5 * R_SKIN], [100 * R_SKIN, 0, 0], [10 * R_SKIN, 0, 0]])
     snapped = cand.copy()
     grower._snap(lay, snapped, cand)  # each its own source
     src = np.array([[0.0, 0.0, 50 * R_SKIN]])  # far from all three
-    kept = F._clear_around(cKDTree(src), src, snapped, R_SKIN)
+    kept = fcand.clear_around(cKDTree(src), src, snapped, R_SKIN)
     assert kept.tolist() == [True, False, True]
     kept = snapped[kept]
     np.testing.assert_allclose(torus.depth(kept[:1]), R_SKIN, atol=0.05 * R_SKIN)  # snapped onto depth r
@@ -730,8 +736,8 @@ def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
 def test_sweeps_after_the_first_look_only_where_atoms_moved():
     """A sweep looks around every atom once; later sweeps only around atoms that are new or moved
     more than SWEEP_MOVED spacings since the sweep before (a void opens only where atoms move)."""
-    grower = F._Grower(None, S.Sphere((0, 0, 0), 1.0), None, None, 3, np.random.default_rng(0), None, 0)
-    lay = F._Layer(0, 0.1, 1.0, 0.2, (0.0, math.inf), 1.0, 1.0)
+    grower = fgrow.Grower(None, S.Sphere((0, 0, 0), 1.0), None, None, 3, np.random.default_rng(0), None, 0)
+    lay = fplan.Layer(0, 0.1, 1.0, 0.2, (0.0, math.inf), 1.0, 1.0)
     rng = np.random.default_rng(1)
     x = rng.uniform(-0.5, 0.5, (50, 3))
     ids = np.arange(1, 51)
@@ -746,8 +752,8 @@ def test_sweeps_after_the_first_look_only_where_atoms_moved():
     ids = np.array([1, 2, 5, 6])
     prev = (np.array([1, 2, 3, 5]), np.zeros((4, 3)))
     step = np.array([[0.1, 0, 0], [0.1, 0, 0], [0, 0, 0], [0, 0, 0]])
-    assert F._moved(prev, ids, step, np.array([0.05, 0.2, 0.05, 0.05])).tolist() == [True, False, False, True]
-    assert F._moved(None, ids, step, 0.05).all()
+    assert fcand.moved(prev, ids, step, np.array([0.05, 0.2, 0.05, 0.05])).tolist() == [True, False, False, True]
+    assert fcand.moved(None, ids, step, 0.05).all()
 
 
 @pytest.mark.parametrize("method, relaxations", [("growth", ["Minimization stats"]),
@@ -760,7 +766,7 @@ def test_big_sweeps_relax_on_two_ranks_through_mpirun(tmp_path, monkeypatch, met
     sweep takes damped steps), and no scratch file may stay behind."""
     monkeypatch.setattr(F, "PARALLEL_FROM", 100)
     res = F.fill(S.Sphere((0, 0, 0), 10 * R_SKIN), R_SKIN, 1, method, out=tmp_path / "par", progress=False,
-                 samples=4000, np=2)
+                 samples=4000, ranks=2)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
     log = (res.run_dir / F.SWEEPS_LOG).read_text()
     assert "with 2 MPI tasks" in log and all(r in log for r in relaxations)
@@ -775,17 +781,17 @@ def test_big_sweeps_relax_on_two_ranks_through_mpirun(tmp_path, monkeypatch, met
 
 
 def test_final_relaxation_through_mpirun_two_ranks(tmp_path):
-    """fill(np=2): in.lmp runs through mpirun on two ranks (the default from 20k particles) and
+    """fill(ranks=2): in.lmp runs through mpirun on two ranks (the default from 20k particles) and
     meets the figures; the same in.lmp on one rank, from the same grown.data, agrees to round-off
-    growth.  With np=2 the in-process fill threads its pairs, whose sums then come in another
-    order than on one thread: its packing is not np=1's, but the same seed and np give the same
+    growth.  With ranks=2 the in-process fill threads its pairs, whose sums then come in another
+    order than on one thread: its packing is not ranks=1's, but the same seed and ranks give the same
     fill (each thread's share of the forces is reduced in a fixed order)."""
     import shutil
 
     from ljworkflow.engine import Simulation
 
     shape = S.Sphere((0, 0, 0), 8 * R_SKIN)
-    two = F.fill(shape, R_SKIN, 1, "lattice", out=tmp_path / "two", progress=False, samples=4000, np=2)
+    two = F.fill(shape, R_SKIN, 1, "lattice", out=tmp_path / "two", progress=False, samples=4000, ranks=2)
     assert two.timings["final_ranks"] == 2
     assert "with 2 MPI tasks" in (two.run_dir / "log.lammps").read_text()
     assert two.accuracy["misses"] == [], two.accuracy["misses"]
@@ -799,7 +805,7 @@ def test_final_relaxation_through_mpirun_two_ranks(tmp_path):
     assert np.array_equal(np.sort(a.ids), np.sort(two.model.ids))
     by_id = a.select(np.argsort(a.ids)).positions, two.model.select(np.argsort(two.model.ids)).positions
     assert np.abs(by_id[0] - by_id[1]).max() < 0.05 * R_SKIN
-    again = F.fill(shape, R_SKIN, 1, "lattice", out=tmp_path / "again", progress=False, samples=4000, np=2)
+    again = F.fill(shape, R_SKIN, 1, "lattice", out=tmp_path / "again", progress=False, samples=4000, ranks=2)
     assert (again.run_dir / "grown.data").read_text() == (two.run_dir / "grown.data").read_text()
 
 
@@ -817,11 +823,11 @@ def test_a_creation_mobilises_exactly_the_atoms_within_reach_of_it():
     rng = np.random.default_rng(8)
     x = rng.uniform(0, 20, (4000, 3))
     ids = np.arange(1, len(x) + 1)
-    lay = F._Layer(0, 0.5, 1.0, 1.0, (0.0, math.inf), 1.0, 1.0)
+    lay = fplan.Layer(0, 0.5, 1.0, 1.0, (0.0, math.inf), 1.0, 1.0)
     reach = F.ACTIVE_RANGE * lay.spacing
     for centres in (rng.uniform(0, 20, (300, 3)), rng.uniform(8, 9, (3, 3))):  # a front round, a late one
         sim = Flags()
-        grower = F._Grower(sim, S.Sphere((10, 10, 10), 10.0), None, None, 3, rng, None, 0)
+        grower = fgrow.Grower(sim, S.Sphere((10, 10, 10), 10.0), None, None, 3, rng, None, 0)
         grower.held = ids[::50]
         grower._mobilise(lay, centres, (x, ids))
         d = np.sqrt(((x[:, None, :] - centres[None]) ** 2).sum(-1)).min(axis=1)

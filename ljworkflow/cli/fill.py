@@ -35,7 +35,7 @@ def run(args) -> int:
     shape = S.read_shape(path) if path.suffix.lower() in (".toml", ".json") else S.load_mesh(path, args.mesh_scale)
     res = F.fill(shape, args.radius, args.layers, args.method, out=args.out, seed=args.seed,
                  max_particles=args.max_particles or F.MAX_PARTICLES, force=args.force, overwrite=args.overwrite,
-                 progress=not args.quiet, np=args.np)
+                 progress=not args.quiet, ranks=args.np)
     a = res.accuracy
     if not args.quiet:
         print(f"{len(res.model)} particles {a['per_layer']} in {res.run_dir}: packing {a['packing_fraction']:.3f}, "
