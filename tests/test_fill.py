@@ -283,16 +283,31 @@ def test_cli_fill(tmp_path, capsys):
 @pytest.mark.slow
 @pytest.mark.mpi
 def test_standalone_deck_under_mpirun_two_ranks(sphere_fill, tmp_path):
-    """The same deck on 2 MPI ranks: same particles, relaxed to the same energy."""
+    """The same deck on 2 MPI ranks: same particles, relaxed to the same energy.
+
+    The energy is the minimisation's final one (per atom, reduced) in log.lammps, against the
+    fill's own in.lmp run on one rank (the last, from the same grown.data).  Two ranks sum the
+    forces in another order, so the CG path differs by round-off and both stop where the energy
+    changes by less than FINAL_ETOL = 1e-5 per iteration, short of the minimum by the slow creep
+    FINAL_ETOL's note describes (a few etol): 1e-4 relative is ten etol, and a deck that relaxed
+    something else (other pairs, walls, particles) is off by far more."""
     import shutil
 
     from ljworkflow.engine import run_mpirun
+
+    def final_energy(log):
+        found = re.findall(r"Energy initial, next-to-last, final =\s*\n\s*(\S+)\s+(\S+)\s+(\S+)", log.read_text())
+        assert found, log
+        return float(found[-1][2])
 
     for f in ("in.lmp", "grown.data", "pair.table"):
         shutil.copy(sphere_fill.run_dir / f, tmp_path / f)
     run_mpirun(tmp_path, np=2)
     a = read_data(tmp_path / "object.data")
     assert len(a) == len(sphere_fill.model)
+    assert "with 2 MPI tasks" in (tmp_path / "log.lammps").read_text()
+    two, one = final_energy(tmp_path / "log.lammps"), final_energy(sphere_fill.run_dir / "log.lammps")
+    assert two == pytest.approx(one, rel=1e-4), (two, one)
 
 
 @pytest.mark.slow
@@ -764,7 +779,7 @@ def test_big_sweeps_relax_on_two_ranks_through_mpirun(tmp_path, monkeypatch, met
     (PARALLEL_FROM lowered): the fill must still meet the figures, the sweep log must show two
     MPI tasks and the method's relaxations (a growth fill minimises, a lattice fill's second
     sweep takes damped steps), and no scratch file may stay behind."""
-    monkeypatch.setattr(F, "PARALLEL_FROM", 100)
+    monkeypatch.setattr(fgrow, "PARALLEL_FROM", 100)  # the sweeps read it in grow
     res = F.fill(S.Sphere((0, 0, 0), 10 * R_SKIN), R_SKIN, 1, method, out=tmp_path / "par", progress=False,
                  samples=4000, ranks=2)
     assert res.accuracy["misses"] == [], res.accuracy["misses"]

@@ -67,3 +67,24 @@ def test_collapse_and_runaway_cutoff_detected():
         lattice.equilibrium_spacing(p, p.cutoff(0.02))
     with pytest.raises(InfeasibleTargets, match="no bonds"):
         lattice.equilibrium_spacing(LJnm(1, 1), 0.9)
+
+
+@pytest.mark.parametrize("packing, neighbours", [("fcc", 12), ("hex", 6)])
+def test_lattice_points_are_the_packing_at_its_spacing(packing, neighbours):
+    """lattice.points: every nearest-neighbour distance is the spacing (to 1e-12), and a site at
+    the centre has the packing's 12 (fcc) / 6 (hexagonal) neighbours at it and none nearer."""
+    from scipy.spatial import cKDTree
+
+    spacing = 0.37
+    p = lattice.points(packing, spacing, 3)
+    assert p.shape == ((4 * 7**3, 3) if packing == "fcc" else (7**2, 3))
+    if packing == "hex":
+        assert np.all(p[:, 2] == 0)
+    tree = cKDTree(p)
+    d, _ = tree.query(p, k=2)
+    np.testing.assert_allclose(d[:, 1], spacing, rtol=0, atol=1e-12)
+    centre = int(np.argmin(np.linalg.norm(p, axis=1)))
+    assert np.linalg.norm(p[centre]) == 0.0
+    ring = np.linalg.norm(p - p[centre], axis=1)
+    ring = ring[ring > 0]
+    assert np.sum(np.abs(ring - spacing) < 1e-12) == neighbours and ring.min() > spacing - 1e-12

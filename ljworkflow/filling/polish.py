@@ -48,8 +48,7 @@ POLISH_MARGIN = 0.1
 POLISH_NEAREST = 3
 
 
-def polish(rd, setup, walls, shape, depth, lays, dim, ntypes, surface, rng, final_relaxation,
-            in_lammps, cutoffs):
+def polish(rd, setup, walls, shape, depth, lays, dim, ntypes, surface, rng, final_relaxation, in_lammps, cutoffs):
     """The skin's polish after in.lmp: sunk skin particles raised or removed (:func:`sunk_skin`),
     voids filled (:func:`find_voids`), each change relaxed where it is; then in.lmp again from the
     polished grown.data, so that in.lmp alone still turns grown.data into object.data.
@@ -63,12 +62,41 @@ def polish(rd, setup, walls, shape, depth, lays, dim, ntypes, surface, rng, fina
     clean).  Each round: at most POLISH_PASSES passes, until one finds nothing, then in.lmp;
     POLISH_ROUNDS rounds at most, while in.lmp's result has sunk particles.  The state before
     the polish comes back if the last rerun leaves more defects than it had (a crowded sheet,
-    where a raised particle pushes another down).  ``setup(grown, walls file)``: fill_relax.lmp.j2
-    in polish mode; ``walls``: the input surface's wall particles (reduced units), None for CSG;
-    ``cutoffs``: the pairs' and the wall pairs' longest.
-    ``in_lammps`` times the LAMMPS calls (the searches are Python).  Returns (the manifest's
-    ``rounds.polished``: particles raised, removed, created in voids; in.lmp reruns; sunk
-    particles and voids the last of them left;  object.data's model as read, reduced units)."""
+    where a raised particle pushes another down).
+
+    Parameters
+    ----------
+    rd : RunDirectory
+        The fill's, with grown.data, in.lmp and object.data.
+    setup : callable
+        ``setup(grown, walls file)``: fill_relax.lmp.j2 in polish mode.
+    walls : ParticleModel or None
+        The input surface's wall particles (reduced units), None for CSG.
+    shape, depth : Shape
+        The input surface (reduced units); what the void search takes depths of.
+    lays : list of Layer
+        The layers.
+    dim, ntypes : int
+        Dimension; layer and wall types together.
+    surface : SurfaceSamples
+        Where the sunk search looks (:func:`polish_samples`).
+    rng : numpy.random.Generator
+        The void search's draws.
+    final_relaxation : callable
+        Runs in.lmp.
+    in_lammps : Stopwatch
+        Times the LAMMPS calls (the searches are Python).
+    cutoffs : (2,) tuple of float
+        The pairs' and the wall pairs' longest.
+
+    Returns
+    -------
+    polished : dict
+        The manifest's ``rounds.polished``: particles raised, removed, created in voids; in.lmp
+        reruns; sunk particles and voids the last of them left.
+    model : ParticleModel
+        object.data's model as read, reduced units.
+    """
     spacings, radii, masses = (np.array([getattr(lay, a) for lay in lays]) for a in ("spacing", "radius", "mass"))
     raised_ids = np.zeros(0, np.int64)  # ids of the particles raised so far
     removed = np.zeros((0, 3)), np.zeros(0, np.int64)  # sites and types of the particles removed so far
@@ -153,7 +181,18 @@ def polish(rd, setup, walls, shape, depth, lays, dim, ntypes, surface, rng, fina
 def sub_system(rd, setup, walls, lays, ntypes, cutoffs, in_lammps) -> dict:
     """The keywords of :func:`relaxed_near` for a fill (:func:`polish`'s arguments): the atoms
     within ACTIVE_RANGE spacings of a change move, and the halo reaches a cutoff and one spacing
-    (the way a mobile atom may travel) beyond them."""
+    (the way a mobile atom may travel) beyond them.
+
+    Parameters
+    ----------
+    rd, setup, walls, lays, ntypes, cutoffs, in_lammps
+        As :func:`polish`'s.
+
+    Returns
+    -------
+    dict
+        The keyword arguments of :func:`relaxed_near` but ``sim``, ``model`` and ``sites``.
+    """
     spacing = max(lay.spacing for lay in lays)
     reach = ACTIVE_RANGE * spacing
     return dict(rd=rd, setup=setup, walls=walls, nobject=len(lays), ntypes=ntypes, reach=reach,
@@ -163,7 +202,7 @@ def sub_system(rd, setup, walls, lays, ntypes, cutoffs, in_lammps) -> dict:
 
 
 def relaxed_near(sim, model, sites, *, rd, setup, walls, nobject, ntypes, reach, halo, regroup, minimise,
-                  in_lammps):
+                 in_lammps):
     """``model`` (reduced units, id order) with its atoms within ``reach`` of ``sites`` moved to a
     local minimum (fill_minimise.lmp.j2), the rest where it was.
 
@@ -172,7 +211,24 @@ def relaxed_near(sim, model, sites, *, rd, setup, walls, nobject, ntypes, reach,
     spacing the mobile ones may travel.  Still-still pairs are out of the lists, so its energy,
     forces and minimum are the whole object's; a minimisation over the whole scan-like mesh at
     100k (231k atoms with the walls) took 5 s for 60 iterations, most of it neighbour builds over
-    atoms that never move.  ``sim`` is cleared and set up anew."""
+    atoms that never move.
+
+    Parameters
+    ----------
+    sim : ljworkflow.engine.Simulation
+        Cleared and set up anew.
+    model : ParticleModel
+        The object, n atoms, reduced units, id order.
+    sites : (m, 3) float
+        The changes.
+    rd, setup, walls, nobject, ntypes, reach, halo, regroup, minimise, in_lammps
+        From :func:`sub_system`; ``halo`` (2,): for the object's atoms and the walls.
+
+    Returns
+    -------
+    ParticleModel
+        ``model`` with the new positions (n, 3).
+    """
     tree = S.kd_tree(sites)
     d = tree.query(model.positions, distance_upper_bound=halo[0], workers=cores())[0]
     sub = model.select(np.isfinite(d))
@@ -202,9 +258,21 @@ def relaxed_near(sim, model, sites, *, rd, setup, walls, nobject, ntypes, reach,
 
 
 class SurfaceSamples:
-    """The polish's surface samples for :func:`sunk_skin`: ``points`` (n, 3); ``off``, how far they
-    may lie off the surface; ``near``, per sample, the id of a skin particle that was nearer than
-    the sunk search's bound at the last search (FAR: none; UNSEEN: no search yet)."""
+    """The polish's surface samples for :func:`sunk_skin`.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        The samples.
+    off : float
+        How far they may lie off the surface.
+
+    Attributes
+    ----------
+    near : (n,) int
+        Per sample, the id of a skin particle that was nearer than the sunk search's bound at
+        the last search (FAR: none; UNSEEN: no search yet).
+    """
 
     FAR, UNSEEN = -1, -2
 
@@ -214,11 +282,27 @@ class SurfaceSamples:
 
 
 def polish_samples(shape: S.Shape, n: int, seed: int) -> SurfaceSamples:
-    """n surface samples for the polish: meshes and polygons are sampled on the surface, CSG shapes
-    through a projected marching-cubes surface (``off`` says how far from it)."""
+    """``n`` surface samples for the polish.
+
+    Meshes and polygons are sampled on the surface, CSG shapes through a projected
+    marching-cubes surface (``off`` says how far from it).
+
+    Parameters
+    ----------
+    shape : Shape
+        The input surface.
+    n : int
+        Samples.
+    seed : int
+        Their seed.
+
+    Returns
+    -------
+    SurfaceSamples
+    """
     points = S.surface_samples(shape, n, seed=seed)
     return SurfaceSamples(points, 0.0 if isinstance(shape, (S.Mesh, S.Polygon)) else
-                           float(np.abs(shape.depth(points)).max()))
+                          float(np.abs(shape.depth(points)).max()))
 
 
 def sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
@@ -231,10 +315,34 @@ def sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
     it leaves, too small for a particle, and the one under it goes: it sits in a site the final
     relaxation keeps (scan-like mesh: 0.85 a of room above, five ring neighbours at 0.94-0.99 a;
     raised onto the contact surface, with the ring pushed out to MIN_GAP or not, it sank back
-    into the same site), and the ring covers the surface there.  ``ids`` (ascending, one per
-    row of ``x``): the particles' ids, to reuse the last search's (``surface.near``).  Returns
-    (how many are sunk, indices into ``x`` of those that move, their positions, indices of
-    those that go)."""
+    into the same site), and the ring covers the surface there.
+
+    Parameters
+    ----------
+    shape : Shape
+        The input surface.
+    x : (n, 3) float
+        The particles.
+    skin : (n,) bool
+        The skin's.
+    radius, spacing : float
+        The skin's radius and equilibrium spacing.
+    surface : SurfaceSamples
+        Where to look; its ``near`` is updated when ``ids`` are given.
+    ids : (n,) int, optional
+        The particles' ids, ascending, to reuse the last search's (``surface.near``).
+
+    Returns
+    -------
+    count : int
+        How many are sunk.
+    up : (u,) int
+        Indices into ``x`` of those that move.
+    raised : (u, 3) float
+        Where to.
+    gone : (g,) int
+        Indices into ``x`` of those that go.
+    """
     sk = np.flatnonzero(skin)
     k = min(POLISH_NEAREST, len(sk))
     samples = surface.points
@@ -296,9 +404,31 @@ def find_voids(depth, x, types, lays, dim, rng, around=None):
     times the pair's spacing from every particle (a_ij = (a_i + a_j) / 2: r0 = r_i + r_j), one
     spacing from one of its own.  in.lmp's minimisation can open a void the sweeps never saw
     (a fin along a slab, lattice with two sweeps: deep hole 2.30 r); the polish fills it and
-    runs in.lmp again.  Candidates only around the particles ``around`` (bool; default all): a
-    void opens only where particles moved since the last search.  Returns (positions (n, 3),
-    types (n,))."""
+    runs in.lmp again.  Candidates only around the particles moved since the last search: a
+    void opens only where particles moved.
+
+    Parameters
+    ----------
+    depth : Shape
+        What the depths are taken of (reduced units).
+    x : (n, 3) float
+        The relaxed object's particles.
+    types : (n,) int
+        Their types (layer k: k + 1).
+    lays : list of Layer
+        The layers.
+    dim : int
+        2 or 3.
+    rng : numpy.random.Generator
+        The candidates' draws.
+    around : (n,) bool, optional
+        The sources (default all).
+
+    Returns
+    -------
+    positions : (m, 3) float
+    types : (m,) int
+    """
     trees = {lay.k + 1: S.kd_tree(x[types == lay.k + 1]) for lay in lays if (types == lay.k + 1).any()}
     around = np.ones(len(x), bool) if around is None else around
     out, kinds = [], []
