@@ -181,6 +181,42 @@ def test_clipped_lattice_alone_misses_the_coverage():
     assert any("coverage" in m for m in F.acceptance(a))
 
 
+def _two_layers_met(res, shape):
+    """A two-layer fill's figures: both layers, each of its own type and radius (skin R_SKIN,
+    kernel 2 R_SKIN), every acceptance figure met, no centre outside, the kernel inside its
+    separation, the separation's wall particles written (meshes, polygons)."""
+    a, m = res.accuracy, res.model
+    assert res.plan.radii == pytest.approx((R_SKIN, 2 * R_SKIN)) and len(res.plan.depths) == 1
+    assert set(a["per_layer"]) == {1, 2} and a["per_layer"][2] >= 5, a["per_layer"]
+    for k, r in enumerate(res.plan.radii):
+        assert np.all(m.radii[m.types == k + 1] == pytest.approx(r, rel=1e-12))
+    assert a["misses"] == [], a["misses"]
+    assert a["centres_outside"] == 0 and shape.depth(m.positions).min() > 0
+    assert shape.depth(m.positions[m.types == 2]).min() > res.plan.depths[0]
+    boundary = json.loads((res.run_dir / "manifest.json").read_text())["boundary"]
+    assert boundary["kind"] == "wall particles" and len(boundary["per_surface"]) == 2, boundary
+    assert (res.run_dir / "separations.data").exists()
+
+
+def test_two_layer_mesh_fill_meets_the_figures(tmp_path):
+    """A two-layer fill of a mesh end to end (icosphere of 10 r: ~620 skin, ~6 kernel particles, ~5 s)."""
+    mesh = S.check_mesh(trimesh.creation.icosphere(3, radius=10 * R_SKIN))
+    res = F.fill(mesh, R_SKIN, 2, "growth", out=tmp_path / "mesh2", progress=False, samples=4000)
+    _two_layers_met(res, mesh)
+
+
+def test_two_layer_polygon_fill_meets_the_figures(tmp_path):
+    """A two-layer 2D fill end to end: a 40 x 36 r gabled plate with a square hole (~230 skin,
+    ~25 kernel particles, ~2 s)."""
+    a = 40 * R_SKIN
+    outer = np.array([[0, 0], [1, 0], [1, 0.75], [0.5, 0.9], [0, 0.75]]) * a
+    hole = np.array([[0.2, 0.2], [0.2, 0.4], [0.4, 0.4], [0.4, 0.2]]) * a
+    pg = S.Polygon(outer, (hole,))
+    res = F.fill(pg, R_SKIN, 2, "growth", out=tmp_path / "pg2", progress=False, samples=4000)
+    assert res.model.dimension == 2 and np.all(res.model.positions[:, 2] == 0)
+    _two_layers_met(res, pg)
+
+
 def test_polygon_fill_2d(tmp_path):
     t = np.linspace(0, 2 * np.pi, 48, endpoint=False)
     ring = np.column_stack([np.cos(t), np.sin(t)])
