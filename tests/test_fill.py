@@ -326,7 +326,8 @@ def test_standalone_deck_under_mpirun_two_ranks(sphere_fill, tmp_path):
     forces in another order, so the CG path differs by round-off and both stop where the energy
     changes by less than FINAL_ETOL = 1e-5 per iteration, short of the minimum by the slow creep
     FINAL_ETOL's note describes (a few etol): 1e-4 relative is ten etol, and a deck that relaxed
-    something else (other pairs, walls, particles) is off by far more."""
+    something else (other pairs, walls, particles) is off by far more.  Measured: 1.4e-15 (the
+    two paths stay together to round-off on this sphere)."""
     import shutil
 
     from ljworkflow.engine import run_mpirun
