@@ -217,6 +217,26 @@ def test_two_layer_polygon_fill_meets_the_figures(tmp_path):
     _two_layers_met(res, pg)
 
 
+def test_fill_takes_ranks_and_the_deprecated_np(monkeypatch, tmp_path):
+    """``ranks`` (the CLI's --np) reaches the run; the old keyword ``np`` still does, with a
+    DeprecationWarning; any other unknown keyword is a TypeError."""
+    seen = []
+
+    def stop(job):  # the run itself is not needed: its job tells the ranks
+        seen.append(job.ranks)
+        raise KeyError("stop")
+
+    monkeypatch.setattr(frun, "_run_fill", stop)
+    shape = S.Sphere((0, 0, 0), 4 * R_SKIN)
+    with pytest.raises(KeyError):
+        F.fill(shape, R_SKIN, out=tmp_path / "a", progress=False, ranks=3)
+    with pytest.warns(DeprecationWarning), pytest.raises(KeyError):
+        F.fill(shape, R_SKIN, out=tmp_path / "b", progress=False, np=2)
+    assert seen == [3, 2]
+    with pytest.raises(TypeError):
+        F.fill(shape, R_SKIN, out=tmp_path / "c", progress=False, nranks=2)
+
+
 def test_polygon_fill_2d(tmp_path):
     t = np.linspace(0, 2 * np.pi, 48, endpoint=False)
     ring = np.column_stack([np.cos(t), np.sin(t)])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 NAME = "fill"
 HELP = ("fill a mesh (STL/PLY/OBJ/OFF) or a CSG/polygon description (.toml/.json) with a multi-layer "
         "particle model through LAMMPS (paper §4)")
@@ -26,8 +28,8 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from pathlib import Path
-
+    # ljw imports every command module to build its parser: the fill's stack (scipy, trimesh,
+    # LAMMPS bindings) loads only when this command runs
     from .. import fill as F
     from .. import shapes as S
 
