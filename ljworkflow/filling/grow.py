@@ -48,14 +48,8 @@ from .plan import PARALLEL_FROM, Layer, surface_measure
 
 #: Creation threshold on the contact surfaces (the sheet touching a wall), fraction of the spacing.
 SHEET_GAP = 0.7
-#: The fill's pair table reaches down to this many binding energies above the minimum (scenes:
-#: tables.INNER_BARRIER = 50, 0.71 r0 for 12-6).  Sheet holes are filled SHEET_GAP = 0.7 a =
-#: 0.68 r0 from the sheet, ~50 binding energies up already, and the relaxation pushes such pairs
-#: apart: at 50 every fill with a table (any pair not 12-6) stopped at once with "Pair distance
-#: < table inner cutoff".  4000 puts the limit at 0.5 r0 for 12-6, and costs the table ~6 % more
-#: points (its error is controlled from 0.85 r0 out).  No particle is created closer to another
-#: than INNER_MARGIN times that limit.
-TABLE_BARRIER = 4000.0
+#: No particle is created closer to another than this many times the pair table's inner limit
+#: (run.TABLE_BARRIER: LAMMPS stops on a closer pair).
 INNER_MARGIN = 1.1
 #: Candidates closer than SNAP radii to a wall are moved onto its contact surface (depth r).
 SNAP = 1.7

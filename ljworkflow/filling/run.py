@@ -38,7 +38,7 @@ from ..rundir import RunDirectory, atomic_write_text, read_manifest
 from ..targets import Material, default_material
 from ..units import Scales
 from .accuracy import acceptance, accuracy
-from .grow import SWEEP_ETOL, SWEEP_ITERATIONS, SWEEP_OUT, SWEEP_STATE, TABLE_BARRIER, Grower
+from .grow import SWEEP_ETOL, SWEEP_ITERATIONS, SWEEP_OUT, SWEEP_STATE, Grower
 from .plan import PARALLEL_FROM, Layer, LayerPlan, estimate, surface_measure
 from .polish import POLISH_MIN_SAMPLES, POLISH_SAMPLES, polish, polish_samples
 from .walls import WALL_SPACING, exclusions, iso_points, region_wall, wall_depth, wall_model, wall_pairs
@@ -47,6 +47,14 @@ from .walls import WALL_SPACING, exclusions, iso_points, region_wall, wall_depth
 METHODS = ("growth", "lattice")
 #: Refuse fills estimated above this many particles unless ``force=True``.
 MAX_PARTICLES = 1_000_000
+#: The fill's pair table reaches down to this many binding energies above the minimum (scenes:
+#: tables.INNER_BARRIER = 50, 0.71 r0 for 12-6).  Sheet holes are filled grow.SHEET_GAP = 0.7 a =
+#: 0.68 r0 from the sheet, ~50 binding energies up already, and the relaxation pushes such pairs
+#: apart: at 50 every fill with a table (any pair not 12-6) stopped at once with "Pair distance
+#: < table inner cutoff".  4000 puts the limit at 0.5 r0 for 12-6, and costs the table ~6 % more
+#: points (its error is controlled from 0.85 r0 out).  No particle is created closer to another
+#: than grow.INNER_MARGIN times that limit.
+TABLE_BARRIER = 4000.0
 #: Neighbour-list skin of the fill decks, in radii of the biggest particle: new particles move
 #: up to 0.1 r per step, and a rebuild sorts every atom of the layer, still ones included; at
 #: 0.3 r the lists were rebuilt every 2-3 steps (60 % of a 100k-particle round).
