@@ -89,7 +89,7 @@ def measure(name, size, shape, method, radius, np_=None) -> dict:
 
     with tempfile.TemporaryDirectory() as d:
         t = time.perf_counter()
-        res = F.fill(shape, radius, 1, method, out=d + "/f", progress=False, samples=10000, np=np_)
+        res = F.fill(shape, radius, 1, method, out=d + "/f", progress=False, samples=10000, ranks=np_)
         wall = time.perf_counter() - t
     a = res.accuracy
     row = dict(shape=name, size_over_r=size, method=method, particles=len(res.model), wall_s=round(wall, 2),

@@ -11,7 +11,7 @@ from ljworkflow import fill as F, shapes as S
 from ljworkflow.engine import Simulation
 from ljworkflow.particles import read_data
 R = 0.001
-res = F.fill(S.Sphere((0, 0, 0), 20 * R), R, 1, "lattice", out="runs/release_from_surface", overwrite=True, progress=False, np=1)
+res = F.fill(S.Sphere((0, 0, 0), 20 * R), R, 1, "lattice", out="runs/release_from_surface", overwrite=True, progress=False, ranks=1)
 d = res.run_dir
 deck = (d / "in.lmp").read_text()
 # the same deck without the input surface: read object.data, no walls, minimise

@@ -24,8 +24,7 @@ LAYERS = ["points", "base", "csg", "primitives", "mesh", "mesh_check", "polygon"
 FACADE = ["Block", "CSG", "Complement", "Cone", "Cylinder", "DepthField", "Ellipsoid", "Intersect", "Mesh", "Offset",
           "Polygon", "Prism", "SEAM", "Shape", "Sphere", "Union", "boundary_points", "check_mesh", "cube_with_holes",
           "in_threads", "kd_tree", "load_mesh", "probe_spacing", "project", "quasi_random", "read_shape", "row_norm",
-          "subdivided_vertices", "surface_samples", "thin", "under_resolved",
-          "_base_and_level", "_grid_spacing", "_polyline_points"]
+          "subdivided_vertices", "surface_samples", "thin", "under_resolved"]
 
 
 def test_ball_measure_is_the_disc_area_and_the_sphere_volume():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 NAME = "fill"
 HELP = ("fill a mesh (STL/PLY/OBJ/OFF) or a CSG/polygon description (.toml/.json) with a multi-layer "
         "particle model through LAMMPS (paper §4)")
@@ -26,8 +28,8 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from pathlib import Path
-
+    # ljw imports every command module to build its parser: the fill's stack (scipy, trimesh,
+    # LAMMPS bindings) loads only when this command runs
     from .. import fill as F
     from .. import shapes as S
 
@@ -35,7 +37,7 @@ def run(args) -> int:
     shape = S.read_shape(path) if path.suffix.lower() in (".toml", ".json") else S.load_mesh(path, args.mesh_scale)
     res = F.fill(shape, args.radius, args.layers, args.method, out=args.out, seed=args.seed,
                  max_particles=args.max_particles or F.MAX_PARTICLES, force=args.force, overwrite=args.overwrite,
-                 progress=not args.quiet, np=args.np)
+                 progress=not args.quiet, ranks=args.np)
     a = res.accuracy
     if not args.quiet:
         print(f"{len(res.model)} particles {a['per_layer']} in {res.run_dir}: packing {a['packing_fraction']:.3f}, "
