@@ -1,0 +1,361 @@
+"""The scene's deck: everything ``templates/scene_deck.j2`` needs, in reduced units, and the
+SI figures of the run for the manifest (:func:`deck_context`); the deck text (:func:`render_deck`).
+
+:func:`deck_context` reads as its parts, one per concept: the frame (load, stiffness, time
+step, wave transit time), the pairs, the damping, the kind's phases and walls (floor, plates,
+volume change), the obstacles, the outputs, and the figures.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import engine
+from ..errors import InvalidInput
+from ..particles import ParticleModel
+from ..potentials import PairwiseFriction
+from ..units import Scales
+from .objects import _material_young, _object_density, _object_height, _pair_omega, _spacing, scaled_material
+from .spec import Scene, Wall
+
+TEMPLATE = "scene_deck.j2"
+
+#: distance of a wall potential's minimum (the contact) in units of its sigma
+_RMIN_OVER_SIGMA = {"lj93": (2 / 5) ** (1 / 6), "lj126": 2 ** (1 / 6), "lj1043": 1.0, "colloid": 1.0, "harmonic": 1.0}
+
+
+def _wall_contact(wall: Wall, coeffs: tuple[float, float, float]) -> float:
+    """Distance from the wall at which a particle rests (the potential's minimum), reduced."""
+    return coeffs[2] if wall.style == "harmonic" else coeffs[1] * _RMIN_OVER_SIGMA[wall.style]
+
+
+def _wall_coeffs(wall: Wall, contact: float, eps: float, k: float, S: Scales) -> tuple[float, float, float]:
+    """(epsilon, sigma, cutoff) reduced for ``fix wall/region``, contact at ``contact`` (reduced).
+
+    ``eps`` is the pair depth and ``k`` the pair stiffness (reduced): LJ-type walls take the
+    depth, ``harmonic`` (E = K (r - rc)^2) takes K = k / 2, the pair's own contact stiffness.
+    """
+    rmin_over_sigma = _RMIN_OVER_SIGMA[wall.style]
+    # the Wall's epsilon (J), sigma and cutoff (m) in reduced units
+    sigma = wall.sigma / S.length if wall.sigma is not None else contact / rmin_over_sigma
+    cutoff = wall.cutoff / S.length if wall.cutoff is not None else sigma * rmin_over_sigma
+    if wall.style == "harmonic":  # E = K (r - rc)^2: contact at rc, K from eps/sigma^2
+        cutoff = contact if wall.cutoff is None else wall.cutoff / S.length
+    default = 0.5 * k if wall.style == "harmonic" else eps
+    return (wall.epsilon / S.energy if wall.epsilon is not None else default), sigma, cutoff
+
+
+@dataclass(frozen=True)
+class _Frame:
+    """What every part of the context reads: the object, its material and load (SI unless
+    named reduced)."""
+
+    scene: Scene
+    model: ParticleModel
+    material: object
+    g: np.ndarray  # m/s^2
+    gnorm: float
+    down: np.ndarray  # unit vector along gravity (-z without gravity)
+    height: float  # object's extent along the vertical, m
+    density: float
+    young: float  # bulk Young modulus of the material at stiffness 1
+    stiffness: float
+    omega: float  # rad/s, stiffest pair
+    mu_min: float  # kg, lightest reduced mass
+    dt: float  # s
+    pairs: tuple  # reduced pair records (:func:`_pairs`)
+    t_wave: float  # s, transit of the object at the chain sound speed
+    pos: np.ndarray  # (n, 3) reduced positions, centred at the centroid
+    velocity: np.ndarray  # (3,) reduced initial velocity
+
+    @property
+    def S(self) -> Scales:
+        return self.material.scales
+
+    @property
+    def up(self) -> np.ndarray:
+        return -self.down
+
+    @property
+    def r0_min(self) -> float:
+        return min(q["r0"] for q in self.pairs)
+
+    @property
+    def r_skin(self) -> float:
+        return float(self.material.radii[0]) / self.S.length
+
+    @property
+    def wall_energy(self) -> tuple[float, float]:
+        """(depth, stiffness) of the skin pair, reduced: the walls' defaults."""
+        q = self.pairs[0]
+        return q["epsilon"], q["epsilon"] * q["n"] * q["m"] / q["r0"] ** 2
+
+    def wall(self, wall: Wall) -> tuple[float, float, float]:
+        """``fix wall/region`` coefficients of ``wall`` against the skin particles."""
+        return _wall_coeffs(wall, self.r_skin, *self.wall_energy, self.S)
+
+    def steps(self, t: float) -> int:
+        """Steps of ``t`` seconds, at least one."""
+        return max(1, int(round(t / self.dt)))
+
+
+def _check_dimension(scene: Scene, model: ParticleModel, material):
+    if model.dimension == 2 and (scene.gravity[2] != 0 or scene.object.velocity[2] != 0):
+        raise InvalidInput("gravity", scene.gravity, "a 2D object moves in the x-y plane: give gravity and "
+                           "object.velocity with z = 0, e.g. gravity = [0, -9.81, 0]")
+    if model.dimension == 2 and scene.kind == "compress":
+        raise InvalidInput("scene kind", scene.kind, "2D compression is not supported: compress a 3D object")
+    if model.dimension != material.scales.dimension:
+        raise InvalidInput("object dimension", model.dimension, f"the material is {material.scales.dimension}D")
+
+
+def _pairs(material, stiffness: float) -> list[dict]:
+    """Every type pair i <= j, reduced, its epsilon times ``stiffness``."""
+    S = material.scales
+    out = []
+    for i in range(1, material.ntypes + 1):
+        for j in range(i, material.ntypes + 1):
+            p = material.pair(i, j)
+            out.append(dict(i=i, j=j, epsilon=p.epsilon * stiffness / S.energy, r0=p.r0 / S.length, n=p.n, m=p.m,
+                            rc=p.rc / S.length))
+    return out
+
+
+def _frame(scene: Scene, model: ParticleModel, material) -> _Frame:
+    """Load and stiffness (``load_ratio`` sets it from rho g H / E), time step, wave transit time."""
+    S: Scales = material.scales
+    spec = scene.object
+    g = np.asarray(scene.gravity, dtype=float)
+    gnorm = float(np.linalg.norm(g))
+    down = g / gnorm if gnorm > 0 else np.array([0.0, 0.0, -1.0])
+    height = _object_height(model, -down)
+    rho = _object_density(model, material)
+    young = _material_young(material)
+    stiffness = spec.stiffness
+    if spec.load_ratio is not None:
+        if gnorm == 0:
+            raise InvalidInput("object.load_ratio", spec.load_ratio, "needs gravity (rho g H / E)")
+        stiffness = rho * gnorm * height / spec.load_ratio / young
+    omega, mu_min = _pair_omega(material, stiffness)
+    dt = scene.dt if scene.dt is not None else scene.dt_factor * material.dt / math.sqrt(stiffness)
+    pairs = _pairs(material, stiffness)
+    r0_min = min(q["r0"] for q in pairs)
+    pos = model.positions / S.length
+    return _Frame(scene=scene, model=model, material=material, g=g, gnorm=gnorm, down=down, height=height,
+                  density=rho, young=young, stiffness=stiffness, omega=omega, mu_min=mu_min, dt=dt,
+                  pairs=tuple(pairs), t_wave=height / (r0_min * S.length * omega / math.sqrt(2)),
+                  pos=pos - pos.mean(axis=0), velocity=np.asarray(spec.velocity, float) / S.velocity)
+
+
+def _damping(f: _Frame) -> tuple[dict, float]:
+    """The deck's damping (reduced) and the relaxation time, s: ``periods`` of the stiffest
+    pair unless given; friction's k_d = mu_min / time on every pair (dpd/tstat, eq. 8)."""
+    S, d = f.S, f.scene.damping
+    relax_time = d.time if d.time is not None else d.periods * 2 * math.pi / f.omega
+    damping = {"kind": d.kind, "time": relax_time / S.time, "seed": int(d.seed)}
+    if d.kind == "friction":
+        kd = (f.mu_min / S.mass) / (relax_time / S.time)
+        damping["pairs"] = [dict(i=q["i"], j=q["j"], gamma=PairwiseFriction(kd).dpd_gamma(q["r0"], d.cutoff * q["r0"]),
+                                 rc=d.cutoff * q["r0"]) for q in f.pairs]
+        damping["rc"] = max(x["rc"] for x in damping["pairs"])
+        damping["k_d"] = kd * S.mass / S.time
+    return damping, relax_time
+
+
+# --------------------------------------------------------------------------------------
+# the kinds: (phases, context entries, initial velocity)
+
+
+def _drop(f: _Frame, damping: dict):
+    """Floor just below the object; the fall from ``height`` (or the one of ``impact_ratio``)
+    done exactly into the initial velocity; impact, then the release (gravity and floor gone)."""
+    scene, S = f.scene, f.S
+    r0_min, g_red = f.r0_min, f.g / S.acceleration
+    wall = f.wall(scene.floor)
+    gap = 0.25 * r0_min  # start just above contact; the rest of the fall is done exactly
+    floor_level = float((f.pos @ f.up).min()) - wall[2] - gap
+    height = scene.height
+    if scene.impact_ratio is not None:
+        eps1 = f.material.pair(1, 1).epsilon * f.stiffness
+        height = scene.impact_ratio * eps1 / (float(f.model.masses.mean()) * f.gnorm)
+    h_red = max(height / S.length - gap, 0.0)
+    vel = f.velocity + f.down * math.sqrt(2 * float(np.linalg.norm(g_red)) * h_red)
+    extra = dict(floor=dict(style=scene.floor.style, eps=wall[0], sigma=wall[1], cutoff=wall[2],
+                            point=(f.up * floor_level).tolist(), normal=f.up.tolist()))
+    v_imp = float(np.linalg.norm(vel))
+    t_contact = gap / v_imp if v_imp > 0 else math.sqrt(2 * gap / float(np.linalg.norm(g_red)))
+    duration = scene.duration if scene.duration is not None else t_contact * S.time + 12 * f.t_wave
+    phases = [dict(name="impact", steps=f.steps(duration), begin=[])]
+    release = scene.release if scene.release is not None else 12 * f.t_wave
+    if release > 0:
+        phases.append(dict(name="release", steps=f.steps(release), begin=["gravity", "floor"]))
+    extra["height"] = height
+    return phases, extra, vel
+
+
+def _fall(f: _Frame, damping: dict):
+    """Gravity alone."""
+    duration = f.scene.duration if f.scene.duration is not None else 6 * f.t_wave
+    return [dict(name="fall", steps=f.steps(duration), begin=[])], {}, f.velocity
+
+
+def _compress(f: _Frame, damping: dict):
+    """Two plates along the vertical, the top one moving down at the strain rate; the strain
+    from the end slabs and the interior core (measured in the deck)."""
+    scene, S, r0_min = f.scene, f.S, f.r0_min
+    ez = f.up
+    lo, hi = float((f.pos @ ez).min()), float((f.pos @ ez).max())
+    wall = f.wall(scene.floor)
+    contact = _wall_contact(scene.floor, wall)
+    if scene.floor.cutoff is None and scene.floor.style != "harmonic":
+        # adhesive plates: the relaxed end faces are domed (~0.01 r0), and a purely repulsive
+        # plate touches only their centre -- a punch, not a uniform load (measured nu +28 % at
+        # small strain).  The wall's attractive tail out to half a layer holds every end-face
+        # particle, the next layer (0.7 r0 further) stays out of reach; laterally it is frictionless.
+        wall = (wall[0], wall[1], contact + 0.5 * r0_min)
+    rate = scene.strain_rate if scene.strain_rate is not None else scene.strain / (20 * f.t_wave)
+    length = hi - lo
+    duration = scene.duration if scene.duration is not None else scene.strain / rate
+    speed = rate * S.time * length  # reduced length / reduced time
+    # strain from the centres of mass of the two end slabs (1.5 r0 thick), so the
+    # plate contact's own compliance does not enter it
+    extra = dict(plates=dict(style=scene.floor.style, eps=wall[0], sigma=wall[1], cutoff=wall[2],
+                             bottom=lo - contact, top=hi + contact, speed=speed,
+                             cut_lo=lo + 1.5 * r0_min, cut_hi=hi - 1.5 * r0_min,
+                             mid_lo=0.5 * (lo + hi) - 0.6 * r0_min, mid_hi=0.5 * (lo + hi) + 0.6 * r0_min,
+                             core_half=0.25 * length + 0.1 * r0_min, half_gap=0.2 * r0_min,
+                             core_a=(lo + 0.25 * length - 0.6 * r0_min, lo + 0.25 * length + 0.6 * r0_min),
+                             core_b=(hi - 0.25 * length - 0.6 * r0_min, hi - 0.25 * length + 0.6 * r0_min)))
+    return [dict(name="compress", steps=f.steps(duration), begin=[])], extra, f.velocity
+
+
+def _volume(f: _Frame, damping: dict):
+    """Settle, then r0 -> r0' = s r0 with s = volume_ratio^(1/dimension) (paper §4.1.2)."""
+    scene, S = f.scene, f.S
+    s = scene.volume_ratio ** (1.0 / f.model.dimension)
+    settle = scene.duration if scene.duration is not None else 20 * f.t_wave
+    phases = [dict(name="settle", steps=f.steps(0.25 * settle), begin=[]),
+              dict(name="grow", steps=f.steps(settle), begin=["r0"])]
+    extra = dict(scaled_radii=[float(r) / S.length * s for r in f.material.radii], length_scale=s,
+                 scaled_damping=dict(damping, pairs=[dict(x, rc=x["rc"] * s) for x in damping["pairs"]])
+                 if damping["kind"] == "friction" else damping)
+    return phases, extra, f.velocity
+
+
+def _relax(f: _Frame, damping: dict):
+    """Damped relaxation."""
+    duration = f.scene.duration if f.scene.duration is not None else 30 * f.t_wave
+    return [dict(name="relax", steps=f.steps(duration), begin=[])], {}, f.velocity
+
+
+_KINDS = {"drop": _drop, "fall": _fall, "compress": _compress, "volume": _volume, "relax": _relax}
+
+
+def _obstacles(f: _Frame) -> list[dict]:
+    """The obstacles' regions, motions and walls, reduced."""
+    S, out = f.S, []
+    for k, ob in enumerate(f.scene.obstacles):
+        w = f.wall(ob.wall)
+        out.append(dict(id=f"ljw_tool{k}", shape=ob.shape, axis=ob.axis,
+                        center=(np.asarray(ob.center, float) / S.length).tolist(), radius=ob.radius / S.length,
+                        velocity=(np.asarray(ob.velocity, float) / S.velocity).tolist(),
+                        omega=ob.angular_velocity * S.time, pivot=(np.asarray(ob.pivot, float) / S.length).tolist(),
+                        rotation_axis=list(map(float, ob.rotation_axis)),
+                        style=ob.wall.style, eps=w[0], sigma=w[1], cutoff=w[2]))
+    return out
+
+
+def _number_phases(phases: list[dict]) -> int:
+    """Give each phase its step range (start, end); the total steps."""
+    start = 0
+    for ph in phases:
+        ph["start"], ph["end"] = start, start + ph["steps"]
+        start = ph["end"]
+    return start
+
+
+def _figures(f: _Frame, damping: dict, relax_time: float, steps: int, extra: dict) -> dict:
+    """The run's SI figures for the manifest."""
+    material, stiffness = f.material, f.stiffness
+    figures = dict(dt=f.dt, dt_recommended=material.dt / math.sqrt(stiffness), stiffness=stiffness,
+                   young_modulus=f.young * stiffness, object_height=f.height, density=f.density,
+                   omega_max=f.omega, wave_time=f.t_wave, relaxation_time=relax_time,
+                   load_ratio=f.density * f.gnorm * f.height / (f.young * stiffness),
+                   steps=steps, natoms=len(f.model), layer_spacing=_spacing(material) / math.sqrt(2.0))
+    if "height" in extra:
+        figures["height"] = extra["height"]
+        eps1 = material.pair(1, 1).epsilon * stiffness
+        figures["impact_ratio"] = float(f.model.masses.mean()) * f.gnorm * extra["height"] / eps1
+    if damping["kind"] == "friction":
+        figures["k_d"] = damping["k_d"]
+    return figures
+
+
+def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
+    """Everything the scene's deck needs, in reduced units, and the run's SI figures.
+
+    Parameters
+    ----------
+    scene : Scene
+    model : ParticleModel
+        The object, SI positions ``(n, 3) float``.
+    material : Material
+        Its pairs and scales (the deck runs in ``units lj`` with ``material.scales``).
+
+    Returns
+    -------
+    dict
+        ``deck``: the template's context (JSON-ready; the pair tables are added by
+        :func:`~ljworkflow.scene.run.prepare`), ``derived``: the SI figures,
+        ``positions``: ``(n, 3) float`` reduced positions centred at the centroid,
+        ``material``: the material at the scene's stiffness, ``scaled_material``: the same
+        with r0 scaled by the volume change (None for other kinds).
+    """
+    _check_dimension(scene, model, material)
+    f = _frame(scene, model, material)
+    S = f.S
+    damping, relax_time = _damping(f)
+    phases, extra, vel = _KINDS[scene.kind](f, damping)
+    extra["obstacles"] = _obstacles(f)
+    steps = _number_phases(phases)
+    g_red = f.g / S.acceleration
+    rc_max = max(q["rc"] for q in f.pairs)
+    o = scene.outputs
+    ctx = dict(
+        title=f"ljworkflow scene {scene.name} ({scene.kind})", scales=S.to_dict(), dimension=model.dimension,
+        boundary="m m m" if model.dimension == 3 else "m m p", pairs=list(f.pairs), rc_max=rc_max, damping=damping,
+        gravity=dict(magnitude=float(np.linalg.norm(g_red)), vector=f.down.tolist()) if f.gnorm > 0 else None,
+        velocity=vel.tolist(), dt=f.dt / S.time, phases=phases, minimize=bool(scene.minimize),
+        dump_every=int(o.dump_every), thermo_every=int(o.thermo_every), restart_every=int(o.restart_every),
+        guard_every=int(scene.guard_every), neighbor_skin=0.3 * f.r0_min, dx_max=scene.guard_displacement * f.r0_min,
+        box_pad=rc_max + 2.0, ntypes=material.ntypes, radii=[float(r) / S.length for r in material.radii],
+        kind=scene.kind, **extra)
+    run_material = scaled_material(material, f.stiffness)
+    return {"deck": ctx, "derived": _figures(f, damping, relax_time, steps, extra), "positions": f.pos,
+            "material": run_material,
+            "scaled_material": scaled_material(run_material, 1.0, extra["length_scale"])
+            if "length_scale" in extra else None}
+
+
+def render_deck(ctx: dict, restart: str | None = None, restart_step: int = 0) -> str:
+    """The deck text of a scene context (:func:`deck_context`'s ``deck``, or a manifest's).
+
+    Parameters
+    ----------
+    ctx : dict
+        The stored context, scales as a dict.
+    restart : str, optional
+        A restart file to continue from (``in.resume.lmp``): read_restart, the phases that
+        ended by ``restart_step`` only re-apply their changes, outputs appended.
+    restart_step : int
+        The restart file's step.
+
+    Returns
+    -------
+    str
+    """
+    scales = Scales.from_dict(ctx["scales"])
+    return engine.render(TEMPLATE, **{**ctx, "scales": scales}, restart=restart, restart_step=int(restart_step))
