@@ -40,8 +40,11 @@ from pathlib import Path
 from markupsafe import Markup
 
 from . import _runtime
+from .analysis import measure
+from .engine import integer, template_environment
 from .errors import ExecutableMissing, InvalidInput, RunDirectoryError, SbatchMissing, SchedulerError
 from .rundir import MANIFEST, RunDirectory, atomic_write_text, log_error, now, read_manifest, read_status
+from .scene.restarts import prepare_resume
 
 SUBMIT = "submit.sh"
 JOBS_LOG = "jobs.log"
@@ -122,8 +125,6 @@ def _finalize(value):
 
 @lru_cache(maxsize=1)
 def _jinja():
-    from .engine import integer, template_environment
-
     return template_environment(_finalize, autoescape=False, sh=_sh, int=integer)
 
 
@@ -210,9 +211,7 @@ def scene_resume_deck(run_dir) -> str:
     ``in.resume.lmp``: read_restart, finished phases skipped, outputs cut back to the restart
     step and appended) and return its name; ``in.lmp`` when there is no restart yet.
     Called by ``submit.sh`` inside the job, so a scene runs as a chain of jobs too."""
-    from . import scenes
-
-    return scenes.prepare_resume(run_dir)  # as scenes.run(resume=True) does
+    return prepare_resume(run_dir)  # as scene.run.run(resume=True) does
 
 
 # --------------------------------------------------------------------------------------
@@ -428,9 +427,7 @@ def collect(run_dir, figures: bool = True) -> dict:
         extra = {"error": st["error"]} if "error" in st else {}
         man = rd.manifest
         if figures and st["status"] == "complete" and man.get("kind") == "scene" and not man.get("figures"):
-            from .analysis import measure  # the figures an in-process scene run measures at its end
-
-            extra["figures"] = measure(rd.path)
+            extra["figures"] = measure(rd.path)  # the figures an in-process scene run measures at its end
         rd.set_status(st["status"], scheduler={"jobs": st["jobs"], **keep}, **extra)
     return st
 

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
+from pathlib import Path
+
+from ..errors import InvalidInput
 
 NAME = "run"
 HELP = "run a scene (SCENE.toml or a built-in: drop-elastic, drop-plastic, compress, volume-change, relax, free-fall)"
@@ -27,29 +30,27 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from .. import scenes
-    from ..errors import InvalidInput
+    # the package's stages load here, not at `ljw` start-up (every command module is imported for --help)
+    from ..cluster import write_submit
+    from ..scene.run import prepare, run as run_scene
+    from ..scene.spec import BUILTIN, resolve
 
     if args.resume:
-        man = scenes.run(None, args.out, np=args.np, resume=True)
+        man = run_scene(None, args.out, ranks=args.np, resume=True)
     else:
         if not args.scene:
             raise InvalidInput("SCENE", None, "give a scene file or a built-in name "
-                               f"({', '.join(sorted(scenes.BUILTIN))}), or --resume")
-        scene = scenes.resolve(args.scene)
+                               f"({', '.join(sorted(BUILTIN))}), or --resume")
+        scene = resolve(args.scene)
         if args.object:
-            from pathlib import Path
-
             scene = replace(scene, object=replace(scene.object, fill=str(Path(args.object).absolute())))
         if args.deck_only:
-            rd = scenes.prepare(scene, args.out, overwrite=args.overwrite)
-            from ..cluster import write_submit
-
+            rd = prepare(scene, args.out, overwrite=args.overwrite)
             write_submit(rd.path, ntasks=args.np, nodes=args.nodes, time=args.time, partition=args.partition,
                          account=args.account)
             man = rd.update(status="prepared")
         else:
-            man = scenes.run(scene, args.out, np=args.np, overwrite=args.overwrite)
+            man = run_scene(scene, args.out, ranks=args.np, overwrite=args.overwrite)
     summary = {"status": man.get("status"), "path": str(args.out), "figures": man.get("figures", {})}
     if args.json:
         print(json.dumps(summary, indent=2, default=str))

@@ -16,7 +16,7 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    from .. import cluster
+    from .. import cluster  # loads the scene stage: here, not at `ljw` start-up (--help imports every command)
 
     st = cluster.collect(args.directory) if args.collect else cluster.status(args.directory)
     if args.json:

@@ -18,7 +18,7 @@ from ..errors import InvalidInput
 from ..particles import ParticleModel
 from ..potentials import PairwiseFriction
 from ..units import Scales
-from .objects import _material_young, _object_density, _object_height, _pair_omega, _spacing, scaled_material
+from .objects import bulk_young, object_density, object_height, _pair_omega, kernel_spacing, scaled_material
 from .spec import Scene, Wall
 
 TEMPLATE = "scene_deck.j2"
@@ -131,9 +131,9 @@ def _frame(scene: Scene, model: ParticleModel, material) -> _Frame:
     g = np.asarray(scene.gravity, dtype=float)
     gnorm = float(np.linalg.norm(g))
     down = g / gnorm if gnorm > 0 else np.array([0.0, 0.0, -1.0])
-    height = _object_height(model, -down)
-    rho = _object_density(model, material)
-    young = _material_young(material)
+    height = object_height(model, -down)
+    rho = object_density(model, material)
+    young = bulk_young(material)
     stiffness = spec.stiffness
     if spec.load_ratio is not None:
         if gnorm == 0:
@@ -284,7 +284,7 @@ def _figures(f: _Frame, damping: dict, relax_time: float, steps: int, extra: dic
                    young_modulus=f.young * stiffness, object_height=f.height, density=f.density,
                    omega_max=f.omega, wave_time=f.t_wave, relaxation_time=relax_time,
                    load_ratio=f.density * f.gnorm * f.height / (f.young * stiffness),
-                   steps=steps, natoms=len(f.model), layer_spacing=_spacing(material) / math.sqrt(2.0))
+                   steps=steps, natoms=len(f.model), layer_spacing=kernel_spacing(material) / math.sqrt(2.0))
     if "height" in extra:
         figures["height"] = extra["height"]
         eps1 = material.pair(1, 1).epsilon * stiffness

@@ -146,8 +146,21 @@ def _pair_omega(material, stiffness: float) -> tuple[float, float]:
     return om, mu_min
 
 
-def _object_height(model: ParticleModel, axis: np.ndarray) -> float:
-    """Extent of the object along ``axis`` (unit vector), particle radii included, m."""
+def object_height(model: ParticleModel, axis: np.ndarray) -> float:
+    """Extent of the object along ``axis``, particle radii included.
+
+    Parameters
+    ----------
+    model : ParticleModel
+        SI positions ``(n, 3) float``.
+    axis : (3,) float
+        Unit vector.
+
+    Returns
+    -------
+    float
+        m.
+    """
     h = model.positions @ axis
     return float(h.max() - h.min() + 2 * model.radii.max())
 
@@ -156,18 +169,49 @@ def _packing(material) -> str:
     return default_packing(material.scales.dimension)
 
 
-def _object_density(model: ParticleModel, material) -> float:
-    """kg/m^3 (2D: kg/m^2): mean mass over the packing's volume (area) per particle."""
-    return float(model.masses.mean() / volume_per_particle(_packing(material), _spacing(material)))
+def object_density(model: ParticleModel, material) -> float:
+    """Mean mass over the packing's volume (2D: area) per particle.
+
+    Parameters
+    ----------
+    model : ParticleModel
+    material : Material
+
+    Returns
+    -------
+    float
+        kg/m^3 (2D: kg/m^2).
+    """
+    return float(model.masses.mean() / volume_per_particle(_packing(material), kernel_spacing(material)))
 
 
-def _spacing(material) -> float:
-    """Nearest-neighbour distance of the kernel pair's packing (fcc; 2D hexagonal) at zero pressure, m."""
+def kernel_spacing(material) -> float:
+    """Nearest-neighbour distance of the kernel pair's packing (fcc; 2D hexagonal) at zero pressure.
+
+    Parameters
+    ----------
+    material : Material
+
+    Returns
+    -------
+    float
+        m.
+    """
     p = material.pair(material.ntypes, material.ntypes)
     return float(equilibrium_spacing(p.potential, p.rc, _packing(material)))
 
 
-def _material_young(material) -> float:
-    """Isotropic (VRH) Young modulus of the kernel pair's packing, Pa (2D: N/m): the bulk stiffness."""
+def bulk_young(material) -> float:
+    """Isotropic (VRH) Young modulus of the kernel pair's packing: the bulk stiffness.
+
+    Parameters
+    ----------
+    material : Material
+
+    Returns
+    -------
+    float
+        Pa (2D: N/m).
+    """
     p = material.pair(material.ntypes, material.ntypes)
     return float(elastic_constants(p.potential, p.rc, _packing(material)).young)

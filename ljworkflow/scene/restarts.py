@@ -15,7 +15,7 @@ DECK = "in.lmp"
 RESUME_DECK = "in.resume.lmp"
 DUMP = "traj.lammpstrj"
 THERMO = "thermo.csv"
-_RESTART = re.compile(r"^restart\.(\d+)$")
+RESTART_FILE = re.compile(r"^restart\.(\d+)$")
 
 
 def latest_restart(out: str | os.PathLike) -> tuple[str, int] | None:
@@ -33,7 +33,7 @@ def latest_restart(out: str | os.PathLike) -> tuple[str, int] | None:
     """
     best = None
     for p in Path(out).iterdir():
-        m = _RESTART.match(p.name)
+        m = RESTART_FILE.match(p.name)
         if m and (best is None or int(m.group(1)) > best[1]):
             best = (p.name, int(m.group(1)))
     return best
@@ -56,7 +56,7 @@ def prune_restarts(out: str | os.PathLike, keep: int, protect=()) -> list[str]:
     list of str
         The deleted names.
     """
-    found = sorted((int(m.group(1)), p) for p in Path(out).iterdir() if (m := _RESTART.match(p.name)))
+    found = sorted((int(m.group(1)), p) for p in Path(out).iterdir() if (m := RESTART_FILE.match(p.name)))
     gone = [p for _, p in found[:max(0, len(found) - int(keep))] if p.name not in set(protect)]
     for p in gone:
         p.unlink(missing_ok=True)

@@ -31,7 +31,7 @@ from ..rundir import RunDirectory, atomic_write_text, now
 from ..tables import write_tables
 from .deck import deck_context, render_deck
 from .objects import load_object
-from .restarts import _RESTART, DECK, DUMP, RESUME_DECK, THERMO, latest_restart, prepare_resume, prune_restarts, \
+from .restarts import RESTART_FILE, DECK, DUMP, RESUME_DECK, THERMO, latest_restart, prepare_resume, prune_restarts, \
     restart_keep
 from .spec import BUILTIN, Scene, resolve
 
@@ -60,7 +60,7 @@ def prepare(scene: Scene, out: str | os.PathLike, model: ParticleModel | None = 
         model, material = load_object(scene.object)
     rd = RunDirectory.create(out, overwrite=overwrite)
     for p in rd.path.iterdir():  # a fresh deck never mixes with an older run's outputs
-        if p.is_file() and (_RESTART.match(p.name) or p.name in (DUMP, THERMO, "log.lammps", RESUME_DECK,
+        if p.is_file() and (RESTART_FILE.match(p.name) or p.name in (DUMP, THERMO, "log.lammps", RESUME_DECK,
                                                                    "final.data", "initial.data")):
             p.unlink()
     c = deck_context(scene, model, material)
