@@ -5,7 +5,6 @@ Tests marked ``slurm`` need a running one-node cluster (``bash .ci/slurm-up.sh``
 """
 
 import hashlib
-import importlib.util
 import json
 import re
 import shutil
@@ -166,8 +165,6 @@ def test_sbatch_wait_matches_inprocess_run(tmp_path, np_=2):
     assert read_manifest(rd.path)["status"] == "complete" and read_status(rd.path)["status"] == "complete"
 
 
-_HAS_SCENES = importlib.util.find_spec("ljworkflow.cli.run") is not None
-
 
 def drop_via_sbatch(tmp_path, collect_args=("--collect",)):
     """The drop scene prepared by `ljw run --deck-only --np 2`, submitted with sbatch, and the
@@ -190,7 +187,6 @@ def drop_via_sbatch(tmp_path, collect_args=("--collect",)):
 
 @pytest.mark.slurm
 @needs_slurm
-@pytest.mark.skipif(not _HAS_SCENES, reason="ljw run (scenes) not available")
 def test_drop_scene_via_sbatch_matches_inprocess_and_postprocesses_alike(tmp_path):
     ref, out, st = drop_via_sbatch(tmp_path, collect_args=())
     assert st["status"] == "complete" and st["job_state"] == "COMPLETED", st
@@ -214,7 +210,6 @@ def test_drop_scene_via_sbatch_matches_inprocess_and_postprocesses_alike(tmp_pat
 @pytest.mark.slow
 @pytest.mark.slurm
 @needs_slurm
-@pytest.mark.skipif(not _HAS_SCENES, reason="ljw run (scenes) not available")
 def test_collect_gives_a_cluster_scene_the_figures_of_an_inprocess_run(tmp_path):
     ref, out, st = drop_via_sbatch(tmp_path)  # ljw status --collect measures (~15 s here)
     assert st["status"] == "complete", st
@@ -378,7 +373,6 @@ def test_run_longer_than_wall_time_continues_as_a_job_chain(tmp_path):
 @pytest.mark.slow
 @pytest.mark.slurm
 @needs_slurm
-@pytest.mark.skipif(not _HAS_SCENES, reason="ljw run (scenes) not available")
 def test_cancelled_scene_resumes_through_its_restart_files(tmp_path):
     """The drop scene cancelled mid-run and submitted again continues from its newest restart
     (the scenes stage's resume deck), and ends where the uninterrupted run ends."""

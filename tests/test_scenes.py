@@ -115,7 +115,11 @@ def test_guard_stops_too_large_a_time_step(tmp_path):
     with pytest.raises(UnstableSimulation) as info:
         scenes.run(sc, tmp_path / "u")
     err = info.value
-    assert err.step is not None and err.step >= 0
+    # the step is the guard's own: the halt LAMMPS reports, on one of its check steps (not the
+    # thermo fallback, nor step 0: the drop starts stable)
+    halt = re.search(r"Fix halt condition for fix-id ljw_\w+ met on step (\d+)", (tmp_path / "u" / "log.lammps").read_text())
+    assert halt and err.step == int(halt.group(1)) > 0
+    assert err.step % sc.guard_every == 0 and f"at step {err.step}:" in str(err)
     man = json.loads((tmp_path / "u" / "manifest.json").read_text())
     assert err.suggested_dt < man["derived"]["dt"]
     assert err.suggested_dt <= man["derived"]["dt_recommended"] * 1.0000001
@@ -127,8 +131,8 @@ def test_inprocess_and_mpirun_give_the_same_trajectory(tmp_path):
     sc = scenes.builtin("drop-elastic", object=replace(scenes.BUILTIN["drop-elastic"].object, size=3.0),
                         duration=0.004, release=0.0)
     scenes.run(sc, tmp_path / "a", measure_figures=False)
-    scenes.run(sc, tmp_path / "b", mpirun=True, np=1, measure_figures=False)
-    scenes.run(sc, tmp_path / "c", np=2, measure_figures=False)
+    scenes.run(sc, tmp_path / "b", mpirun=True, ranks=1, measure_figures=False)
+    scenes.run(sc, tmp_path / "c", ranks=2, measure_figures=False)
     a, b, c = (read_data(tmp_path / k / "final.data") for k in "abc")
     assert np.array_equal(a.positions, b.positions)  # same binary, same deck: bit for bit
     # 2 ranks sum forces in another order: round-off only (relative to the spacing)
@@ -229,6 +233,54 @@ def test_scene_files_and_bad_input(tmp_path):
         scenes.load_scene(bad)
     with pytest.raises(InvalidInput, match="built-in"):
         scenes.resolve("no-such-scene")
+
+
+@pytest.mark.parametrize("changes, field", [
+    (dict(strain=0.0), "strain"),  # strain / rate: a division by zero
+    (dict(strain_rate=0.0), "strain_rate"),
+    (dict(guard_every=0), "guard_every"),  # would reach `fix halt 0`
+    (dict(dt=0.0), "dt"),  # steps = duration / dt
+    (dict(dt=float("nan")), "dt"),
+    (dict(duration=-1.0), "duration"),
+    (dict(dt_factor=float("inf")), "dt_factor"),
+    (dict(height=-0.01), "height"),
+    (dict(release=float("nan")), "release"),
+    (dict(volume_ratio=0.0), "volume_ratio"),
+    (dict(guard_displacement=0.0), "guard_displacement"),
+    (dict(gravity=(0.0, 0.0, float("nan"))), "gravity"),
+    (dict(outputs=dict(dump_every=0)), "outputs.dump_every"),
+    (dict(outputs=dict(restart_keep=-1)), "outputs.restart_keep"),
+    (dict(damping=dict(time=0.0)), "damping.time"),  # k_d = mu / time
+    (dict(damping=dict(periods=0.0)), "damping.periods"),
+    (dict(damping=dict(cutoff=1.0)), "damping.cutoff"),  # dpd/tstat weight zero at r0: gamma infinite
+    (dict(damping=dict(seed=0)), "damping.seed"),
+    (dict(object=dict(load_ratio=0.0)), "object.load_ratio"),  # stiffness = ... / load_ratio
+    (dict(object=dict(stiffness=0.0)), "object.stiffness"),  # dt / sqrt(stiffness)
+    (dict(object=dict(size=-2.0)), "object.size"),
+    (dict(object=dict(particle_radius=float("nan"))), "object.particle_radius"),
+    (dict(floor=dict(sigma=0.0)), "wall sigma"),
+])
+def test_bad_scene_values_fail_before_any_run(tmp_path, changes, field):
+    # each value reaches a division or a deck line: InvalidInput names it and the fix, from the
+    # TOML file as from Python, before a run directory exists
+    subs = {"outputs": scenes.Outputs, "damping": scenes.Damping, "object": scenes.ObjectSpec, "floor": scenes.Wall}
+    with pytest.raises(InvalidInput, match=re.escape(f"invalid {field} = ")) as info:
+        kw = {k: subs[k](**v) if k in subs else v for k, v in changes.items()}
+        scenes.run(scenes.builtin("compress", **kw), tmp_path / "run")
+    assert "must be" in str(info.value)
+    assert not (tmp_path / "run").exists()
+    toml = "\n".join(f"{k} = {_toml(v)}" for k, v in changes.items() if k not in subs)
+    toml += "".join(f"\n[{k}]\n" + "\n".join(f"{a} = {_toml(b)}" for a, b in v.items())
+                    for k, v in changes.items() if k in subs)
+    (tmp_path / "bad.toml").write_text('kind = "compress"\n' + toml + "\n")
+    with pytest.raises(InvalidInput, match=re.escape(f"invalid {field} = ")):
+        scenes.load_scene(tmp_path / "bad.toml")
+
+
+def _toml(v) -> str:
+    if isinstance(v, tuple):
+        return "[" + ", ".join(map(_toml, v)) + "]"
+    return {"nan": "nan", "inf": "inf"}.get(repr(v), repr(v))
 
 
 def test_non_integer_exponents_run_through_pair_tables(tmp_path):
