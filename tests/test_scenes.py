@@ -111,20 +111,27 @@ def test_volume_change_reaches_the_target_ratio(tmp_path):
 
 
 def test_guard_stops_too_large_a_time_step(tmp_path):
-    sc = scenes.builtin("drop-elastic", dt_factor=8.0, object=replace(scenes.BUILTIN["drop-elastic"].object, size=3.0))
+    # no floor: the guard's own halt, reported at its step (one of the guard's check steps)
+    sc = scenes.builtin("free-fall", dt_factor=8.0, object=scenes.ObjectSpec(size=3.0))
     with pytest.raises(UnstableSimulation) as info:
         scenes.run(sc, tmp_path / "u")
     err = info.value
-    # the step is the guard's own: the halt LAMMPS reports, on one of its check steps (not the
-    # thermo fallback, nor step 0: the drop starts stable)
     halt = re.search(r"Fix halt condition for fix-id ljw_\w+ met on step (\d+)", (tmp_path / "u" / "log.lammps").read_text())
-    assert halt and err.step == int(halt.group(1)) > 0
-    assert err.step % sc.guard_every == 0 and f"at step {err.step}:" in str(err)
+    assert halt and err.step == int(halt.group(1)) > 0 and err.step % sc.guard_every == 0
+    assert f"unstable simulation at step {err.step}:" in str(err)
     man = json.loads((tmp_path / "u" / "manifest.json").read_text())
     assert err.suggested_dt < man["derived"]["dt"]
     assert err.suggested_dt <= man["derived"]["dt_recommended"] * 1.0000001
     assert "reduce the time step" in str(err)
-    assert read_status(tmp_path / "u")["status"] == "failed"
+    assert read_status(tmp_path / "u")["status"] == "failed" and man["failed_step"] == err.step
+    # a drop at 8x dt: a particle goes through the floor before the guard's check; LAMMPS names
+    # no step, so the step is the last thermo row's and the message says it is a lower bound
+    sc = scenes.builtin("drop-elastic", dt_factor=8.0, object=replace(scenes.BUILTIN["drop-elastic"].object, size=3.0))
+    with pytest.raises(UnstableSimulation) as info:
+        scenes.run(sc, tmp_path / "d")
+    last = int(analysis.read_thermo(tmp_path / "d")["step"][-1])
+    assert info.value.step == last and f"after step {last} (its last thermo row)" in str(info.value)
+    assert "went through a floor" in str(info.value)
 
 
 def test_inprocess_and_mpirun_give_the_same_trajectory(tmp_path):

@@ -98,11 +98,13 @@ def _unstable(exc: LammpsError, rd: RunDirectory) -> UnstableSimulation:
     suggested = None if dt is None else min(0.5 * dt, dt_rec or dt)
     m = _HALT.search(exc.lammps_message or "")
     step = int(m.group(2)) if m else getattr(exc, "step", None)
-    if step is None:  # not the guard: the last step the thermo output reached
+    when = f"at step {step}"
+    if step is None:  # not the guard: the last step the thermo output reached, a lower bound
         try:
             step = int(analysis.read_thermo(rd.path)["step"][-1])
         except (InvalidInput, IndexError, StopIteration):
             step = 0
+        when = f"after step {step} (its last thermo row)"
     what = {"ljw_guard": "non-finite energy", "ljw_jumps": "a per-step displacement (from speed or force) above "
             f"{deck.get('dx_max', 0):.3g} reduced lengths"}.get(m.group(1) if m else "", None)
     if what is None and "outside surface of region" in (exc.lammps_message or ""):
@@ -110,7 +112,7 @@ def _unstable(exc: LammpsError, rd: RunDirectory) -> UnstableSimulation:
     if what is None:
         what = "lost atoms" if isinstance(exc, LostAtoms) else f"the particles flew apart ({exc.lammps_message})"
     sugg = f"{suggested:.4g} s" if suggested else "a smaller one"
-    return UnstableSimulation(f"unstable simulation at step {step}: {what}", exc.log_path,
+    return UnstableSimulation(f"unstable simulation {when}: {what}", exc.log_path,
                               f"reduce the time step (dt = {dt:.4g} s; try dt = {sugg})" if dt else "reduce the time step",
                               step=step, suggested_dt=suggested)
 
