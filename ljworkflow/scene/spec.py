@@ -9,6 +9,7 @@ that reaches a division or a deck line is checked here, so a bad input fails wit
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -23,33 +24,33 @@ WALL_STYLES = ("lj93", "lj126", "lj1043", "colloid", "harmonic")
 DAMPING_KINDS = ("none", "langevin", "friction")
 
 
-def _positive(name: str, value, what: str, optional: bool = False):
-    """``value`` a finite number > 0 (or None when ``optional``); InvalidInput saying ``what`` it is."""
-    if optional and value is None:
-        return
-    if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
-        raise InvalidInput(name, value, f"must be a finite number > 0 ({what})"
-                           + ("; leave it out for the automatic value" if optional else ""))
+def _number(value) -> bool:
+    """A finite real number (numpy's included), not a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
-def _non_negative(name: str, value, what: str, optional: bool = False):
-    """``value`` a finite number >= 0 (or None when ``optional``)."""
+def _positive(name: str, value, what: str, optional: bool = False, zero: bool = False):
+    """``value`` a finite number > 0 (>= 0 with ``zero``; None allowed when ``optional``);
+    otherwise InvalidInput saying ``what`` it is."""
     if optional and value is None:
         return
-    if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value >= 0):
-        raise InvalidInput(name, value, f"must be a finite number >= 0 ({what})"
+    if not (_number(value) and (value >= 0 if zero else value > 0)):
+        raise InvalidInput(name, value, f"must be a finite number {'>=' if zero else '>'} 0 ({what})"
                            + ("; leave it out for the automatic value" if optional else ""))
 
 
 def _steps(name: str, value, what: str):
     """``value`` a whole number of steps >= 1."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or int(value) < 1:
+    if not (_number(value) and int(value) >= 1):
         raise InvalidInput(name, value, f"must be >= 1 step ({what})")
 
 
 def _vector(name: str, value, what: str):
     """``value`` three finite numbers."""
-    v = np.asarray(value, dtype=float) if isinstance(value, (tuple, list)) else None
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        v = None
     if v is None or v.shape != (3,) or not np.all(np.isfinite(v)):
         raise InvalidInput(name, value, f"must be three finite numbers ({what})")
 
@@ -136,8 +137,7 @@ class Obstacle:
             raise InvalidInput("obstacle shape", self.shape, "sphere or cylinder")
         if self.axis not in ("x", "y", "z"):
             raise InvalidInput("obstacle axis", self.axis, "x, y or z")
-        if not self.radius > 0:
-            raise InvalidInput("obstacle radius", self.radius, "m, > 0")
+        _positive("obstacle radius", self.radius, "m")
         if self.wall.style not in WALL_STYLES:
             raise InvalidInput("obstacle wall style", self.wall.style, f"one of {WALL_STYLES} (fix wall/region styles)")
         for name in ("center", "velocity", "rotation_axis", "pivot"):
@@ -168,10 +168,10 @@ class Damping:
             raise InvalidInput("damping kind", self.kind, f"one of {DAMPING_KINDS}")
         _positive("damping.time", self.time, "s, the velocity relaxation time", optional=True)
         _positive("damping.periods", self.periods, "periods of the stiffest pair vibration, e.g. 10")
-        if not (isinstance(self.cutoff, (int, float)) and math.isfinite(self.cutoff) and self.cutoff > 1):
+        if not (_number(self.cutoff) and self.cutoff > 1):
             # the dpd/tstat weight (1 - r/rc)^2 must not vanish at the contact r0
             raise InvalidInput("damping.cutoff", self.cutoff, "must be > 1 (the friction range in units of r0, e.g. 1.5)")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 1:
+        if not (isinstance(self.seed, numbers.Integral) and not isinstance(self.seed, bool) and self.seed >= 1):
             raise InvalidInput("damping.seed", self.seed, "must be a whole number >= 1 (LAMMPS random seed)")
 
 
@@ -237,10 +237,10 @@ class Scene:
         _positive("duration", self.duration, "s of the main phase", optional=True)
         _positive("dt", self.dt, "s, the time step", optional=True)
         _positive("dt_factor", self.dt_factor, "the factor on the recommended time step, e.g. 0.5")
-        _non_negative("height", self.height, "m, the drop height")
-        _non_negative("impact_ratio", self.impact_ratio, "impact energy per particle / pair energy, e.g. 0.05",
-                      optional=True)
-        _non_negative("release", self.release, "s of the release phase; 0: none", optional=True)
+        _positive("height", self.height, "m, the drop height", zero=True)
+        _positive("impact_ratio", self.impact_ratio, "impact energy per particle / pair energy, e.g. 0.05",
+                  optional=True, zero=True)
+        _positive("release", self.release, "s of the release phase; 0: none", optional=True, zero=True)
         _positive("strain", self.strain, "the compression's strain, e.g. 0.01")
         _positive("strain_rate", self.strain_rate, "1/s", optional=True)
         _positive("volume_ratio", self.volume_ratio, "V'/V of a volume change, e.g. 1.2")
