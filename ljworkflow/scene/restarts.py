@@ -64,7 +64,18 @@ def prune_restarts(out: str | os.PathLike, keep: int, protect=()) -> list[str]:
 
 
 def restart_keep(manifest: dict) -> int:
-    """``outputs.restart_keep`` of a scene manifest (the default when absent)."""
+    """How many restart files a scene run keeps.
+
+    Parameters
+    ----------
+    manifest : dict
+        A scene run directory's manifest.
+
+    Returns
+    -------
+    int
+        Its ``scene.outputs.restart_keep``, the default when absent.
+    """
     return int(manifest.get("scene", {}).get("outputs", {}).get("restart_keep", Outputs.restart_keep))
 
 

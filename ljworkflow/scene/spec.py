@@ -249,12 +249,34 @@ class Scene:
                   "of r0, e.g. 0.05")
 
     def to_dict(self) -> dict:
-        """The scene as plain dicts and lists (:func:`dataclasses.asdict`), as the manifest stores it."""
+        """The scene as the manifest stores it.
+
+        Returns
+        -------
+        dict
+            Plain dicts and lists (:func:`dataclasses.asdict`); :meth:`from_dict` reads it back.
+        """
         return asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> "Scene":
-        """A Scene from :meth:`to_dict`'s form (or a TOML file's tables); unknown keys are an InvalidInput."""
+        """A Scene from :meth:`to_dict`'s form or a TOML file's tables.
+
+        Parameters
+        ----------
+        d : dict
+            Keys as :class:`Scene`; ``object``, ``damping``, ``outputs``, ``floor`` as dicts,
+            ``obstacles`` a list of dicts; lists become tuples.
+
+        Returns
+        -------
+        Scene
+
+        Raises
+        ------
+        InvalidInput
+            An unknown key (naming the known ones) or a value out of range.
+        """
         subs = {"object": ObjectSpec, "damping": Damping, "outputs": Outputs, "floor": Wall}
         known = {f.name for f in fields(cls)}
         bad = sorted(set(d) - known)
