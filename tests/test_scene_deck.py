@@ -8,6 +8,7 @@ from dataclasses import replace
 import pytest
 
 from ljworkflow import engine, scenes
+from ljworkflow.errors import InvalidInput
 from ljworkflow.tables import friction_overlay, write_tables
 from ljworkflow.targets import derive
 
@@ -78,3 +79,16 @@ def test_volume_change_rewrites_only_the_pair_coefficients(tmp_path):
     man = scenes.prepare(replace(sc, name="v2"), tmp_path / "v2").manifest
     ends = [ph["end"] for ph in man["deck"]["phases"]]
     assert ends == sorted(ends) and ends[-1] == man["derived"]["steps"]
+
+
+def test_a_drop_without_gravity_needs_a_velocity(tmp_path):
+    # height and contact time divide by g: a drop without it fails on creation, naming the fix
+    with pytest.raises(InvalidInput, match="needs gravity"):
+        scenes.builtin("drop-elastic", gravity=(0.0, 0.0, 0.0), object=scenes.ObjectSpec(size=3.0))
+    with pytest.raises(InvalidInput, match="never reaches the floor"):
+        scenes.builtin("drop-elastic", gravity=(0.0, 0.0, 0.0), impact_ratio=None,
+                       object=scenes.ObjectSpec(size=3.0))
+    # thrown at the floor instead: the deck is written
+    sc = scenes.builtin("drop-elastic", gravity=(0.0, 0.0, 0.0), impact_ratio=None,
+                        object=scenes.ObjectSpec(size=3.0, velocity=(0.0, 0.0, -0.1)))
+    assert "ljw_floor" in _deck(tmp_path, sc)

@@ -244,6 +244,14 @@ class Scene:
         _positive("strain", self.strain, "the compression's strain, e.g. 0.01")
         _positive("strain_rate", self.strain_rate, "1/s", optional=True)
         _positive("volume_ratio", self.volume_ratio, "V'/V of a volume change, e.g. 1.2")
+        if self.kind == "drop" and not np.any(np.asarray(self.gravity, float)):
+            # the drop height and the time to contact come from g
+            if self.impact_ratio is not None or self.height:
+                raise InvalidInput("gravity", self.gravity, "a drop from a height needs gravity, e.g. "
+                                   "[0, 0, -9.81]; or give object.velocity and no height / impact_ratio")
+            if not np.any(np.asarray(self.object.velocity, float)):
+                raise InvalidInput("gravity", self.gravity, "the object never reaches the floor: give gravity, "
+                                   "e.g. [0, 0, -9.81], or an object.velocity towards the floor")
         _steps("guard_every", self.guard_every, "steps between the stability guard's checks, e.g. 5")
         _positive("guard_displacement", self.guard_displacement, "the largest step's displacement in units "
                   "of r0, e.g. 0.05")
