@@ -185,20 +185,26 @@ def object_density(model: ParticleModel, material) -> float:
     return float(model.masses.mean() / volume_per_particle(_packing(material), kernel_spacing(material)))
 
 
+def _kernel(material) -> tuple:
+    """(potential, cutoff, packing) of the kernel pair (the last type's)."""
+    p = material.pair(material.ntypes, material.ntypes)
+    return p.potential, p.rc, _packing(material)
+
+
 def kernel_spacing(material) -> float:
     """Nearest-neighbour distance of the kernel pair's packing (fcc; 2D hexagonal) at zero pressure.
 
     Parameters
     ----------
     material : Material
+        Its kernel pair (the last type's) and dimension.
 
     Returns
     -------
     float
         m.
     """
-    p = material.pair(material.ntypes, material.ntypes)
-    return float(equilibrium_spacing(p.potential, p.rc, _packing(material)))
+    return float(equilibrium_spacing(*_kernel(material)))
 
 
 def bulk_young(material) -> float:
@@ -207,11 +213,11 @@ def bulk_young(material) -> float:
     Parameters
     ----------
     material : Material
+        As stored (stiffness 1): a scene's stiffness multiplies the result.
 
     Returns
     -------
     float
         Pa (2D: N/m).
     """
-    p = material.pair(material.ntypes, material.ntypes)
-    return float(elastic_constants(p.potential, p.rc, _packing(material)).young)
+    return float(elastic_constants(*_kernel(material)).young)
