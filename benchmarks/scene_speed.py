@@ -2,7 +2,7 @@
 side by side with bare ``lmp`` on the same deck.
 
 For each rank count k in (1, 2), alternating, ``repeats`` times:
-  * scene path: ``scenes.run(scene, np=k)`` (prepare + run; in-process for k = 1, mpirun for k = 2);
+  * scene path: ``scenes.run(scene, ranks=k)`` (prepare + run; in-process for k = 1, mpirun for k = 2);
   * bare: ``mpirun -np k lmp -in in.lmp`` on the deck the scene path prepared.
 Share inside LAMMPS, two ways: bare wall / scene-path wall (what the same deck costs
 without Python; noisy on a shared machine) and, within one scene-path run, the deck
@@ -57,7 +57,7 @@ def main(argv=None):
             for k in (1, 2):
                 out = Path(tmp) / f"s{k}_{rep}"
                 t0 = time.perf_counter()
-                scenes.run(sc, out, np=k, overwrite=True, measure_figures=False)
+                scenes.run(sc, out, ranks=k, overwrite=True, measure_figures=False)
                 t_scene = time.perf_counter() - t0
                 man = read_manifest(out)
                 steps = man["derived"]["steps"]

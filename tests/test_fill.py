@@ -385,12 +385,12 @@ def test_mesh_fill_meets_the_figures(tmp_path):
     assert a["centres_outside"] == 0 and a["max_crossing"] < 0.25
     assert a["misses"] == [], a["misses"]
     d = tmp_path / "mesh"
-    grown = read_data(d / "grown.data", Scales(dimension=3))
+    grown = read_data(d / "grown.data", dimension=3)
     gappy = grown.select(np.arange(len(grown)) % 10 != 3)
-    write_data(gappy, d / "grown.data", Scales(dimension=3), ntypes=2)
+    write_data(gappy, d / "grown.data", ntypes=2)
     with Simulation(d) as sim:
         sim.file("in.lmp")
-    assert sorted(read_data(d / "object.data", Scales(dimension=3)).ids.tolist()) == sorted(gappy.ids.tolist())
+    assert sorted(read_data(d / "object.data", dimension=3).ids.tolist()) == sorted(gappy.ids.tolist())
 
 
 @pytest.mark.slow
@@ -630,7 +630,7 @@ def test_a_change_relaxes_in_a_sub_system_as_in_the_whole_object(tmp_path, monke
     F.fill(mesh, R_SKIN, 1, "lattice", out=tmp_path / "m", progress=False, samples=4000)
     rd, setup, walls, shape, _, lays, _, ntypes, *_ = args["a"]
     near = fpolish.sub_system(rd, setup, walls, lays, ntypes, args["k"]["cutoffs"], args["a"][-1])
-    model = read_data(tmp_path / "m" / "object.data", Scales(dimension=3))
+    model = read_data(tmp_path / "m" / "object.data", dimension=3)  # reduced, as the polish holds it
     model = model.select(np.argsort(model.ids))
     r = lays[0].radius
     outer = np.argsort(shape.depth(model.positions))[:200]

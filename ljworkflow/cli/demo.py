@@ -42,7 +42,7 @@ def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth"
                                overwrite=True, progress=True)
         times["fill"] = time.perf_counter() - t
         t = time.perf_counter()
-        drop = scenes.drop(rd.path / "fill", kind="elastic", out=rd.path / "drop", np=ranks)
+        drop = scenes.drop(rd.path / "fill", kind="elastic", out=rd.path / "drop", ranks=ranks)
         times["drop"] = time.perf_counter() - t
         t = time.perf_counter()
         from ..trajectory import frame_model
