@@ -1,9 +1,10 @@
 """ljworkflow: physically based particle models of real objects, simulated with LAMMPS.
 
 Stages follow Amrani, Beuve, Jaillet & Shariat, "Physically based modelling with particle
-systems": potentials -> targets -> tables -> shapes -> fill -> scenes -> skin -> surface
--> render.  Plain frozen dataclasses travel between stages; LAMMPS sits behind
-:mod:`ljworkflow.engine`.
+systems": potentials -> targets -> tables -> geometry -> filling -> scene -> skin -> surface
+-> render (``shapes``, ``fill`` and ``scenes`` are the API's names of geometry, filling and
+scene).  Plain frozen dataclasses travel between stages; particle models say whether they hold
+SI or reduced values (:mod:`ljworkflow.particles`); LAMMPS sits behind :mod:`ljworkflow.engine`.
 """
 
 from importlib.metadata import PackageNotFoundError, version

@@ -10,10 +10,12 @@ subprocesses and under ``mpirun -np N python ...`` alike.  Executables (``lmp``,
 from __future__ import annotations
 
 import ctypes
+import importlib.util
 import os
 import shutil
 import sys
 from functools import lru_cache
+from importlib.metadata import files
 from pathlib import Path
 
 from .errors import ExecutableMissing
@@ -24,8 +26,6 @@ _LIBMPI = "libmpi.so.12"
 def _candidate_lib_dirs() -> list[Path]:
     dirs = [Path(sys.prefix) / "lib", Path(sys.base_prefix) / "lib"]
     try:  # the mpich wheel knows where it put its files
-        from importlib.metadata import files
-
         for f in files("mpich") or []:
             if f.name == _LIBMPI:
                 dirs.insert(0, Path(f.locate()).resolve().parent)
@@ -79,8 +79,6 @@ def rank_executable() -> Path:
     wrapper that runs it as a child (``subprocess.call``): a rank that mpirun stops (SIGINT or
     SIGTERM to the job) ends the wrapper and leaves the binary running, orphaned, on its core.
     The binary needs only the loader path of :func:`subprocess_env`."""
-    import importlib.util
-
     spec = importlib.util.find_spec("lammps")
     if spec is not None and spec.origin:
         binary = Path(spec.origin).parent / "lmp"

@@ -346,7 +346,7 @@ def status(run_dir) -> dict:
     """
     path = Path(run_dir).absolute()
     out = read_status(path)
-    man = read_manifest(path) if (path / MANIFEST).exists() else {}
+    man = read_manifest(path, missing={})
     events = job_events(path)
     submitted = [j["id"] for j in man.get("jobs", [])]
     jobs = submitted + [j for j in events if j not in submitted]

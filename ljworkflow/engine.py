@@ -16,6 +16,7 @@ Two ways to run the same deck
 
 from __future__ import annotations
 
+import ctypes
 import math
 import numbers
 import os
@@ -28,6 +29,7 @@ from contextlib import contextmanager
 from functools import lru_cache
 from pathlib import Path
 
+import jinja2
 import numpy as np
 from markupsafe import Markup
 
@@ -132,8 +134,6 @@ def template_environment(finalize, autoescape: bool = True, **filters):
     Decks use :func:`_finalize` with the LAMMPS filters; ``submit.sh`` (ljworkflow.cluster)
     uses its own finalize with shell quoting.
     """
-    import jinja2
-
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(templates_dir())), undefined=jinja2.StrictUndefined,
                              finalize=finalize, keep_trailing_newline=True, trim_blocks=True, lstrip_blocks=True,
                              autoescape=autoescape)
@@ -190,7 +190,7 @@ def lammps_error(message: str, log_path: str | os.PathLike | None = None) -> Lam
 def new_lammps(log: str | os.PathLike | None = None, screen: bool = False, comm=None):
     """A ``lammps.lammps`` instance, libmpi preloaded; logs to ``log`` (None: no log)."""
     _runtime.preload_mpi()
-    import lammps
+    import lammps  # its liblammps links libmpi: only after preload_mpi
 
     args = ["-nocite", "-log", str(log) if log else "none"]
     if not screen:
@@ -385,8 +385,6 @@ class Simulation:
 
     def _scatter(self, prop, ids, values, dtype, count, what, expect):
         """``lammps_scatter_atoms_subset``: ``count`` values per atom of ``ids``."""
-        import ctypes
-
         ids = np.ascontiguousarray(ids, dtype=np.int32)
         values = np.ascontiguousarray(values, dtype=dtype).reshape(-1)
         if len(values) != count * len(ids):

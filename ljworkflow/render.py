@@ -18,6 +18,7 @@ import numpy as np
 
 from .errors import InvalidInput
 from .rundir import atomic_write_bytes
+from .surface import dilated_mesh
 
 STYLES = ("spheres", "mesh", "shaded")
 _LAYER_COLORS = ("tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -37,6 +38,7 @@ def _savefig(fig, path, dpi) -> Path:
 
 
 def _figure(size, dpi):
+    # matplotlib (0.5 s) only where a figure is drawn, its Agg backend chosen before pyplot loads
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -152,8 +154,6 @@ def render_frames(trajectory, out_dir, style: str = "shaded", method: str = "tri
                   gif: str | os.PathLike | None = None, fps: float = 5.0, size=(600, 600), dpi: int = 100,
                   **kw) -> list[Path]:
     """PNG per frame of a :class:`~ljworkflow.trajectory.Trajectory` (same camera and bounds), plus a GIF."""
-    from .surface import dilated_mesh
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     frames = range(len(trajectory)) if frames is None else list(frames)

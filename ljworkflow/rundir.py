@@ -231,7 +231,7 @@ def read_status(path: str | os.PathLike) -> dict:
     interrupted.
     """
     path = Path(path)
-    m = read_manifest(path) if (path / MANIFEST).exists() else {}
+    m = read_manifest(path, missing={})
     status = m.get("status", "prepared" if (path / "in.lmp").exists() else None)
     if status is None:
         raise RunDirectoryError(f"{path} is not a run directory (no manifest.json, no in.lmp)")

@@ -121,7 +121,7 @@ class Trajectory:
             self._open_dump()
 
     def _open_dump(self):
-        import MDAnalysis as mda
+        import MDAnalysis as mda  # ~1 s of import: only where a dump is read
 
         cols = _dump_columns(self.path)
         missing = [c for c in ("id", "type") if c not in cols]
