@@ -38,11 +38,14 @@ def run(args) -> int:
     res = F.fill(shape, args.radius, args.layers, args.method, out=args.out, seed=args.seed,
                  max_particles=args.max_particles or F.MAX_PARTICLES, force=args.force, overwrite=args.overwrite,
                  progress=not args.quiet, ranks=args.np)
-    a = res.accuracy
     if not args.quiet:
-        print(f"{len(res.model)} particles {a['per_layer']} in {res.run_dir}: packing {a['packing_fraction']:.3f}, "
-              f"centres outside {a['centres_outside']}, deep hole {a['deep_hole']['max']:.2f} r, "
-              f"coverage p99 {a['coverage']['p99']:.2f} r, outer layer {a['outer_gap']['max']:.3f} d")
-        for m in a["misses"]:
-            print(f"ljw fill: below target: {m}")
+        print(f"{len(res.model)} particles {res.accuracy['per_layer']} in {res.run_dir}")
+        for state, a in (("held by the surface", res.accuracy), ("released", res.accuracy_released)):
+            print(f"  {state}: packing {a['packing_fraction']:.3f}, centres outside {a['centres_outside']}, "
+                  f"deep hole {a['deep_hole']['max']:.2f} r, coverage p99 {a['coverage']['p99']:.2f} r, "
+                  f"outer layer {a['outer_gap']['max']:.3f} d")
+        rel = res.accuracy_released["release"]
+        print(f"  release: {rel['rms_displacement']:.3f} r RMS, radius of gyration {100 * rel['rg_change']:+.2f} %")
+        for m in res.accuracy_released["misses"]:
+            print(f"ljw fill: below target (released): {m}")
     return 0

@@ -40,6 +40,7 @@ from .accuracy import acceptance, accuracy
 from .grow import SWEEP_ETOL, SWEEP_ITERATIONS, SWEEP_OUT, SWEEP_STATE, Grower
 from .plan import PARALLEL_FROM, Layer, LayerPlan, estimate, surface_measure
 from .polish import POLISH_MIN_SAMPLES, POLISH_SAMPLES, polish, polish_samples
+from .release import RELEASED, release, release_figures
 from .walls import WALL_SPACING, exclusions, iso_points, region_wall, wall_depth, wall_model, wall_pairs
 
 #: The fill methods: growth from seeds (paper §4), or an fcc / hexagonal lattice then gap filling.
@@ -81,7 +82,8 @@ class Fill:
     plan : LayerPlan
         Its layers (as fitted to the shape).
     accuracy : dict
-        :func:`~ljworkflow.filling.accuracy.accuracy`'s figures, with ``misses``.
+        :func:`~ljworkflow.filling.accuracy.accuracy`'s figures of the model held by its walls,
+        with ``misses``.
     method : str
         One of :data:`METHODS`.
     run_dir : Path or None
@@ -90,6 +92,11 @@ class Fill:
         Seconds per stage.
     warnings : tuple of str
         The notes and under-resolved regions reported before filling.
+    released : ParticleModel or None
+        The model minimised free of its walls as a scene first does (released.data, SI).
+    accuracy_released : dict or None
+        The released model's figures, with ``release`` (:func:`release_figures`) and ``misses``
+        (the fill's acceptance: these, and the release's own).
     """
 
     model: ParticleModel
@@ -100,6 +107,8 @@ class Fill:
     run_dir: Path | None = None
     timings: dict = field(default_factory=dict)
     warnings: tuple = ()
+    released: ParticleModel | None = None
+    accuracy_released: dict | None = None
 
 
 def load_fill(run_dir: str | os.PathLike) -> Fill:
@@ -121,9 +130,11 @@ def load_fill(run_dir: str | os.PathLike) -> Fill:
         raise InvalidInput("fill run directory", str(run_dir),
                            f"holds a {m.get('kind')} job with status {m.get('status')}; run `ljw fill` first")
     material = Material.from_dict(m["material"])
-    model = read_data(run_dir / "object.data", Scales.from_dict(m["scales"]))
+    scales = Scales.from_dict(m["scales"])
+    model = read_data(run_dir / "object.data", scales)
+    released = read_data(run_dir / RELEASED, scales) if (run_dir / RELEASED).exists() else None
     return Fill(model, material, LayerPlan.from_dict(m["plan"]), m["accuracy"], m["inputs"]["method"], run_dir,
-                m.get("timings", {}), tuple(m.get("warnings", ())))
+                m.get("timings", {}), tuple(m.get("warnings", ())), released, m.get("accuracy_released"))
 
 
 def _material_for(plan: LayerPlan, material):
@@ -237,19 +248,26 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
     try:
         record = _run_fill(FillJob(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress,
                                    ranks, probe))
-        model = record.pop("object").to_si(material.scales)  # object.data, as the polish read it last
+        held = record.pop("object")  # object.data, as the polish read it last (reduced)
+        model = held.to_si(material.scales)
         t_acc = time.perf_counter()
         acc = accuracy(shape, model, plan, samples=samples)
         acc["misses"] = acceptance(acc)
-        timings = dict(record["timings"], accuracy_s=time.perf_counter() - t_acc,
-                       total_s=time.perf_counter() - t_start)
-        rd.set_status("complete", accuracy=acc, timings=timings, rounds=record["rounds"], natoms=len(model),
-                      boundary=record["boundary"])
+        t_release = time.perf_counter()
+        released = release(rd, held, material).to_si(material.scales)
+        t_acc_released = time.perf_counter()
+        acc_released = accuracy(shape, released, plan, samples=samples)
+        acc_released["release"] = release_figures(model, released)
+        acc_released["misses"] = acceptance(acc_released) + acc_released["release"]["misses"]
+        timings = dict(record["timings"], accuracy_s=t_release - t_acc + time.perf_counter() - t_acc_released,
+                       release_s=t_acc_released - t_release, total_s=time.perf_counter() - t_start)
+        rd.set_status("complete", accuracy=acc, accuracy_released=acc_released, timings=timings,
+                      rounds=record["rounds"], natoms=len(model), boundary=record["boundary"])
     except BaseException as exc:
         rd.set_status("interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
                       error=f"{type(exc).__name__}: {exc}")
         raise
-    return Fill(model, material, plan, acc, method, rd.path, timings, tuple(warnings))
+    return Fill(model, material, plan, acc, method, rd.path, timings, tuple(warnings), released, acc_released)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,119 @@
+"""The released object: a fill minimised free of its walls, as every scene first does (issue 24).
+
+A fill relaxes against its input surface (walls whose well gives back the missing bonds); every
+scene then minimises the object with no walls (``scene_deck.j2``: FIRE to a force tolerance of
+1e-8) and the user simulates that object from then on.  :func:`release` runs the same
+minimisation -- the scenes' pair table, neighbour skin and minimiser -- on ``object.data`` in the
+fill's run directory and writes ``released.data``; :func:`release_figures` says how far the
+object moved.  The fill's manifest holds the accuracy figures of both states.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import tables
+from ..engine import Simulation, render
+from ..particles import ParticleModel, read_data, write_data
+from ..rundir import RunDirectory, atomic_write_text
+
+RELEASE_DECK = "in.release.lmp"
+RELEASED = "released.data"
+RELEASE_SOURCE = ".ljw_release_in.data"
+#: the scenes' table (their inner limit), not the fill's deeper one
+RELEASE_TABLE = "pair_release.table"
+#: issue 24's figures of the release, r = skin radius: RMS displacement after the best rigid
+#: alignment, and the relative change of the radius of gyration
+RELEASE_TARGETS = dict(rms_displacement=0.25, rg_change=0.005)
+
+
+def release(rd: RunDirectory, held: ParticleModel, material) -> ParticleModel:
+    """Minimise ``held`` free of walls, as a scene does; write released.data in the run directory.
+
+    Parameters
+    ----------
+    rd : RunDirectory
+        The fill's run directory.
+    held : ParticleModel
+        The fill as its final relaxation left it (object.data), reduced units, its types only
+        (written again for the release: object.data also declares the wall types and their
+        pair coefficients).
+    material : ljworkflow.targets.Material
+        The material the scenes use by default: the fill's.
+
+    Returns
+    -------
+    ParticleModel
+        The released object, reduced units, in id order.
+    """
+    held.require("lj", "the release")
+    dimension = held.dimension
+    write_data(held, rd.file(RELEASE_SOURCE), ntypes=material.ntypes, title="ljworkflow fill: the object to release",
+               scratch=True)
+    tab = tables.write_tables(material, rd.path, RELEASE_TABLE)
+    r0_min = min(q.r0 for _, _, q in material.reduced_pairs)
+    deck = render("fill_release.lmp.j2", title="ljworkflow fill: the object released from its walls",
+                  scales=material.scales, dimension=dimension, boundary="m m m" if dimension == 3 else "m m p",
+                  tables=tab, neighbor_skin=0.3 * r0_min, source=RELEASE_SOURCE, output=RELEASED, thermo_every=200)
+    atomic_write_text(rd.file(RELEASE_DECK), deck)
+    with Simulation(rd.path, log="log.release.lammps") as sim:
+        sim.file(RELEASE_DECK)
+    rd.file(RELEASE_SOURCE).unlink()
+    if tab.style != "table":  # lj/cut/opt: the deck did not read it
+        rd.file(RELEASE_TABLE).unlink()
+    return read_data(rd.file(RELEASED), velocities=False, dimension=dimension)
+
+
+def rigid_alignment(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``b`` moved rigidly onto ``a`` (the rotation and translation that minimise the RMS, Kabsch).
+
+    Parameters
+    ----------
+    a, b : (n, d) float
+        The same particles in two states, d = 2 or 3.
+
+    Returns
+    -------
+    (n, d) float
+        ``b`` aligned: ``a - aligned`` is the deformation.
+    """
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    u, _, vt = np.linalg.svd((b - cb).T @ (a - ca))
+    flip = np.ones(a.shape[1])
+    flip[-1] = np.sign(np.linalg.det(u @ vt))  # a rotation, not a reflection
+    return (b - cb) @ ((u * flip) @ vt) + ca
+
+
+def release_figures(held: ParticleModel, released: ParticleModel) -> dict:
+    """How far the release moved the object, judged on :data:`RELEASE_TARGETS`.
+
+    Parameters
+    ----------
+    held, released : ParticleModel
+        The fill against its walls and released: the same particles in the same order, same units.
+
+    Returns
+    -------
+    dict
+        ``rms_displacement``, ``max_displacement``: of the particles after the best rigid
+        alignment, in skin radii; ``rg_change``: radius of gyration released / held - 1;
+        ``misses``: the targets not met, in words.
+    """
+    if not np.array_equal(held.ids, released.ids):
+        raise ValueError("the held and released models must hold the same particles in the same order")
+    d = held.dimension
+    a = held.positions[:, :d]
+    moved = np.linalg.norm(a - rigid_alignment(a, released.positions[:, :d]), axis=1)
+    r = float(held.radii.min())
+    rg = lambda x: float(np.sqrt(np.mean(np.sum((x - x.mean(axis=0)) ** 2, axis=1))))  # noqa: E731
+    fig = dict(rms_displacement=float(np.sqrt(np.mean(moved**2))) / r, max_displacement=float(moved.max()) / r,
+               rg_change=rg(released.positions[:, :d]) / rg(a) - 1.0)
+    misses = []
+    if fig["rms_displacement"] > RELEASE_TARGETS["rms_displacement"]:
+        misses.append(f"the release moves the object by {fig['rms_displacement']:.2f} r RMS (target "
+                      f"<= {RELEASE_TARGETS['rms_displacement']} r)")
+    if abs(fig["rg_change"]) > RELEASE_TARGETS["rg_change"]:
+        misses.append(f"the release changes its radius of gyration by {100 * fig['rg_change']:+.2f} % (target "
+                      f"within {100 * RELEASE_TARGETS['rg_change']:.1f} %)")
+    fig["misses"] = misses
+    return fig
