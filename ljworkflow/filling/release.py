@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import tables
+from .. import analysis, tables
 from ..engine import Simulation, render
 from ..particles import ParticleModel, read_data, write_data
 from ..rundir import RunDirectory, atomic_write_text
@@ -25,6 +25,9 @@ RELEASE_TABLE = "pair_release.table"
 #: issue 24's figures of the release, r = skin radius: RMS displacement after the best rigid
 #: alignment, and the relative change of the radius of gyration
 RELEASE_TARGETS = dict(rms_displacement=0.25, rg_change=0.005)
+#: a released object whose volume is off the input's by more than this is filled again against
+#: the input offset by the missing volume over its area (issue 24: within 2 %)
+RELEASE_VOLUME_TOLERANCE = 0.01
 
 
 def release(rd: RunDirectory, held: ParticleModel, material) -> ParticleModel:
@@ -62,6 +65,24 @@ def release(rd: RunDirectory, held: ParticleModel, material) -> ParticleModel:
     if tab.style != "table":  # lj/cut/opt: the deck did not read it
         rd.file(RELEASE_TABLE).unlink()
     return read_data(rd.file(RELEASED), velocities=False, dimension=dimension)
+
+
+def released_volume(model: ParticleModel) -> float:
+    """Volume (area in 2D) of the object the particles make, SI: the implicit dilated mesh's in 3D
+    (:func:`ljworkflow.analysis.volume`), the union of the discs with their pores filled in 2D.
+
+    Parameters
+    ----------
+    model : ParticleModel
+        SI.
+
+    Returns
+    -------
+    float
+    """
+    if model.dimension == 3:
+        return analysis.volume(model.positions, model.radii, "implicit")
+    return analysis.area(model.positions, model.radii)
 
 
 def rigid_alignment(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -40,7 +40,7 @@ from .accuracy import acceptance, accuracy
 from .grow import SWEEP_ETOL, SWEEP_ITERATIONS, SWEEP_OUT, SWEEP_STATE, Grower
 from .plan import PARALLEL_FROM, Layer, LayerPlan, estimate, surface_measure
 from .polish import POLISH_MIN_SAMPLES, POLISH_SAMPLES, polish, polish_samples
-from .release import RELEASED, release, release_figures
+from .release import RELEASE_VOLUME_TOLERANCE, RELEASED, release, release_figures, released_volume
 from .walls import WALL_SPACING, exclusions, iso_points, region_wall, wall_depth, wall_model, wall_pairs
 
 #: The fill methods: growth from seeds (paper §4), or an fcc / hexagonal lattice then gap filling.
@@ -149,7 +149,7 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
          plan: LayerPlan | None = None, material=None, out: str | os.PathLike | None = None,
          max_particles: int = MAX_PARTICLES, force: bool = False, overwrite: bool = False, seed: int = 0,
          relax_steps: int = 60, final_steps: int = 1500, progress: bool = True, samples: int = 20000,
-         ranks: int | None = None) -> Fill:
+         ranks: int | None = None, release_corrections: int = 1) -> Fill:
     """Fill ``shape`` with particles; write and return the run directory's record.
 
     Prints the estimated particle count and memory first; refuses more than ``max_particles``
@@ -188,6 +188,10 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
         MPI ranks (the CLI's ``--np``) of the final relaxation (in.lmp through ``mpirun``) and of
         the sweeps of layers that big (fill_sweep.lmp.j2); default: every core from
         PARALLEL_FROM estimated particles, else 1 in-process.
+
+    release_corrections : int
+        Fills again, at most this many times, against the input offset by what the released
+        object lost (or gained) in volume beyond RELEASE_VOLUME_TOLERANCE (0: never).
 
     Returns
     -------
@@ -246,21 +250,33 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
              under_resolved=[w.to_dict() for w in weak],
              repairs=list(getattr(shape, "repairs", ())))
     try:
-        record = _run_fill(FillJob(rd, shape, plan, material, method, seed, relax_steps, final_steps, progress,
-                                   ranks, probe))
-        held = record.pop("object")  # object.data, as the polish read it last (reduced)
-        model = held.to_si(material.scales)
+        target, offset, corrections = shape, 0.0, []
+        while True:
+            # the fill held by ``target``, then released as a scene would; a released object that
+            # shrank (or swelled) is filled again against the input offset by what it lost
+            record = _run_fill(FillJob(rd, target, plan, material, method, seed, relax_steps, final_steps,
+                                       progress, ranks, probe))
+            held = record.pop("object")  # object.data, as the polish read it last (reduced)
+            model = held.to_si(material.scales)
+            t_release = time.perf_counter()
+            released = release(rd, held, material).to_si(material.scales)
+            t_release = time.perf_counter() - t_release
+            volume_ratio = released_volume(released) / shape.volume
+            corrections.append(dict(offset=offset, volume_ratio=volume_ratio, particles=len(model),
+                                    fill_s=record["timings"]["lammps_s"] + record["timings"]["final_relax_s"],
+                                    release_s=t_release))
+            if len(corrections) > release_corrections or abs(volume_ratio - 1.0) <= RELEASE_VOLUME_TOLERANCE:
+                break
+            offset += (1.0 - volume_ratio) * shape.volume / surface_measure(shape, dim)
+            target = G.Offset(shape, -offset) if isinstance(shape, G.Mesh) else shape.offset(-offset)
         t_acc = time.perf_counter()
-        acc = accuracy(shape, model, plan, samples=samples)
+        acc = accuracy(target, model, plan, samples=samples)  # against the surface that held it
         acc["misses"] = acceptance(acc)
-        t_release = time.perf_counter()
-        released = release(rd, held, material).to_si(material.scales)
-        t_acc_released = time.perf_counter()
         acc_released = accuracy(shape, released, plan, samples=samples)
-        acc_released["release"] = release_figures(model, released)
+        acc_released["release"] = dict(release_figures(model, released), corrections=corrections)
         acc_released["misses"] = acceptance(acc_released) + acc_released["release"]["misses"]
-        timings = dict(record["timings"], accuracy_s=t_release - t_acc + time.perf_counter() - t_acc_released,
-                       release_s=t_acc_released - t_release, total_s=time.perf_counter() - t_start)
+        timings = dict(record["timings"], accuracy_s=time.perf_counter() - t_acc,
+                       release_s=sum(c["release_s"] for c in corrections), total_s=time.perf_counter() - t_start)
         rd.set_status("complete", accuracy=acc, accuracy_released=acc_released, timings=timings,
                       rounds=record["rounds"], natoms=len(model), boundary=record["boundary"])
     except BaseException as exc:
@@ -370,7 +386,7 @@ def _run_fill(job: FillJob) -> dict:
     ntypes = K + nwall
     # meshes: a sampled depth field stands in for the exact (slow) distance while growing, the one
     # the resolution checks sampled (r/4 .. r/2, 5e5 nodes at most)
-    fast = job.probe.scaled(1.0 / L, rs) if isinstance(rs, G.Mesh) else rs
+    fast = _fast_depths(job.probe, rs, L)
     if not csg:
         field_ = (fast if isinstance(fast, G.DepthField) else G.DepthField(rs, max(pr.radii[0] / 2, G.grid_spacing(
             rs, max_points=5e5)))) if K > 1 else None
@@ -502,6 +518,15 @@ def _run_fill(job: FillJob) -> dict:
                                              sweeps={k + 1: g for k, g in sorted(grower.gains.items())},
                                              polished=polished),
                 boundary=boundary_info, object=relaxed)
+
+
+def _fast_depths(probe: G.DepthField, rs: G.Shape, L: float) -> G.Shape:
+    """The shape a fill queries: a mesh's (or an offset mesh's) sampled field, reduced; else the shape."""
+    if isinstance(rs, G.Mesh):
+        return probe.scaled(1.0 / L, rs)
+    if isinstance(rs, G.Offset) and isinstance(rs.base, G.Mesh):
+        return G.Offset(probe.scaled(1.0 / L, rs.base), rs.d)
+    return rs
 
 
 class _Stopwatch:
