@@ -24,6 +24,9 @@ def add_arguments(p):
     p.add_argument("--np", type=int, default=None,
                    help="MPI ranks of the final relaxation and of the sweeps of layers of 20k particles or more "
                         "(default: every core from 20k particles, else 1)")
+    p.add_argument("--release-corrections", type=int, default=0,
+                   help="fill again (at most this many times) against the input offset by the volume the "
+                        "released object lost, where it is off by more than 1 %% (3D; default 0)")
     p.add_argument("--quiet", action="store_true", help="no estimate, warnings or progress bar")
 
 
@@ -37,7 +40,7 @@ def run(args) -> int:
     shape = S.read_shape(path) if path.suffix.lower() in (".toml", ".json") else S.load_mesh(path, args.mesh_scale)
     res = F.fill(shape, args.radius, args.layers, args.method, out=args.out, seed=args.seed,
                  max_particles=args.max_particles or F.MAX_PARTICLES, force=args.force, overwrite=args.overwrite,
-                 progress=not args.quiet, ranks=args.np)
+                 progress=not args.quiet, ranks=args.np, release_corrections=args.release_corrections)
     if not args.quiet:
         print(f"{len(res.model)} particles {res.accuracy['per_layer']} in {res.run_dir}")
         for state, a in (("held by the surface", res.accuracy), ("released", res.accuracy_released)):

@@ -149,7 +149,7 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
          plan: LayerPlan | None = None, material=None, out: str | os.PathLike | None = None,
          max_particles: int = MAX_PARTICLES, force: bool = False, overwrite: bool = False, seed: int = 0,
          relax_steps: int = 60, final_steps: int = 1500, progress: bool = True, samples: int = 20000,
-         ranks: int | None = None, release_corrections: int = 1) -> Fill:
+         ranks: int | None = None, release_corrections: int = 0) -> Fill:
     """Fill ``shape`` with particles; write and return the run directory's record.
 
     Prints the estimated particle count and memory first; refuses more than ``max_particles``
@@ -191,7 +191,8 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
 
     release_corrections : int
         Fills again, at most this many times, against the input offset by what the released
-        object lost (or gained) in volume beyond RELEASE_VOLUME_TOLERANCE (0: never).
+        object lost (or gained) in volume beyond RELEASE_VOLUME_TOLERANCE (0, the default: never;
+        3D shapes only).
 
     Returns
     -------
@@ -200,6 +201,11 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
     """
     if method not in METHODS:
         raise InvalidInput("method", method, f"one of {', '.join(METHODS)}")
+    if not (isinstance(release_corrections, int) and release_corrections >= 0):
+        raise InvalidInput("release_corrections", release_corrections, "a whole number >= 0 (0: no refill)")
+    if release_corrections and shape.dimension != 3:
+        raise InvalidInput("release_corrections", release_corrections, "the release correction fills 3D shapes "
+                           "only (a polygon's outward offset is not there yet): use 0 in 2D")
     t_start = time.perf_counter()
     dim = shape.dimension
     if plan is None:

@@ -1,0 +1,97 @@
+"""The released object (issue 24): the fill minimised free of its walls as a scene first does,
+its figures, and the release-and-correct loop."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from ljworkflow import fill as F
+from ljworkflow import scenes
+from ljworkflow import shapes as S
+from ljworkflow.errors import InvalidInput
+from ljworkflow.filling.release import (RELEASE_TARGETS, RELEASE_VOLUME_TOLERANCE, release_figures, released_volume,
+                                        rigid_alignment)
+from ljworkflow.particles import ParticleModel, read_data
+
+R = 1e-3
+
+
+def _blob(radius: float) -> S.Mesh:
+    """A scan-like closed mesh: an icosphere with smooth radial bumps (about 8 r across at radius 4 r)."""
+    m = trimesh.creation.icosphere(subdivisions=3, radius=1.0)
+    d = m.vertices / np.linalg.norm(m.vertices, axis=1)[:, None]
+    m.vertices = d * (radius * (1 + 0.15 * np.sin(3 * d[:, 0]) * np.cos(2 * d[:, 1]) + 0.1 * d[:, 2] ** 2))[:, None]
+    return S.check_mesh(m)
+
+
+@pytest.fixture(scope="module")
+def blob_fill(tmp_path_factory):
+    shape = _blob(5 * R)
+    return shape, F.fill(shape, R, 1, "lattice", out=tmp_path_factory.mktemp("f") / "blob", progress=False,
+                         samples=4000, release_corrections=1)
+
+
+def test_release_figures_see_deformation_and_not_rigid_motion():
+    rng = np.random.default_rng(2)
+    x = rng.normal(size=(400, 3)) * 5 * R
+    held = ParticleModel(x, R, 1, 1.0)
+    moved = replace(held, positions=Rotation.from_euler("xyz", [0.4, -1.2, 2.2]).apply(x) + [3 * R, -R, 0.5 * R])
+    f = release_figures(held, moved)
+    assert f["rms_displacement"] < 1e-12 and f["max_displacement"] < 1e-12 and abs(f["rg_change"]) < 1e-12
+    assert f["misses"] == []
+    shrunk = replace(held, positions=0.95 * x)
+    f = release_figures(held, shrunk)
+    assert f["rg_change"] == pytest.approx(-0.05, rel=1e-12)
+    expected = 0.05 * np.sqrt(np.mean(np.sum((x - x.mean(0)) ** 2, axis=1))) / R  # a pure shrink stays after alignment
+    assert f["rms_displacement"] == pytest.approx(expected, rel=1e-9)
+    assert len(f["misses"]) == 2 and f["rms_displacement"] > RELEASE_TARGETS["rms_displacement"]
+    # Kabsch: the aligned copy of a rotated copy is the original
+    assert np.allclose(rigid_alignment(x, moved.positions), x, atol=1e-15)
+
+
+def test_the_release_is_the_scenes_first_minimisation(blob_fill, tmp_path):
+    """released.data is the object a scene starts from: a scene of the fill minimises object.data
+    to the same state (its own deck, centred, from SI: the same minimum to 1e-6 r after alignment)."""
+    shape, res = blob_fill
+    assert (res.run_dir / "released.data").exists() and res.released.units == "si"
+    sc = replace(scenes.BUILTIN["relax"], object=scenes.ObjectSpec(fill=str(res.run_dir)), duration=1e-12,
+                 minimize=True)
+    out = tmp_path / "relax"
+    scenes.run(sc, out, measure_figures=False)
+    first = read_data(out / "initial.data", res.material.scales)
+    held = read_data(out / "object.data", res.material.scales)
+    assert np.array_equal(first.ids, res.released.ids)
+    assert np.linalg.norm(held.positions - first.positions, axis=1).max() > 0.05 * R  # it does move
+    aligned = rigid_alignment(res.released.positions, first.positions)  # FIRE may drift it rigidly
+    assert np.abs(aligned - res.released.positions).max() < 1e-6 * R
+
+
+def test_manifest_holds_both_states_and_the_correction(blob_fill):
+    shape, res = blob_fill
+    m = json.loads((res.run_dir / "manifest.json").read_text())
+    held, rel = m["accuracy"], m["accuracy_released"]
+    assert held["misses"] == []  # held by its (offset) surface, every figure met
+    corr = rel["release"]["corrections"]
+    # the first release shrank the blob beyond the tolerance: filled again, and the released volume
+    # comes within it
+    assert corr[0]["offset"] == 0.0 and corr[0]["volume_ratio"] < 1 - RELEASE_VOLUME_TOLERANCE
+    assert len(corr) == 2 and corr[1]["offset"] > 0 and corr[1]["particles"] > corr[0]["particles"]
+    assert abs(released_volume(res.released) / shape.volume - 1) < 2 * RELEASE_VOLUME_TOLERANCE
+    assert rel["release"]["rms_displacement"] == pytest.approx(release_figures(res.model, res.released)["rms_displacement"])
+    loaded = F.load_fill(res.run_dir)
+    assert np.array_equal(loaded.released.positions, res.released.positions)
+    assert loaded.accuracy_released["release"]["corrections"] == corr
+
+
+def test_the_correction_says_where_it_does_not_go(tmp_path):
+    square = S.Polygon(outer=[(0, 0), (8 * R, 0), (8 * R, 8 * R), (0, 8 * R)])
+    with pytest.raises(InvalidInput, match="3D shapes only"):
+        F.fill(square, R, out=tmp_path / "p", progress=False, release_corrections=1)
+    with pytest.raises(InvalidInput, match="whole number"):
+        F.fill(_blob(5 * R), R, out=tmp_path / "b", progress=False, release_corrections=-1)
