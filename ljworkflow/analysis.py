@@ -25,7 +25,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .errors import InvalidInput
+from .errors import InvalidInput, LjwError
 from .lattice import elastic_constants
 from .particles import read_data
 from .potentials import LJnm
@@ -171,40 +171,70 @@ def langevin_fall(t: np.ndarray, z0: float, v0: float, g: float, damp: float) ->
     return z0 - g * damp * t + (v0 + g * damp) * damp * (1.0 - np.exp(-t / damp))
 
 
+class MeasurementFailed(LjwError):
+    """A scene's run is complete but the figure it is for cannot be read from it (says why)."""
+
+
+def _slope(x: np.ndarray, y: np.ndarray, window, what: str) -> float:
+    """Slope of ``y`` against ``x`` fitted where ``x`` is in ``window`` (fractions of x's largest value).
+
+    Raises MeasurementFailed when ``x`` never grows (nothing compressed) or the window holds fewer
+    than three rows; a least-squares fit of one point is what ended in numpy's "SVD did not converge".
+    """
+    top = float(np.max(x))
+    if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise MeasurementFailed(f"{what}: non-finite values in thermo.csv")
+    if not top > 0:
+        raise MeasurementFailed(f"{what}: the strain never became compressive (largest {top:.3g}): the object "
+                                "was still relaxing or flowing, not being compressed. Fix: an object at "
+                                "equilibrium with its material (a released fill), or a larger strain")
+    sel = (x >= window[0] * top) & (x <= window[1] * top)
+    if sel.sum() < 3:
+        raise MeasurementFailed(f"{what}: {int(sel.sum())} thermo rows in the fit window. Fix: lower "
+                                "outputs.thermo_every")
+    return float(np.polyfit(x[sel], y[sel], 1)[0])
+
+
 def compression(th: dict, area: float, scales: Scales, atom_volume: float | None = None,
                 strain_window=(0.25, 1.0)) -> dict:
     """Young modulus and Poisson ratio from a plate compression (``thermo.csv`` of a compress scene).
 
     Axial strain from the distance ``h`` between the centres of mass of the end slabs (the
-    plate contacts' own compliance does not enter); stress = top plate force / ``area``
-    (reduced); lateral strain from the width of the middle slab (``poisson_outer``).  Linear fits over the
-    window (fractions of the largest strain).  With ``atom_volume`` (reduced volume per
-    particle) also the interior modulus: virial stress of the central columns against
-    their own strain and width, free of the surface layers a small block has (reported as
-    ``young_modulus_interior`` / ``poisson_interior`` and used as ``young_modulus`` / ``poisson``).
+    plate contacts' own compliance does not enter); stress = the force the object exerts on the
+    top grip or plate along +z (``f_top_z``, compression positive) / ``area`` (reduced), averaged
+    with the bottom one's (``-f_bottom_z``) where given: signed, so a start that pulls (an
+    adhesive preload) is an offset, not a sign flip (``abs`` of it gave -63.6 kPa), and only the
+    change of force with strain is the modulus.  Lateral strain from the width of
+    the middle slab (``poisson_outer``).  Linear fits over the window (fractions of the largest
+    strain).  With ``atom_volume`` (reduced volume per particle) also the interior modulus: the
+    virial stress of the central columns against their own strain and width, free of the
+    surface layers a small block has (reported as ``young_modulus_interior`` /
+    ``poisson_interior`` and used as ``young_modulus`` / ``poisson``).
+
+    Raises
+    ------
+    MeasurementFailed
+        Nothing was compressed (the strain never grew) or too few rows to fit.
     """
     h, wx, wy = th["h"], th["wx"], th["wy"]
     strain = 1.0 - h / h[0]
-    stress = np.abs(th["f_top_z"]) / area
+    force = 0.5 * (th["f_top_z"] - th["f_bottom_z"]) if "f_bottom_z" in th else th["f_top_z"]
+    stress = force / area
     lat = 0.5 * ((wx - wx[0]) / wx[0] + (wy - wy[0]) / wy[0])
-    lo, hi = strain_window[0] * strain.max(), strain_window[1] * strain.max()
-    sel = (strain >= lo) & (strain <= hi)
-    if sel.sum() < 3:
-        raise InvalidInput("compression", int(sel.sum()), "too few thermo rows in the fit window: lower thermo_every")
-    E = np.polyfit(strain[sel], stress[sel], 1)[0]
-    nu = np.polyfit(strain[sel], lat[sel], 1)[0]
+    E = _slope(strain, stress, strain_window, "plate modulus")
+    nu = _slope(strain, lat, strain_window, "Poisson ratio")
     out = {"young_modulus_plates": float(E * scales.pressure), "poisson": float(nu), "max_strain": float(strain.max())}
     if "szz_core" in th and atom_volume:
         # interior: virial stress of the central columns over their volume, strain of the same columns
         s_core = -th["szz_core"] / (th["n_core"] * atom_volume)
         e_core = 1.0 - th["h_core"] / th["h_core"][0]
-        s_core = s_core - s_core[0]
-        selc = (e_core >= strain_window[0] * e_core.max()) & (e_core <= strain_window[1] * e_core.max())
-        out["young_modulus_interior"] = float(np.polyfit(e_core[selc], s_core[selc], 1)[0] * scales.pressure)
+        out["young_modulus_interior"] = float(_slope(e_core, s_core - s_core[0], strain_window, "interior modulus")
+                                              * scales.pressure)
+        out["strain_interior_max"] = float(e_core.max())
         if "wx_core" in th:
             lat_c = 0.5 * ((th["wx_core"] - th["wx_core"][0]) / th["wx_core"][0]
                            + (th["wy_core"] - th["wy_core"][0]) / th["wy_core"][0])
-            out["poisson_interior"] = float(np.polyfit(e_core[selc], lat_c[selc], 1)[0])
+            out["poisson_interior"] = _slope(e_core, lat_c, strain_window, "interior Poisson ratio")
     out["young_modulus"] = out.get("young_modulus_interior", out["young_modulus_plates"])
     out["poisson_outer"] = out["poisson"]
     out["poisson"] = out.get("poisson_interior", out["poisson_outer"])
@@ -242,7 +272,9 @@ def measure(run_dir: str | os.PathLike) -> dict:
         return out
     if kind == "compress":
         area = _compress_area(ref, derived)
-        omega = (derived["layer_spacing"] * math.sqrt(2.0)) ** 3 / math.sqrt(2.0) / S.length**3
+        # the object's own volume per particle (a fill's packing is not fcc's density), the box
+        # of the centres widened by one layer spacing each way as for the area
+        omega = area * (float(np.ptp(ref.positions[:, 2])) + derived["layer_spacing"]) / len(ref) / S.length**3
         out.update(compression(th, area / S.length**2, S, atom_volume=omega))
         out["reference"] = _reference_moduli(man, elastic_constants)
         out["young_error"] = out["young_modulus"] / out["reference"]["young_100"] - 1.0

@@ -72,7 +72,8 @@ def test_compression_fit_recovers_known_moduli():
     S = Scales(length=1e-3, energy=1e-6, mass=1e-6)
     strain = np.linspace(0, 0.01, 41)
     E, nu, area, h0, w0, omega, n = 50.0, 0.3, 64.0, 8.0, 8.0, 0.7, 100
-    th = {"h": h0 * (1 - strain), "f_top_z": -E * strain * area, "wx": w0 * (1 + nu * strain),
+    # the object pushes the top grip up (+z) and the bottom one down, on a tensile preload of 5
+    th = {"h": h0 * (1 - strain), "f_top_z": E * strain * area - 5.0, "f_bottom_z": -E * strain * area + 5.0, "wx": w0 * (1 + nu * strain),
           "wy": w0 * (1 + nu * strain), "h_core": 4.0 * (1 - strain),
           "szz_core": -E * strain * n * omega,  # compressive: LAMMPS stress/atom is -P V per atom
           "n_core": np.full_like(strain, n), "wx_core": 3.0 * (1 + nu * strain), "wy_core": 3.0 * (1 + nu * strain)}

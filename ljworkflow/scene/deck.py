@@ -23,11 +23,17 @@ from .objects import bulk_young, kernel_spacing, object_density, object_height, 
 from .spec import Scene, Wall
 
 TEMPLATE = "scene_deck.j2"
-
-
-def _wall_contact(wall: Wall, coeffs: tuple[float, float, float]) -> float:
-    """Distance from the wall at which a particle rests (the potential's minimum), reduced."""
-    return coeffs[2] if wall.style == "harmonic" else coeffs[1] * RMIN_OVER_SIGMA[wall.style]
+#: FIRE iterations of a scene's first minimisation (``minimize`` ... maxiter), and of a compression's
+MIN_ITERATIONS = 2000
+COMPRESS_MIN_ITERATIONS = 30000
+#: compression: strain increments, each relaxed by CG to a force 2-norm of COMPRESS_FTOL (reduced)
+#: in at most COMPRESS_ITERATIONS; the grips hold the end layers, GRIP r0 deep from each face
+COMPRESS_INCREMENTS = 4
+COMPRESS_FTOL = 1e-6
+COMPRESS_ITERATIONS = 20000
+GRIP = 1.5
+#: the minimisation's force tolerance (reduced force, 2-norm of the global force vector)
+MIN_FTOL = 1e-8
 
 
 def _wall_coeffs(wall: Wall, contact: float, eps: float, k: float, S: Scales) -> tuple[float, float, float]:
@@ -195,33 +201,24 @@ def _fall(f: _Frame, damping: dict):
 
 
 def _compress(f: _Frame, damping: dict):
-    """Two plates along the vertical, the top one moving down at the strain rate; the strain
-    from the end slabs and the interior core (measured in the deck)."""
-    scene, S, r0_min = f.scene, f.S, f.r0_min
+    """Quasi-static compression along the vertical between gripped end layers (the deck places
+    the grips at the relaxed faces), in ``COMPRESS_INCREMENTS`` relaxed increments of the strain;
+    the strain from the grips' centres of mass, the interior core's measured in the deck."""
+    scene, r0_min = f.scene, f.r0_min
     ez = f.up
     lo, hi = float((f.pos @ ez).min()), float((f.pos @ ez).max())
-    wall = f.wall(scene.floor)
-    contact = _wall_contact(scene.floor, wall)
-    if scene.floor.cutoff is None and scene.floor.style != "harmonic":
-        # adhesive plates: the relaxed end faces are domed (~0.01 r0), and a purely repulsive
-        # plate touches only their centre -- a punch, not a uniform load (measured nu +28 % at
-        # small strain).  The wall's attractive tail out to half a layer holds every end-face
-        # particle, the next layer (0.7 r0 further) stays out of reach; laterally it is frictionless.
-        wall = (wall[0], wall[1], contact + 0.5 * r0_min)
-    rate = scene.strain_rate if scene.strain_rate is not None else scene.strain / (20 * f.t_wave)
     length = hi - lo
-    duration = scene.duration if scene.duration is not None else scene.strain / rate
-    speed = rate * S.time * length  # reduced length / reduced time
-    # strain from the centres of mass of the two end slabs (1.5 r0 thick), so the
-    # plate contact's own compliance does not enter it
-    extra = dict(plates=dict(style=scene.floor.style, eps=wall[0], sigma=wall[1], cutoff=wall[2],
-                             bottom=lo - contact, top=hi + contact, speed=speed,
-                             cut_lo=lo + 1.5 * r0_min, cut_hi=hi - 1.5 * r0_min,
+    extra = dict(plates=dict(grip=GRIP * r0_min, increments=COMPRESS_INCREMENTS,
+                             increment=scene.strain / COMPRESS_INCREMENTS, ftol=COMPRESS_FTOL,
+                             iterations=COMPRESS_ITERATIONS,
                              mid_lo=0.5 * (lo + hi) - 0.6 * r0_min, mid_hi=0.5 * (lo + hi) + 0.6 * r0_min,
                              core_half=0.25 * length + 0.1 * r0_min, half_gap=0.2 * r0_min,
                              core_a=(lo + 0.25 * length - 0.6 * r0_min, lo + 0.25 * length + 0.6 * r0_min),
-                             core_b=(hi - 0.25 * length - 0.6 * r0_min, hi - 0.25 * length + 0.6 * r0_min)))
-    return [dict(name="compress", steps=f.steps(duration), begin=[])], extra, f.velocity
+                             core_b=(hi - 0.25 * length - 0.6 * r0_min, hi - 0.25 * length + 0.6 * r0_min)),
+                 # a modulus is a small difference of forces: the start must be the converged
+                 # equilibrium (a fill's packing needs ~10^4 FIRE steps; 2000 left it creeping)
+                 min_iterations=COMPRESS_MIN_ITERATIONS)
+    return [], extra, f.velocity
 
 
 def _volume(f: _Frame, damping: dict):
@@ -312,6 +309,7 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
     damping, relax_time = _damping(f)
     phases, extra, vel = _KINDS[scene.kind](f, damping)
     extra["obstacles"] = _obstacles(f)
+    extra.setdefault("min_iterations", MIN_ITERATIONS)
     steps = _number_phases(phases)
     g_red = f.g / S.acceleration
     rc_max = max(q["rc"] for q in f.pairs)
@@ -324,7 +322,7 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
         dump_every=int(o.dump_every), thermo_every=int(o.thermo_every), restart_every=int(o.restart_every),
         guard_every=int(scene.guard_every), neighbor_skin=0.3 * f.r0_min, dx_max=scene.guard_displacement * f.r0_min,
         box_pad=rc_max + 2.0, ntypes=material.ntypes, radii=[float(r) / S.length for r in material.radii],
-        kind=scene.kind, **extra)
+        kind=scene.kind, min_ftol=MIN_FTOL, **extra)
     run_material = scaled_material(material, f.stiffness)
     return {"deck": ctx, "derived": _figures(f, damping, relax_time, steps, extra), "positions": f.pos,
             "material": run_material,
