@@ -171,6 +171,12 @@ def langevin_fall(t: np.ndarray, z0: float, v0: float, g: float, damp: float) ->
     return z0 - g * damp * t + (v0 + g * damp) * damp * (1.0 - np.exp(-t / damp))
 
 
+#: Poisson's ratio of an isotropic solid of central pair forces at zero stress: Cauchy's relation
+#: (C12 = C44) makes lambda = mu, and nu = lambda / (2 (lambda + mu)) = 1/4; reported beside the
+#: measured one (a packing's non-affine relaxation and anisotropy move it)
+CENTRAL_FORCE_POISSON = 0.25
+
+
 class MeasurementFailed(LjwError):
     """A scene's run is complete but the figure it is for cannot be read from it (says why)."""
 
@@ -238,6 +244,7 @@ def compression(th: dict, area: float, scales: Scales, atom_volume: float | None
     out["young_modulus"] = out.get("young_modulus_interior", out["young_modulus_plates"])
     out["poisson_outer"] = out["poisson"]
     out["poisson"] = out.get("poisson_interior", out["poisson_outer"])
+    out["poisson_central_force_limit"] = CENTRAL_FORCE_POISSON
     return out
 
 
