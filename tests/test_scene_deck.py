@@ -61,8 +61,10 @@ def test_scene_walls_act_as_forces_and_each_piece_is_written_once(tmp_path):
                                             obstacles=(tool,))),
              _deck(tmp_path, scenes.builtin("compress", object=scenes.ObjectSpec(shape="cube", size=4)))]
     walls = [re.findall(r"^fix\s+(\S+) all wall/region (\S+) ", d, re.M) for d in decks]
-    assert walls == [[("ljw_floor", "ljw_floor"), ("ljw_tool0", "ljw_tool0")],
-                     [("ljw_bottom", "ljw_bottom"), ("ljw_top", "ljw_top")]]
+    # a compression grips its end layers (frictionless, z prescribed): no plate walls to pull them
+    assert walls == [[("ljw_floor", "ljw_floor"), ("ljw_tool0", "ljw_tool0")], []]
+    assert re.findall(r"^fix\s+(\S+) (\S+) setforce NULL NULL 0.0$", decks[1], re.M) == \
+        [("ljw_grip_lo", "ljw_lo"), ("ljw_grip_hi", "ljw_hi")]
     for d in decks:  # the scene's walls stay out of the potential energy (thermo pe: the object's)
         assert "fix_modify" not in d
         assert len(re.findall(r"^neighbor\s", d, re.M)) == 1 and len(re.findall(r"^pair_style\s", d, re.M)) == 1
