@@ -25,7 +25,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .errors import InvalidInput, LjwError
+from .errors import InvalidInput, MeasurementFailed
 from .lattice import elastic_constants
 from .particles import read_data
 from .potentials import LJnm
@@ -175,10 +175,6 @@ def langevin_fall(t: np.ndarray, z0: float, v0: float, g: float, damp: float) ->
 #: (C12 = C44) makes lambda = mu, and nu = lambda / (2 (lambda + mu)) = 1/4; reported beside the
 #: measured one (a packing's non-affine relaxation and anisotropy move it)
 CENTRAL_FORCE_POISSON = 0.25
-
-
-class MeasurementFailed(LjwError):
-    """A scene's run is complete but the figure it is for cannot be read from it (says why)."""
 
 
 def _slope(x: np.ndarray, y: np.ndarray, window, what: str) -> float:

@@ -81,6 +81,10 @@ class NonFiniteEnergy(UnstableSimulation):
     """The potential or kinetic energy became NaN or infinite."""
 
 
+class MeasurementFailed(LjwError):
+    """A scene's run is complete but the figure it is for cannot be read from it (says why)."""
+
+
 class RunInterrupted(LjwError):
     """The run was interrupted (signal, wall time); it can be resumed from its restart files."""
 

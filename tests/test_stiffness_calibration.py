@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from ljworkflow import analysis, calibration, fill, lattice, shapes
+from ljworkflow.errors import MeasurementFailed
 from ljworkflow.targets import derive
 from ljworkflow.units import Scales
 
@@ -59,7 +60,7 @@ def test_a_core_that_never_compresses_is_a_clear_error_not_an_svd_failure():
     th = {"h": 8 * (1 - s), "f_top_z": 60 * s, "f_bottom_z": -60 * s, "wx": 9 + 0 * s, "wy": 9 + 0 * s,
           "h_core": 4 * (1 + 2 * s), "szz_core": -s, "n_core": 100 + 0 * s, "wx_core": 2 + 0 * s,
           "wy_core": 2 + 0 * s}
-    with pytest.raises(analysis.MeasurementFailed, match="never became compressive"):
+    with pytest.raises(MeasurementFailed, match="never became compressive"):
         analysis.compression(th, 81.0, S, atom_volume=0.7)
 
 
