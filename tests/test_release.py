@@ -51,6 +51,8 @@ def test_release_figures_see_deformation_and_not_rigid_motion():
     expected = 0.05 * np.sqrt(np.mean(np.sum((x - x.mean(0)) ** 2, axis=1))) / R  # a pure shrink stays after alignment
     assert f["rms_displacement"] == pytest.approx(expected, rel=1e-9)
     assert len(f["misses"]) == 2 and f["rms_displacement"] > RELEASE_TARGETS["rms_displacement"]
+    far = int(np.argmax(np.linalg.norm(x - x.mean(0), axis=1)))  # a shrink moves the farthest most
+    assert np.allclose(f["worst"][0]["at"], x[far], rtol=0, atol=1e-15) and str(round(x[far][0], 6)) in f["misses"][0]
     # Kabsch: the aligned copy of a rotated copy is the original
     assert np.allclose(rigid_alignment(x, moved.positions), x, atol=1e-15)
 

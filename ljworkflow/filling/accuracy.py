@@ -99,12 +99,12 @@ def accuracy(shape: G.Shape, model: ParticleModel, plan: LayerPlan, samples: int
     cov = gap[np.arange(len(sp)), j] / rskin
     out["coverage"] = dict(p99=float(np.percentile(cov, 99)), max=float(cov.max()), mean=float(cov.mean()),
                            samples=len(sp), above_target=int(np.sum(cov > TARGETS["coverage_p99"])),
-                           worst=_worst(sp, cov, TARGETS["coverage_p99"], 4 * rskin))
+                           worst=worst_points(sp, cov, TARGETS["coverage_p99"], 4 * rskin))
     outer = np.unique(idx[np.arange(len(sp)), j])
     og = (depth_c[outer] - r[outer]) / (2 * rskin)
     out["outer_gap"] = dict(max=float(og.max()), p99=float(np.percentile(og, 99)), particles=int(len(outer)),
                             above_target=int(np.sum(og > TARGETS["outer_gap"])),
-                            worst=_worst(x[outer], og, TARGETS["outer_gap"], 4 * rskin))
+                            worst=worst_points(x[outer], og, TARGETS["outer_gap"], 4 * rskin))
     dd, ii = tree.query(x[:, :d], k=2)
     nn = dd[:, 1] / (r + r[ii[:, 1]])
     inner = np.ones(len(x), bool)
@@ -123,9 +123,22 @@ def accuracy(shape: G.Shape, model: ParticleModel, plan: LayerPlan, samples: int
     return out
 
 
-def _worst(points, values, target, apart, count=5) -> list[dict]:
-    """Up to ``count`` points with the largest ``values`` above ``target``, ``apart`` from each
-    other (one per defect, not five samples of the same one): where a figure is missed."""
+def worst_points(points, values, target, apart, count=5) -> list[dict]:
+    """Where a figure is missed: up to ``count`` points with the largest ``values`` above
+    ``target``, ``apart`` from each other (one per defect, not five samples of the same one).
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    values : (n,) float
+    target, apart : float
+    count : int
+
+    Returns
+    -------
+    list of dict
+        ``at`` (3 floats) and ``value``, worst first.
+    """
     picked = []
     for i in np.argsort(-values)[:1000]:
         if values[i] <= target or len(picked) == count:

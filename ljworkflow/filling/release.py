@@ -16,6 +16,7 @@ from .. import analysis, tables
 from ..engine import Simulation, render
 from ..particles import ParticleModel, read_data, write_data
 from ..rundir import RunDirectory, atomic_write_text
+from .accuracy import worst_points
 
 RELEASE_DECK = "in.release.lmp"
 RELEASED = "released.data"
@@ -118,6 +119,7 @@ def release_figures(held: ParticleModel, released: ParticleModel) -> dict:
     dict
         ``rms_displacement``, ``max_displacement``: of the particles after the best rigid
         alignment, in skin radii; ``rg_change``: radius of gyration released / held - 1;
+        ``worst``: where the particles moved most (held positions, at least 4 r apart);
         ``misses``: the targets not met, in words.
     """
     if not np.array_equal(held.ids, released.ids):
@@ -128,11 +130,14 @@ def release_figures(held: ParticleModel, released: ParticleModel) -> dict:
     r = float(held.radii.min())
     rg = lambda x: float(np.sqrt(np.mean(np.sum((x - x.mean(axis=0)) ** 2, axis=1))))  # noqa: E731
     fig = dict(rms_displacement=float(np.sqrt(np.mean(moved**2))) / r, max_displacement=float(moved.max()) / r,
-               rg_change=rg(released.positions[:, :d]) / rg(a) - 1.0)
+               rg_change=rg(released.positions[:, :d]) / rg(a) - 1.0,
+               worst=worst_points(held.positions, moved / r, RELEASE_TARGETS["rms_displacement"], 4 * r))
     misses = []
     if fig["rms_displacement"] > RELEASE_TARGETS["rms_displacement"]:
+        where = [round(v, 6) for v in fig["worst"][0]["at"]]
         misses.append(f"the release moves the object by {fig['rms_displacement']:.2f} r RMS (target "
-                      f"<= {RELEASE_TARGETS['rms_displacement']} r)")
+                      f"<= {RELEASE_TARGETS['rms_displacement']} r; most, {fig['max_displacement']:.2f} r, at "
+                      f"{where})")
     if abs(fig["rg_change"]) > RELEASE_TARGETS["rg_change"]:
         misses.append(f"the release changes its radius of gyration by {100 * fig['rg_change']:+.2f} % (target "
                       f"within {100 * RELEASE_TARGETS['rg_change']:.1f} %)")
