@@ -1,8 +1,10 @@
-"""``ljw demo``: the main job on a built-in default, end to end.
+"""``ljw demo``: the main job on the paper's figure-5 object, end to end, with a report.
 
-targets -> fill (two layers, growth from seeds) -> elastic drop onto a floor -> skin
-particles -> dilated mesh -> renders, each stage in its own run directory under ``--out``,
-with ``summary.json`` and the paper's figure-5 style picture beside them.
+targets -> fill (two layers, growth from seeds; also released as every scene first does) ->
+an elastic and a plastic drop onto a floor -> a static compression (the measured Young
+modulus) -> skin particles -> dilated mesh -> renders, each stage in its own run directory
+under ``--out``, with ``summary.json`` and ``report.html`` (self-contained: every image and
+animation embedded) beside them.
 """
 
 from __future__ import annotations
@@ -11,69 +13,157 @@ import json
 import time
 
 NAME = "demo"
-HELP = "run the main job on a built-in default: fill a ball, drop it, extract skin and mesh, render"
+HELP = ("run the main job on the paper's figure-5 object (a cube with a hole through each face): fill, release, "
+        "drop twice, compress, skin, mesh, render, report.html")
+SHAPES = ("cube-with-holes", "ball")
+#: the plastic drop's step against the recommended one (the builtin's 0.5 lets the thin walls of a
+#: small cube with holes fly apart at impact: "Too many neighbor bins")
+PLASTIC_DT_FACTOR = 0.25
+#: the benchmarks' speed-vs-accuracy charts the report shows, where the source tree has them
+CHARTS = (("fill_targets.png", "fill accuracy and time against size"),
+          ("fill_layers.png", "particles and time against layers"),
+          ("pair_speed.png", "pair styles: time against force error"),
+          ("skin_mesh.png", "skin and mesh: time and accuracy against size"))
 
 
 def add_arguments(p):
     p.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
     p.add_argument("--radius", type=float, default=1.0e-3, help="skin particle radius, m (default 1 mm)")
-    p.add_argument("--size", type=float, default=10.0e-3, help="radius of the ball, m (default 10 mm)")
+    p.add_argument("--size", type=float, default=10.0e-3,
+                   help="half the object's width, m: the cube's half side (its bores of half that radius) or the "
+                        "ball's radius (default 10 mm)")
+    p.add_argument("--shape", choices=SHAPES, default="cube-with-holes", help="the object (default the paper's "
+                   "figure 5: a cube with a hole through each face)")
     p.add_argument("--layers", type=int, default=2, help="number of layers, kernel included (default 2)")
     p.add_argument("--method", choices=("growth", "lattice"), default="growth", help="fill method")
-    p.add_argument("--np", type=int, default=1, help="MPI ranks for the drop (1: in-process)")
+    p.add_argument("--np", type=int, default=1, help="MPI ranks for the scenes (1: in-process)")
     p.add_argument("--overwrite", action="store_true", help="replace a complete earlier demo")
 
 
-def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth", ranks=1, overwrite=False) -> dict:
-    """Run the demo; return its summary (also written to ``out/summary.json``)."""
+def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth", ranks=1, overwrite=False,
+         shape="cube-with-holes") -> dict:
+    """Run the demo; return its manifest (the summary is also in ``out/summary.json``, the report in
+    ``out/report.html``)."""
+    # every command module is imported to build ljw's parser: the stages load only when the demo runs
+    from dataclasses import replace
     from pathlib import Path
 
     from .. import fill as fill_mod
     from .. import render, scenes, shapes, skin, surface
     from ..rundir import RunDirectory, atomic_write_json, atomic_write_text
+    from ..trajectory import Trajectory, frame_model
 
+    if shape not in SHAPES:
+        raise ValueError(f"shape must be one of {SHAPES}")
     rd = RunDirectory.create(out, overwrite=overwrite)
-    inputs = dict(radius=radius, size=size, layers=layers, method=method, np=ranks)
+    inputs = dict(radius=radius, size=size, layers=layers, method=method, np=ranks, shape=shape)
     with rd.job("demo", inputs) as record:
         times = {}
         t = time.perf_counter()
-        shape = shapes.Sphere(center=(0.0, 0.0, 0.0), radius=size)
-        filled = fill_mod.fill(shape, radius=radius, layers=layers, method=method, out=rd.path / "fill",
+        obj = (shapes.cube_with_holes(side=2 * size, hole_radius=size / 2) if shape == "cube-with-holes"
+               else shapes.Sphere(center=(0.0, 0.0, 0.0), radius=size))
+        filled = fill_mod.fill(obj, radius=radius, layers=layers, method=method, out=rd.path / "fill",
                                overwrite=True, progress=True)
         times["fill"] = time.perf_counter() - t
+        drops = {}
+        for kind, sub in (("elastic", "drop"), ("plastic", "drop-plastic")):
+            t = time.perf_counter()
+            # the plastic drop's collapse of thin walls needs a quarter of the recommended step
+            drops[kind] = scenes.drop(rd.path / "fill", kind=kind, out=rd.path / sub, ranks=ranks,
+                                      **({"dt_factor": PLASTIC_DT_FACTOR} if kind == "plastic" else {}))
+            times[f"drop_{kind}"] = time.perf_counter() - t
         t = time.perf_counter()
-        drop = scenes.drop(rd.path / "fill", kind="elastic", out=rd.path / "drop", ranks=ranks)
-        times["drop"] = time.perf_counter() - t
+        squeeze = scenes.BUILTIN["compress"]
+        compress = scenes.run(replace(squeeze, object=replace(squeeze.object, fill=str(rd.path / "fill"))),
+                              rd.path / "compress", ranks=ranks, overwrite=True)
+        times["compress"] = time.perf_counter() - t
         t = time.perf_counter()
-        from ..trajectory import frame_model
-
+        mesh_released = surface.dilated_mesh(filled.released)
+        render.figure5(rd.path / "figure5_released.png", filled.released, mesh_released)
         final = frame_model(rd.path / "drop", frame=-1)
         ids = skin.skin_ids(final)
-        mesh = surface.dilated_mesh(final, method="triples")
+        mesh = surface.dilated_mesh(final)
         mesh.export(rd.path / "final_mesh.ply")
         atomic_write_text(rd.path / "skin_ids.txt", "\n".join(map(str, ids)) + "\n")
         render.figure5(rd.path / "figure5.png", final, mesh)
-        from ..trajectory import Trajectory
-
-        render.render_frames(Trajectory(rd.path / "drop"), rd.path / "frames", gif=rd.path / "drop.gif")
+        for sub, gif in (("drop", "drop.gif"), ("drop-plastic", "drop_plastic.gif")):
+            render.render_frames(Trajectory(rd.path / sub), rd.path / f"frames_{sub}", gif=rd.path / gif)
         times["skin_mesh_render"] = time.perf_counter() - t
         record.update(
             particles=len(filled.model),
             fill_accuracy=filled.accuracy,
-            drop=drop.get("figures", {}),
+            fill_accuracy_released=filled.accuracy_released,
+            drop=drops["elastic"].get("figures", {}),
+            drop_plastic=drops["plastic"].get("figures", {}),
+            compress=compress.get("figures", {}),
             skin_particles=int(len(ids)),
             final_mesh={"volume_m3": mesh.volume, "area_m2": mesh.area, "watertight": mesh.watertight},
             stage_seconds=times,
         )
-        atomic_write_json(rd.path / "summary.json", {k: record[k] for k in ("particles", "skin_particles",
-                                                                             "final_mesh", "drop", "stage_seconds")})
+        keys = ("particles", "skin_particles", "final_mesh", "drop", "drop_plastic", "compress", "stage_seconds")
+        atomic_write_json(rd.path / "summary.json", {k: record[k] for k in keys})
+        _report(rd.path / "report.html", obj, filled, record, Path(__file__).resolve().parents[2] / "benchmarks"
+                / "results")
     return rd.manifest
+
+
+def _report(path, obj, filled, record, charts):
+    """report.html: the targets and derived parameters, the plan, both states' figures, the drops,
+    the measured modulus, the timings, the renders and the benchmarks' charts."""
+    from ..report import Report
+
+    d = path.parent
+    mat, plan = filled.material, filled.plan
+    rep = Report("ljworkflow demo: the paper's figure-5 object")
+    rep.heading("Targets and derived parameters (SI)")
+    rep.table([("Young modulus (target)", mat.young, "Pa"), ("density", mat.density, "kg/m^3"),
+               ("cutoff tolerance eta_c", mat.eta_c, ""), ("time step", mat.dt, "s")], header=("", "value", "unit"))
+    rep.table([(f"{i}-{j}", p.epsilon, p.r0, p.n, p.m, p.rc) for i, j, p in mat.pairs],
+              header=("pair", "epsilon (J)", "r0 (m)", "n", "m", "rc (m)"))
+    rep.heading("Plan")
+    rep.table([(k + 1, r, m) for k, (r, m) in enumerate(zip(plan.radii, mat.masses))],
+              header=("layer (type)", "radius (m)", "mass (kg)"))
+    rep.text(f"object volume {obj.volume:.4g} m^3; {record['particles']} particles "
+             f"{record['fill_accuracy']['per_layer']}")
+    rep.heading("Fill: held by the input surface, and released as every scene first does")
+    keys = (("packing_fraction", None), ("centres_outside", None), ("deep_hole", "max"), ("coverage", "p99"),
+            ("outer_gap", "max"))
+    held, rel = record["fill_accuracy"], record["fill_accuracy_released"]
+    rep.table([(k if s is None else f"{k} {s}", held[k] if s is None else held[k][s], rel[k] if s is None else rel[k][s])
+               for k, s in keys], header=("figure", "held", "released"))
+    r = rel["release"]
+    rep.table([("RMS displacement (skin radii)", r["rms_displacement"]), ("radius of gyration change", r["rg_change"])],
+              header=("release", "value"))
+    for m in rel["misses"]:
+        rep.text(f"missed (released): {m}", "miss")
+    rep.image(d / "figure5_released.png", "figure 5 (a) spheres, (b) mesh, (c) shaded: the released object")
+    rep.heading("Drops (elastic and plastic)")
+    fig = ("recovery_rmsd_ratio", "volume_change_max_after_settle", "intact_fraction", "regime")
+    rep.table([(k, record["drop"].get(k), record["drop_plastic"].get(k)) for k in fig],
+              header=("figure", "elastic", "plastic"))
+    rep.image(d / "figure5.png", "figure 5 of the elastic drop's last frame")
+    rep.image(d / "drop.gif", "the elastic drop")
+    rep.image(d / "drop_plastic.gif", "the plastic drop")
+    rep.heading("Measured stiffness (static compression of the filled object)")
+    c = record["compress"]
+    rep.table([("Young modulus from the plates (Pa)", c.get("young_modulus_plates")),
+               ("Young modulus from the interior (Pa)", c.get("young_modulus_interior")),
+               ("target (Pa)", mat.young), ("Poisson ratio", c.get("poisson")),
+               ("central-force limit of the Poisson ratio", c.get("poisson_central_force_limit"))],
+              header=("figure", "value"))
+    rep.heading("Timings (s)")
+    rep.table(sorted(record["stage_seconds"].items()), header=("stage", "seconds"))
+    rep.heading("Speed against accuracy (the committed benchmarks)")
+    for name, caption in CHARTS:
+        rep.image(charts / name, caption)
+    rep.write(path)
 
 
 def run(args) -> int:
     m = demo(out=args.out, radius=args.radius, size=args.size, layers=args.layers, method=args.method, ranks=args.np,
-             overwrite=args.overwrite)
+             overwrite=args.overwrite, shape=args.shape)
     print(json.dumps({k: m.get(k) for k in ("status", "particles", "skin_particles", "final_mesh", "drop",
                                             "stage_seconds")}, indent=2, default=str))
-    print(f"demo: {m['status']}; outputs in {args.out}/ (figure5.png, drop.gif, final_mesh.ply, fill/, drop/)")
+    print(f"demo: {m['status']}; outputs in {args.out}/ (report.html, figure5.png, drop.gif, final_mesh.ply, fill/, "
+          "drop/, drop-plastic/, compress/)")
     return 0 if m["status"] == "complete" else 1

@@ -121,7 +121,9 @@ def load_object(spec: ObjectSpec):
         material = builtin_material(spec)
         return builtin_object(spec, material), material
     rec = load_fill(spec.fill)
-    return rec.model, rec.material
+    # the released object where the fill has it: the state the scene's own minimisation starts
+    # from is then already free of the walls, and the floor, plates and tools are placed on it
+    return (rec.released if rec.released is not None else rec.model), rec.material
 
 
 # --------------------------------------------------------------------------------------
