@@ -10,9 +10,9 @@ from ljworkflow.rundir import read_status
 def test_demo_end_to_end(tmp_path):
     out = tmp_path / "demo"
     size, radius = 6e-3, 1e-3
-    assert main(["demo", "--out", str(out), "--size", str(size), "--radius", str(radius)]) == 0
+    assert main(["demo", "--out", str(out), "--size", str(size), "--radius", str(radius), "--shape", "ball"]) == 0
     assert read_status(out)["status"] == "complete"
-    for sub in ("fill", "drop"):
+    for sub in ("fill", "drop", "drop-plastic", "compress"):
         assert read_status(out / sub)["status"] == "complete"
     s = json.loads((out / "summary.json").read_text())
     ball = 4 / 3 * math.pi * size**3
@@ -31,5 +31,12 @@ def test_demo_end_to_end(tmp_path):
     frame = Trajectory(out / "drop")[1]
     assert frame.timestep > 0
     assert abs(frame.time - frame.timestep * read_manifest(out / "drop")["derived"]["dt"]) < 1e-12 * frame.time
+    # the report: one self-contained file with both states' figures, the measured modulus, the
+    # renders and both drops embedded
+    report = (out / "report.html").read_text()
+    assert report.count('src="data:image/png;base64,') >= 2 and report.count('src="data:image/gif;base64,') == 2
+    assert "released" in report and "Young modulus from the plates" in report and "Speed against accuracy" in report
+    s_plastic = s["drop_plastic"]
+    assert s_plastic["regime"] != "elastic" or s_plastic["recovery_rmsd_ratio"] > s["drop"]["recovery_rmsd_ratio"]
     # refuses to overwrite a complete demo unless told
     assert main(["demo", "--out", str(out)]) == 2
