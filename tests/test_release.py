@@ -58,19 +58,21 @@ def test_release_figures_see_deformation_and_not_rigid_motion():
 
 
 def test_the_release_is_the_scenes_first_minimisation(blob_fill, tmp_path):
-    """released.data is the object a scene starts from: a scene of the fill minimises object.data
-    to the same state (its own deck, centred, from SI: the same minimum to 1e-6 r after alignment)."""
+    """A scene of the fill starts from released.data, an equilibrium of the scene's own material and
+    minimiser: its own release (its deck, centred, from SI) moves it by less than 1e-6 r, where the
+    fill's release moved the held object by more than 0.05 r."""
     shape, res = blob_fill
     assert (res.run_dir / "released.data").exists() and res.released.units == "si"
+    assert np.linalg.norm(res.model.positions - res.released.positions, axis=1).max() > 0.05 * R
     sc = replace(scenes.BUILTIN["relax"], object=scenes.ObjectSpec(fill=str(res.run_dir)), duration=1e-12,
                  minimize=True)
     out = tmp_path / "relax"
     scenes.run(sc, out, measure_figures=False)
+    start = read_data(out / "object.data", res.material.scales)
     first = read_data(out / "initial.data", res.material.scales)
-    held = read_data(out / "object.data", res.material.scales)
     assert np.array_equal(first.ids, res.released.ids)
-    assert np.linalg.norm(held.positions - first.positions, axis=1).max() > 0.05 * R  # it does move
-    aligned = rigid_alignment(res.released.positions, first.positions)  # FIRE may drift it rigidly
+    assert np.linalg.norm(start.positions - first.positions, axis=1).max() < 1e-6 * R
+    aligned = rigid_alignment(res.released.positions, first.positions)  # the scene centres its object
     assert np.abs(aligned - res.released.positions).max() < 1e-6 * R
 
 
