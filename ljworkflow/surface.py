@@ -21,6 +21,10 @@ Two methods:
   1997 style: ``F(x) = sum_i w(|x - p_i| / (s r_i))``, ``w(q) = (1 - q^2)^3``).  The iso
   level puts the surface of a flat fcc (111) face at one radius above its outer centres,
   so this mesh is already "dilated".  Closed by construction (zero field on the border).
+  The default (:data:`DEFAULT_METHOD`): on real fills the triples surface is not closed at
+  every size (gaps of the skin wider than the tolerance leave edge-touching solid
+  tetrahedra) and, closed, can bridge a concave edge into a wrong genus; the implicit one
+  is closed at every size and meets the volume and Hausdorff figures of issue 24.
 
 Accuracy (:func:`compare`): symmetric Hausdorff and mean surface distance, volume and
 area ratios, watertightness and Euler characteristic against the input mesh.
@@ -46,6 +50,12 @@ from .rundir import atomic_write_text
 from .skin import skin_mask
 
 METHODS = ("triples", "implicit")
+#: the default of :func:`dilated_mesh` and ``ljw mesh``: ``implicit`` is closed at every size
+#: and met the issue-24 figures on every real fill measured (blob and cube with holes,
+#: growth and lattice, 45-100k particles: volume within 2 %, Hausdorff <= 0.61 d), where the
+#: paper's triples left non-manifold edges (blob, 171 particles) or, closed, a wrong genus and
+#: 1.6 d (cube with holes, 1375) -- see benchmarks/skin_mesh.py and docs/design-notes.md
+DEFAULT_METHOD = "implicit"
 
 #: default adjoining tolerance: the diagonal of a square facet of touching spheres is
 #: sqrt(2) (r_i + r_j), so >= 0.42 is needed; 0.8 also bridges the vacancies of a relaxed
@@ -347,12 +357,18 @@ def implicit_field(pos: np.ndarray, rad: np.ndarray, voxel: float, support: floa
 
 
 def implicit_mesh(particles, radii=None, voxel: float | None = None, support: float = SUPPORT,
-                  max_cavity: float | None = None) -> SurfaceMesh:
+                  max_cavity: float | None = None, closing: float | None = None) -> SurfaceMesh:
     """Marching cubes (scikit-image) of the summed-kernel field at :func:`iso_level`; already dilated.
 
     max_cavity : enclosed pockets of low field up to this volume are packing voids and are
         filled (a real fill has some: without this they come out as inner bubbles, wrong
         Euler characteristic); default 8 volumes of the largest particle
+    closing : radius (length) of the ball the inside is morphologically closed with before
+        meshing, default the smallest particle radius (0: none).  A fill's surface keeps
+        pits where a skin particle is missing (its accuracy allows holes 2.2 r deep): the
+        field follows them into the object, 1.2 skin diameters deep on the blob of 9.7k
+        particles (Hausdorff 1.16 d); closed with one radius, 0.20 d.  It rounds concave
+        edges to about that radius (0.2 d) and moves the volume by < 0.1 %.
     """
     from skimage.measure import marching_cubes  # scikit-image takes ~0.5 s to import: only the implicit mesh needs it
 
@@ -373,6 +389,16 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
         pocket[0] = False
         pocket[np.unique(np.concatenate([np.unique(np.take(labels, [0, -1], axis=a)) for a in range(3)]))] = False
         F[pocket[labels]] = 2.0 * level
+    closing = float(rad.min()) if closing is None else float(closing)
+    if not (math.isfinite(closing) and closing >= 0):
+        raise InvalidInput("closing", closing, "must be a finite length >= 0 (default the smallest radius; 0: none)")
+    k = int(round(closing / voxel))
+    if k > 0:
+        inside = F >= level
+        ax = np.arange(-k, k + 1)
+        ball = ax[:, None, None] ** 2 + ax[None, :, None] ** 2 + ax[None, None, :] ** 2 <= k * k
+        # the field's pad (>= 2 r + 2 voxels) keeps the dilation off the grid's border
+        F[ndimage.binary_closing(inside, structure=ball) & ~inside] = 2.0 * level
     verts, faces, _, _ = marching_cubes(F, level=level, spacing=(voxel,) * 3, allow_degenerate=False)
     mesh = trimesh.Trimesh(verts + origin, faces, process=False)  # Lewiner's vertices are already shared
     if mesh.volume < 0:
@@ -382,11 +408,13 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
                        dilated=True, holes=holes, nonmanifold_edges=nonmanifold)
 
 
-def dilated_mesh(particles, radii=None, method: str = "triples", voxel: float | None = None,
+def dilated_mesh(particles, radii=None, method: str = DEFAULT_METHOD, voxel: float | None = None,
                  gap: float = DEFAULT_GAP, mitre: bool = True) -> SurfaceMesh:
-    """The visualisation mesh of §5: ``triples`` (adjoining triples, dilation) or ``implicit``.
+    """The visualisation mesh of §5: ``implicit`` (default, :data:`DEFAULT_METHOD`) or ``triples``
+    (the paper's adjoining triples and dilation, §5.2).
 
-    ``voxel`` is the marching-cubes voxel of ``implicit`` (unused by ``triples``).
+    ``voxel`` is the marching-cubes voxel of ``implicit``; ``gap`` and ``mitre`` are the
+    adjoining tolerance and the dilation of ``triples``.
     """
     if method == "triples":
         pos, rad, _, _ = particle_arrays(particles, radii)
