@@ -368,7 +368,8 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
         pits where a skin particle is missing (its accuracy allows holes 2.2 r deep): the
         field follows them into the object, 1.2 skin diameters deep on the blob of 9.7k
         particles (Hausdorff 1.16 d); closed with one radius, 0.20 d.  It rounds concave
-        edges to about that radius (0.2 d) and moves the volume by < 0.1 %.
+        edges to about that radius (0.2 d) and adds 0.1-0.7 % to the volume (most on a
+        coarse cube with holes, whose bores' edges are concave).
     """
     from skimage.measure import marching_cubes  # scikit-image takes ~0.5 s to import: only the implicit mesh needs it
 

@@ -52,8 +52,8 @@ def test_paper_dilation_cuts_edges():
     # the paper's literal dilation (every vertex moved by r) chamfers the cube's edges:
     # spheres poke out there and the volume falls short; the mitred one keeps the edges
     shape, p = SHAPES["cube_with_holes"], fill("cube_with_holes")
-    plain = dilated_mesh(p, 1.0, mitre=False).volume / shape.mesh.volume
-    mitred = dilated_mesh(p, 1.0).volume / shape.mesh.volume
+    plain = dilated_mesh(p, 1.0, method="triples", mitre=False).volume / shape.mesh.volume
+    mitred = dilated_mesh(p, 1.0, method="triples").volume / shape.mesh.volume
     assert plain < 0.98 < mitred
 
 
@@ -81,7 +81,7 @@ def test_dilation_puts_every_particle_inside_and_moves_by_radius():
 def test_clipped_lattice_is_rough():
     # where the method meets its input: a merely clipped lattice loses 20-30 % of the volume
     shape = SHAPES["sphere"]
-    m = dilated_mesh(rf.fcc_clipped(shape, 1.0), 1.0)
+    m = dilated_mesh(rf.fcc_clipped(shape, 1.0), 1.0, method="triples")
     assert m.closed and m.volume / shape.mesh.volume < 0.85
 
 
@@ -90,7 +90,7 @@ def test_torn_skin_reported_and_implicit_offered():
     sparse = p[np.random.default_rng(1).random(len(p)) >= 0.5]  # a fragmenting object
     m = dilated_mesh(sparse, 1.0, method="triples")
     assert not m.closed and m.nonmanifold_edges > 50
-    scattered = dilated_mesh(p[np.random.default_rng(1).random(len(p)) >= 0.7], 1.0)
+    scattered = dilated_mesh(p[np.random.default_rng(1).random(len(p)) >= 0.7], 1.0, method="triples")
     assert scattered.uncovered > 10  # isolated particles left outside every triangle
     with pytest.raises(MeshDefect, match="implicit"):
         m.check_closed()
@@ -102,16 +102,17 @@ def test_gap_tolerance_edge():
     # a gap tolerance below the square-facet diagonal (sqrt 2 - 1 = 0.414) tears the mesh;
     # 0.5 stays closed but dips into the vacancies of the outer layer
     shape, p = SHAPES["torus"], fill("torus")
-    half = dilated_mesh(p, 1.0, gap=0.5)
-    assert half.closed and half.volume < 0.995 * dilated_mesh(p, 1.0).volume
-    assert not dilated_mesh(p, 1.0, gap=0.2).closed
+    half = dilated_mesh(p, 1.0, method="triples", gap=0.5)
+    assert half.closed and half.volume < 0.995 * dilated_mesh(p, 1.0, method="triples").volume
+    assert not dilated_mesh(p, 1.0, method="triples", gap=0.2).closed
 
 
 def test_iso_level_calibration():
     # single particle's iso radius would be (1 - (1/2)^2)^3 = 0.42 at r; a packed face adds neighbours
     c = iso_level(2.0)
     assert 0.2 < c < 0.42
-    m = implicit_mesh(np.zeros((2, 3)) + [[0, 0, 0], [50, 0, 0]], 1.0, voxel=0.1)
+    # no closing: a ball of 10 voxels costs seconds here and leaves isolated spheres as they are
+    m = implicit_mesh(np.zeros((2, 3)) + [[0, 0, 0], [50, 0, 0]], 1.0, voxel=0.1, closing=0.0)
     # two isolated particles: spheres of radius 2 sqrt(1 - c^(1/3))
     R = 2 * np.sqrt(1 - c ** (1 / 3))
     assert m.volume == pytest.approx(2 * 4 / 3 * np.pi * R**3, rel=0.02)
@@ -149,7 +150,7 @@ def test_bad_input():
 @pytest.mark.slow
 def test_triples_targets_on_27k_cube_with_holes():
     shape = rf.cube_with_holes(60.0, 12.0)
-    m = dilated_mesh(rf.dense_fill(shape, 1.0), 1.0)
+    m = dilated_mesh(rf.dense_fill(shape, 1.0), 1.0, method="triples")
     acc = compare(m, shape.mesh, samples=20000)
     assert m.closed and acc["euler"] == acc["reference_euler"]
     assert abs(acc["volume_ratio"] - 1) <= 0.02 and acc["hausdorff"] <= 2.0, acc
@@ -169,8 +170,10 @@ def test_real_fill_meets_targets(tmp_path):
     truth, got = rf.true_skin(shape, p, rad), skin_mask(model)
     tp = np.sum(truth & got)
     assert tp / truth.sum() >= 0.99 and tp / got.sum() >= 0.95  # measured 1.000 / 0.99
-    for method in ("triples", "implicit"):
+    # Hausdorff in radii: the paper's triples within one skin diameter, the default (implicit)
+    # within the smooth-shape figure of issue 24, 0.75 d
+    for method, hausdorff in (("triples", 2.0), ("implicit", 1.5)):
         m = dilated_mesh(model, method=method)  # SI
         acc = compare(m.trimesh.apply_scale(1 / r), shape.mesh, samples=8000)
         assert m.closed and acc["euler"] == 2, (method, acc)
-        assert abs(acc["volume_ratio"] - 1) <= 0.02 and acc["hausdorff"] <= 2.0, (method, acc)
+        assert abs(acc["volume_ratio"] - 1) <= 0.02 and acc["hausdorff"] <= hausdorff, (method, acc)
