@@ -5,7 +5,14 @@
 * mesh + dilation of a ~100k-particle cube with holes (target <= 30 s): adjoining triples at
   several gap tolerances, the implicit marching cubes at several voxel sizes, and
   pysplashsurf (SPH colour field + marching cubes, single-threaded) at several cube sizes,
-  all measured against the input mesh (volume error, Hausdorff, mean distance).
+  all measured against the input mesh (volume error, Hausdorff, mean distance);
+* the default mesh (ljworkflow.surface.DEFAULT_METHOD) and the paper's triples of real fills
+  (``ljworkflow.fill``, one rank) per size: a CSG sphere (smooth) and the cube with holes of
+  examples/shapes (sharp-edged), 0.2k-80k particles: closed, non-manifold edges, volume error,
+  Hausdorff and mean distance in skin diameters d = 2 r against the input (issue 24, items 4
+  and 7: volume within 2 %, Hausdorff <= 0.75 d smooth, <= 1.0 d CSG, closed);
+* both meshes of fcc balls of 87k, 365k and 959k particles, each in a fresh process: time and
+  peak resident memory (the 1M case of item 7).
 
 Writes benchmarks/results/skin_mesh.csv (+ .meta.json: machine, date, versions, load) and
 skin_mesh.png (accuracy vs time).  Run: ``.venv/bin/python -m benchmarks.skin_mesh``
@@ -22,7 +29,10 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "RAYON_
 
 import statistics
 import sys
+import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +43,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 import reference_fills as rf  # noqa: E402  (the reference shapes and fills of the tests)
 
 REPEATS = 3
+CUBE_TOML = Path(__file__).resolve().parents[1] / "examples" / "shapes" / "cube_with_holes.toml"
+#: fills of the default-mesh rows: (shape, skin radius in m, fill method); the sphere has R = 20 mm
+FILLS = [("sphere", 2e-3, "lattice"), ("sphere", 1e-3, "lattice"), ("sphere", 1e-3, "growth"),
+         ("sphere", 0.5e-3, "lattice"), ("sphere", 0.4e-3, "lattice"),
+         ("cube_with_holes", 1.5e-3, "lattice"), ("cube_with_holes", 0.8e-3, "lattice"),
+         ("cube_with_holes", 0.8e-3, "growth"), ("cube_with_holes", 0.5e-3, "lattice"),
+         ("cube_with_holes", 0.3e-3, "lattice")]
+QUICK_FILLS = [("sphere", 2e-3, "lattice"), ("cube_with_holes", 1.5e-3, "lattice")]
+SPHERE_R = 20e-3
 
 
 def _timed(fn, repeats=REPEATS):
@@ -104,12 +123,91 @@ def mesh_rows(shape, gaps, voxels, cubes, samples) -> list[dict]:
     return rows
 
 
+def _shape(name: str):
+    """(shape to fill, input surface as trimesh), SI."""
+    from ljworkflow.geometry.files import read_shape
+    from ljworkflow.shapes import Sphere
+
+    if name == "sphere":
+        return Sphere(center=(0.0, 0.0, 0.0), radius=SPHERE_R), rf.sphere(SPHERE_R).mesh
+    return read_shape(CUBE_TOML), rf.cube_with_holes(20e-3, 5e-3).mesh
+
+
+def fill_mesh_rows(fills, samples) -> list[dict]:
+    """Default and triples meshes of real fills against the input surface, lengths in d = 2 r."""
+    from ljworkflow.fill import fill
+    from ljworkflow.surface import DEFAULT_METHOD, METHODS, compare, dilated_mesh
+
+    rows = []
+    for name, r, how in fills:
+        shape, reference = _shape(name)
+        with tempfile.TemporaryDirectory() as tmp:
+            t = time.perf_counter()
+            model = fill(shape, radius=r, method=how, progress=False, out=Path(tmp) / "fill", ranks=1).model
+            t_fill = time.perf_counter() - t
+        for method in METHODS:
+            t, mesh = _timed(lambda: dilated_mesh(model, method=method), repeats=1)
+            acc = compare(mesh, reference, samples=samples)
+            d = 2.0 * r
+            rows.append({"task": "fill_mesh", "method": method, "param": r * 1e3, "particles": len(model),
+                         "seconds": t, "shape": name, "fill": how, "fill_seconds": t_fill,
+                         "default": method == DEFAULT_METHOD, "closed": mesh.closed,
+                         "nonmanifold_edges": mesh.nonmanifold_edges, "holes": mesh.holes,
+                         "volume_error": acc["volume_ratio"] - 1.0, "hausdorff_d": acc["hausdorff"] / d,
+                         "mean_distance_d": acc["mean_distance"] / d, "euler": acc["euler"],
+                         "reference_euler": acc["reference_euler"]})
+            print(f"{name} {how} r {r * 1e3:g} mm, {len(model)} particles, {method}: {t:.2f} s, closed "
+                  f"{mesh.closed} ({mesh.nonmanifold_edges} non-manifold edges), volume "
+                  f"{100 * (acc['volume_ratio'] - 1):+.2f} %, Hausdorff {acc['hausdorff'] / d:.2f} d, "
+                  f"euler {acc['euler']}/{acc['reference_euler']}", flush=True)
+    return rows
+
+
+def _ball_mesh(R: float, method: str) -> dict:
+    """In a fresh process: one mesh of an fcc ball of radius R r; time and the process's peak memory."""
+    from ljworkflow.surface import dilated_mesh
+
+    shape = rf.sphere(R)
+    p = rf.fcc_points([-R - 1] * 3, [R + 1] * 3, 1.0)
+    p = p[shape.sdf(p) >= 1.0]
+    t = time.perf_counter()
+    mesh = dilated_mesh(p, 1.0, method=method)
+    t = time.perf_counter() - t
+    return {"task": "mesh_scaling", "method": method, "param": R, "particles": len(p), "seconds": t,
+            "closed": mesh.closed, "nonmanifold_edges": mesh.nonmanifold_edges, "triangles": len(mesh.faces),
+            "peak_gib": _peak_resident() / 2**30}
+
+
+def _peak_resident() -> float:
+    """Bytes: this process's peak resident memory (VmHWM; unlike ru_maxrss it starts afresh at
+    exec, so a spawned child does not report its parent's peak)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return float(line.split()[1]) * 1024.0
+    return float("nan")
+
+
+def scaling_rows(radii) -> list[dict]:
+    from ljworkflow.surface import METHODS
+
+    rows = []
+    for R in radii:
+        for method in METHODS:
+            # a fresh process per mesh, so its peak resident memory is this mesh's alone
+            with ProcessPoolExecutor(max_workers=1, mp_context=get_context("spawn")) as pool:
+                row = pool.submit(_ball_mesh, R, method).result()
+            rows.append(row)
+            print(f"fcc ball {row['particles']} particles, {method}: {row['seconds']:.1f} s, peak "
+                  f"{row['peak_gib']:.2f} GiB, closed {row['closed']}", flush=True)
+    return rows
+
+
 def chart(name: str) -> None:
     """results/<name>.png from the committed CSV; load and versions from its meta.json."""
     from matplotlib.ticker import NullFormatter, ScalarFormatter
 
     rows, info = read_csv(name), read_meta(name)
-    fig, axes = subplots(1, 3, figsize=(16, 5))
+    fig, axes = subplots(1, 4, figsize=(21, 5))
     marks = {"triples": ("o", "tab:blue", "gap"), "implicit": ("s", "tab:orange", "voxel/r"),
              "pysplashsurf": ("^", "tab:green", "cube/r")}
     mesh = [r for r in rows if r["task"] == "mesh"]
@@ -150,6 +248,25 @@ def chart(name: str) -> None:
     ax.set_ylabel("%")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    ax = axes[3]
+    fm = [r for r in rows if r["task"] == "fill_mesh"]
+    for (method, shape), (mk, col) in {("implicit", "sphere"): ("s", "tab:orange"),
+                                       ("implicit", "cube_with_holes"): ("D", "tab:orange"),
+                                       ("triples", "sphere"): ("o", "tab:blue"),
+                                       ("triples", "cube_with_holes"): ("^", "tab:blue")}.items():
+        rs = [r for r in fm if r["method"] == method and r["shape"] == shape]
+        if rs:
+            # open markers: the mesh is not closed
+            ax.scatter([r["particles"] for r in rs], [r["hausdorff_d"] for r in rs], marker=mk, label=f"{method}, {shape}",
+                       facecolors=[col if r["closed"] else "none" for r in rs], edgecolors=col)
+    ax.axhline(0.75, color="grey", ls=":", lw=1)
+    ax.axhline(1.0, color="grey", ls="--", lw=1)
+    ax.set_xscale("log")
+    ax.set_xlabel("particles (real fills; open marker: not closed)")
+    ax.set_ylabel("Hausdorff to the input (skin diameters)")
+    ax.set_title("real fills: Hausdorff (targets 0.75 d smooth, 1.0 d CSG)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="center right")
     # machine and date are in the corner stamp
     fig.suptitle(f"load {info.get('load', '?')} · numpy {info['versions'].get('numpy')} · trimesh "
                  f"{info['versions'].get('trimesh')} · scikit-image {info['versions'].get('scikit-image')} · "
@@ -179,6 +296,8 @@ def main(argv=None) -> int:
     rows += skin_accuracy_rows(shape, (0.75, 1.0, 1.25))
     rows += mesh_rows(shape, gaps=(0.5, 0.65, 0.8), voxels=(1.0, 0.75, 0.5, 0.35), cubes=(1.0, 0.75, 0.5, 0.35),
                       samples=10_000 if quick else 40_000)
+    rows += fill_mesh_rows(QUICK_FILLS if quick else FILLS, samples=10_000 if quick else 20_000)
+    rows += scaling_rows((30.0,) if quick else (50.0, 80.0, 110.0))
     write_csv(name, rows, _info())
     chart(name)
     print(f"-> {RESULTS / (name + '.csv')}, {RESULTS / (name + '.png')}")
