@@ -50,11 +50,12 @@ from .rundir import atomic_write_text
 from .skin import skin_mask
 
 METHODS = ("triples", "implicit")
-#: the default of :func:`dilated_mesh` and ``ljw mesh``: ``implicit`` is closed at every size
-#: and met the issue-24 figures on every real fill measured (blob and cube with holes,
-#: growth and lattice, 45-100k particles: volume within 2 %, Hausdorff <= 0.61 d), where the
-#: paper's triples left non-manifold edges (blob, 171 particles) or, closed, a wrong genus and
-#: 1.6 d (cube with holes, 1375) -- see benchmarks/skin_mesh.py and docs/design-notes.md
+#: the default of :func:`dilated_mesh` and ``ljw mesh``: ``implicit`` is closed at every size;
+#: on held fills of ljw fill (CSG sphere, scan-like blob, torus, cube with holes; growth and
+#: lattice; 0.2k-95k particles) volume +0.5 to +1.2 % from 1k particles (+2.1 % at 0.75-0.9k),
+#: Hausdorff 0.18-0.32 d smooth, 0.42-0.54 d CSG; the paper's triples left non-manifold edges
+#: (blob 171, torus 915, cube 212 and 29k particles) or, closed, a wrong genus and 1.4-1.6 d
+#: (cube 1.4k and 5.8k, blob 88k) -- benchmarks/skin_mesh.py, docs/design-notes.md
 DEFAULT_METHOD = "implicit"
 
 #: default adjoining tolerance: the diagonal of a square facet of touching spheres is
