@@ -18,7 +18,7 @@ import numpy as np
 
 from .errors import InvalidInput
 from .rundir import atomic_write_bytes
-from .surface import dilated_mesh
+from .surface import DEFAULT_METHOD, dilated_mesh
 
 STYLES = ("spheres", "mesh", "shaded")
 _LAYER_COLORS = ("tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -150,7 +150,7 @@ def figure5(path, model, mesh, size=(1500, 500), dpi: int = 100, **kw) -> Path:
         plt.close(fig)
 
 
-def render_frames(trajectory, out_dir, style: str = "shaded", method: str = "triples", frames=None,
+def render_frames(trajectory, out_dir, style: str = "shaded", method: str = DEFAULT_METHOD, frames=None,
                   gif: str | os.PathLike | None = None, fps: float = 5.0, size=(600, 600), dpi: int = 100,
                   **kw) -> list[Path]:
     """PNG per frame of a :class:`~ljworkflow.trajectory.Trajectory` (same camera and bounds), plus a GIF."""

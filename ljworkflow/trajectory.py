@@ -28,7 +28,7 @@ from .errors import InvalidInput
 from .particles import ParticleModel, read_data
 from .rundir import atomic_write_text, read_manifest
 from .skin import skin_mask
-from .surface import dilated_mesh
+from .surface import DEFAULT_METHOD, dilated_mesh
 from .units import Scales
 
 _DUMP_GLOBS = ("*.lammpstrj", "dump*", "*.dump")
@@ -181,7 +181,7 @@ def frame_model(source, frame: int = -1, scales: Scales | None = None, radii=Non
     return Trajectory(source, scales, radii)[frame].model
 
 
-def surface_series(trajectory: Trajectory, out_csv: str | os.PathLike, method: str = "triples",
+def surface_series(trajectory: Trajectory, out_csv: str | os.PathLike, method: str = DEFAULT_METHOD,
                    voxel: float | None = None, mesh_dir: str | os.PathLike | None = None,
                    mesh_format: str = "ply", frames=None, progress: bool = False) -> list[dict]:
     """Per frame: skin count, dilated mesh volume (m^3) and area (m^2), closedness; CSV written atomically.

@@ -122,7 +122,8 @@ def test_cli_torn_mesh_suggests_implicit(tmp_path, capsys):
     p = rf.dense_fill(rf.sphere(8.0), 1.0)
     p = p[np.random.default_rng(2).random(len(p)) > 0.5]
     write_data(ParticleModel(p, 1.0, 1, 1.0), tmp_path / "torn.data", Scales())
-    assert main(["mesh", str(tmp_path / "torn.data"), "--out", str(tmp_path / "t.ply")]) == 0
+    assert main(["mesh", str(tmp_path / "torn.data"), "--method", "triples", "--out", str(tmp_path / "t.ply")]) == 0
     assert "--method implicit" in capsys.readouterr().err
-    assert main(["mesh", str(tmp_path / "torn.data"), "--require-closed", "--out", str(tmp_path / "u.ply")]) == 2
+    assert main(["mesh", str(tmp_path / "torn.data"), "--method", "triples", "--require-closed", "--out",
+                 str(tmp_path / "u.ply")]) == 2
     assert "implicit" in capsys.readouterr().err

@@ -11,7 +11,8 @@ HELP = "headless PNG of a frame (spheres, mesh, shaded mesh, or the paper's figu
 def add_arguments(p):
     add_source_arguments(p)
     p.add_argument("--style", choices=("spheres", "mesh", "shaded", "figure5"), default="figure5")
-    p.add_argument("--method", choices=("triples", "implicit"), default="triples", help="mesh method")
+    p.add_argument("--method", choices=("triples", "implicit"), default="implicit",
+                   help="mesh method (default implicit: closed at every size; triples: the paper's §5.2)")
     p.add_argument("--all-frames", action="store_true", help="render every frame: --out is a directory, "
                    "a GIF animation.gif is written in it")
     p.add_argument("--elev", type=float, default=25.0, help="camera elevation, degrees")
