@@ -17,6 +17,11 @@ it outgrows the caches, a spline costs a little more per lookup at any size).
 ``benchmarks/pair_speed`` and ``tests/test_tables.py`` check the emulation against LAMMPS's
 own ``pair_write``.
 
+``style="plugin"`` writes no table: the n-m pairs run as ``nm/ljw``, our LAMMPS pair style
+(ljworkflow/native, built on first use and copied into the run directory, loaded by the deck's
+``plugin load``): nm/cut's function to round-off at about lj/cut's speed.  Where it cannot be
+built (no C++ compiler) a warning says so and the table is written instead.
+
 Energies are shifted to zero at ``rc``; forces are not (the jump ``eta_c F_min`` is the
 price of the cutoff, §3.3).  The inner limit is where the pair energy has climbed
 ``INNER_BARRIER`` binding energies above its minimum; a pair closer than that stops LAMMPS
@@ -27,6 +32,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
@@ -36,6 +42,7 @@ from scipy.optimize import brentq
 
 from .errors import InvalidInput
 from .engine import render
+from .native import build
 from .potentials import LJnm, PairwiseFriction, sigma_at_minimum
 from .rundir import atomic_write_text
 from .units import fmt
@@ -194,9 +201,12 @@ class TableSection:
 class PairTables:
     """A written table file and the pair style a deck should use (reduced units).
 
-    style : "table", or "lj/cut/opt" when every pair is 12-6 (same function, faster)
+    style : "table", "lj/cut/opt" when every pair is 12-6 (same function, faster), or "nm/ljw"
+        (the plugin pair style: no table file, ``filename`` empty)
     table_style, N : ``pair_style table <table_style> <N>``; the file holds N RSQ points per section
-    force_error : emulated max relative force error of the table (see module doc)
+    force_error : emulated max relative force error of the table (see module doc); 0 for the
+        analytic styles
+    plugin : file name of the pair-style plugin beside the deck (``plugin load``), or ""
     length_scale, energy_scale : SI value of one length / energy unit of the file
     """
 
@@ -210,6 +220,7 @@ class PairTables:
     length_scale: float = 1.0
     energy_scale: float = 1.0
     spacing: str = "RSQ"
+    plugin: str = ""
 
     @property
     def global_cut(self) -> float:
@@ -268,16 +279,16 @@ def write_table_file(path, pots, tol: float = DEFAULT_FORCE_TOLERANCE, native: b
     energy/force/dforce/r0/depth (LJnm, Morse, Murrell).  Written atomically.
 
     ``style`` and ``n`` fix the table instead of choosing it from ``tol`` (benchmarks, edge tests);
-    ``barrier`` sets the inner limit (:func:`inner_limit`).
+    ``style="plugin"`` (``n`` None) runs n-m pairs as ``nm/ljw`` (module doc) and writes the
+    plugin, not a table, beside ``path``; ``barrier`` sets the inner limit (:func:`inner_limit`).
     """
     path = Path(path)
-    secs, plist = [], []
-    for i, j, pot, rc in pots:
-        inner = inner_limit(pot, barrier)
-        lj = isinstance(pot, LJnm)
-        secs.append(TableSection(int(i), int(j), f"PAIR_{int(i)}_{int(j)}", inner, float(rc),
-                                 pot.epsilon if lj else pot.depth, pot.r0, pot.n if lj else 0.0, pot.m if lj else 0.0))
-        plist.append(pot)
+    if style == "plugin":
+        plugin = _plugin_tables(path, pots, tol, native, length_scale, energy_scale, barrier, n)
+        if plugin is not None:
+            return plugin
+        style = None  # 12-6 (lj/cut/opt) or no compiler: the default path
+    secs, plist = list(_sections(pots, barrier)), [pot for _, _, pot, _ in pots]
     if (style is None) != (n is None):
         raise InvalidInput("style, n", (style, n), "fix both the table style and N, or neither")
     if style is None:
@@ -300,13 +311,42 @@ def write_table_file(path, pots, tol: float = DEFAULT_FORCE_TOLERANCE, native: b
                       float(length_scale), float(energy_scale))
 
 
+def _plugin_tables(path, pots, tol, native, length_scale, energy_scale, barrier, n) -> PairTables | None:
+    """The ``nm/ljw`` pair lines for ``pots`` (the plugin copied beside ``path``); None when every
+    pair is 12-6 and ``native`` (lj/cut/opt is faster still), or, with a warning, when the plugin
+    cannot be built."""
+    if n is not None or not all(isinstance(p, LJnm) for _, _, p, _ in pots):
+        raise InvalidInput("style", "plugin", "n-m (LJnm) potentials and no fixed N: the nm/ljw plugin evaluates "
+                           "the n-m function itself; tabulate other potentials with style None, linear or spline")
+    if native and all(p.is_12_6 for _, _, p, _ in pots):
+        return None
+    try:
+        lib = build.install(path.parent)
+    except build.PluginUnavailable as exc:
+        warnings.warn(f"{exc}\nFalling back to pair_style table (about 1.4x the time of the nm/ljw plugin).",
+                      stacklevel=3)
+        return None
+    return PairTables("", build.STYLE, "", 0, _sections(pots, barrier), 0.0, float(tol), float(length_scale),
+                      float(energy_scale), plugin=lib)
+
+
+def _sections(pots, barrier) -> tuple:
+    out = []
+    for i, j, pot, rc in pots:
+        lj = isinstance(pot, LJnm)
+        out.append(TableSection(int(i), int(j), f"PAIR_{int(i)}_{int(j)}", inner_limit(pot, barrier), float(rc),
+                                pot.epsilon if lj else pot.depth, pot.r0, pot.n if lj else 0.0, pot.m if lj else 0.0))
+    return tuple(out)
+
+
 def write_tables(material, directory, filename: str = "pair.table",
                  force_tolerance: float = DEFAULT_FORCE_TOLERANCE, native: bool = True,
                  style: str | None = None, n: int | None = None, barrier: float = INNER_BARRIER) -> PairTables:
     """Write ``directory/filename`` for every type pair of ``material`` in its reduced units.
 
     ``native=False`` keeps ``pair_style table`` even for 12-6 (which otherwise runs as ``lj/cut/opt``
-    with ``pair_modify shift yes``: the same shifted function, no table error).
+    with ``pair_modify shift yes``: the same shifted function, no table error).  ``style="plugin"``:
+    the ``nm/ljw`` plugin instead of a table (12-6 still runs as ``lj/cut/opt`` unless ``native=False``).
     """
     if os.sep in filename or filename in ("", ".", ".."):
         raise InvalidInput("filename", filename, "a plain file name; the directory is a separate argument")

@@ -1,0 +1,1 @@
+"""Native LAMMPS pair styles of ljworkflow, built on first use (:mod:`ljworkflow.native.build`)."""
