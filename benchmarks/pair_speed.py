@@ -10,14 +10,29 @@
 2. ``pair_speed_eta.csv``: eta_c vs rc, neighbours, time per step (auto table), NVE energy
    drift, and the measured Young modulus's deviation from the long-cutoff value at fixed eps.
 3. ``pair_speed_dt.csv``: time-step factor C (dt = C / omega_max) vs energy drift and blow-up.
+4. ``pair_speed_process.csv`` (part ``process``): what a user waits for.  Whole ``lmp`` processes
+   pinned to one core (``taskset``), 20^3 x 4 = 32,000 atoms, an LJ melt (T* = 1, rho = 0.8442
+   sigma^-3) and a thermal fcc solid (T* = 0.1), the 11.3-5.7 material of
+   ``ljw targets --n 11.3 --m 5.7 --eta-c 0.01``: the nm/ljw plugin, the automatic table (1e-5) and
+   nm/cut against lj/cut at the same r0, eps and cutoff; in the solid also two types (3 type pairs)
+   and the friction overlay (hybrid/overlay with dpd/tstat) against lj/cut set up the same way.
+   ``--pairs`` alternating repeats (order reversed every other one); per repeat the ratio of
+   LAMMPS's loop time (and of the process wall time) to its reference of the same repeat; median
+   and range.  The 1.15 target counts as "met" only when the whole range is below it, else
+   "not shown": on a shared machine a median alone can come from the noise.
 
-    python -m benchmarks.pair_speed [--cells 13] [--steps 300] [--repeats 5] [--parts speed,eta,dt] [--chart]
+    python -m benchmarks.pair_speed [--cells 13] [--steps 300] [--repeats 5] [--parts speed,eta,dt,process]
+                                    [--pairs 7] [--process-steps 100] [--core N] [--chart]
 """
 
 from __future__ import annotations
 
+import os
+import re
 import statistics
+import subprocess
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -116,6 +131,108 @@ def speed(cells: int, steps: int, repeats: int, work: Path) -> list[dict]:
     return rows
 
 
+#: the issue's target: the plugin's time per step relative to lj/cut
+TARGET = 1.15
+_LOOP = re.compile(r"^Loop time of ([0-9.eE+-]+) on", re.M)
+
+
+def _process_configs(work: Path) -> list[dict]:
+    """Run directories: (system, label, reference label, directory) with their decks written."""
+    from ljworkflow import engine
+    from ljworkflow.potentials import sigma_at_minimum
+    from ljworkflow.tables import friction_overlay, write_tables
+
+    one = _material(11.3, 5.7, eta_c=0.01)
+    two = _two_types()
+    rows = []
+
+    def add(system, label, ref, mat, tb, density, temperature, ntypes=1, friction=None, steps=100):
+        d = work / f"process_{len(rows)}"
+        d.mkdir(parents=True, exist_ok=True)
+        if label.endswith("lj/cut"):  # lj/cut at the same r0, eps and cutoffs: the same sections
+            tb = replace(tb, style="lj/cut", plugin="", filename="", table_style="", N=0)
+        elif tb.plugin:
+            from ljworkflow.native import build
+
+            build.install(d)
+        deck = engine.render("pair_bench.lmp.j2", scales=mat.scales, tables=tb, style="nm" if label == "nm/cut"
+                             else "material", cells=20, lattice_density=density, temperature=temperature,
+                             seed=2024, dt=mat.dt / mat.scales.time, thermo_every=1000, writes=[], ntypes=ntypes,
+                             friction=friction, steps=steps)
+        (d / "in.lmp").write_text(deck)
+        rows.append(dict(system=system, config=label, reference=ref, dir=d, loop=[], wall=[],
+                         pair_style="nm/cut" if label == "nm/cut" else
+                         f"table {tb.table_style} {tb.N}" if tb.style == "table" else tb.style))
+
+    solid = _lattice_density(one)
+    sigma = sigma_at_minimum(1.0)
+    for system, density, temperature in (("LJ melt T*=1", 0.8442 / sigma**3, 1.0), ("solid T*=0.1", solid, 0.1)):
+        d0 = work / "tables"
+        d0.mkdir(parents=True, exist_ok=True)
+        plug = write_tables(one, d0, "plugin.table", style="plugin")
+        table = write_tables(one, d0, "auto.table", force_tolerance=1e-5)
+        for label, tb in (("lj/cut", plug), ("nm/ljw", plug), ("table auto 1e-5", table), ("nm/cut", plug)):
+            add(system, label, "lj/cut", one, tb, density, temperature)
+            if tb.style == "table":
+                (work / f"process_{len(rows) - 1}" / tb.filename).write_bytes((d0 / tb.filename).read_bytes())
+    plug2 = write_tables(two, work / "tables", "plugin2.table", style="plugin")
+    dens2 = _lattice_density(two) / max(s.r0 for s in plug2.sections) ** 3
+    for label in ("2 types lj/cut", "2 types nm/ljw"):
+        add("solid T*=0.1", label, "2 types lj/cut", two, plug2, dens2, 0.1, ntypes=2)
+    fr = friction_overlay(plug, 1.0)
+    for label in ("friction lj/cut", "friction nm/ljw"):
+        add("solid T*=0.1", label, "friction lj/cut", one, plug, solid, 0.1, friction=fr)
+    return rows
+
+
+def _two_types():
+    from ljworkflow.targets import derive
+
+    return derive([1e-3, 1.1e-3], young=3e5, n=11.3, m=5.7, eta_c=0.01)
+
+
+def _run_pinned(d: Path, core: int) -> tuple[float, float]:
+    """(LAMMPS loop time, process wall time) of ``lmp -in in.lmp`` pinned to ``core``."""
+    from ljworkflow import _runtime
+
+    cmd = ["taskset", "-c", str(core), str(_runtime.rank_executable()), "-nocite", "-in", "in.lmp", "-log",
+           "log.lammps", "-screen", "none"]
+    t0 = time.perf_counter()
+    subprocess.run(cmd, cwd=d, env=_runtime.subprocess_env(), check=True, capture_output=True)
+    wall = time.perf_counter() - t0
+    loop = _LOOP.findall((d / "log.lammps").read_text())
+    return float(loop[-1]), wall
+
+
+def process_speed(work: Path, pairs: int, steps: int, core: int) -> list[dict]:
+    rows = _process_configs(work)
+    if steps != 100:
+        for r in rows:
+            deck = r["dir"] / "in.lmp"
+            deck.write_text(re.sub(r"^run\s+100$", f"run             {int(steps)}", deck.read_text(), flags=re.M))
+    for rep in range(pairs):
+        for r in rows if rep % 2 == 0 else rows[::-1]:  # alternate against drifts of the machine's load
+            loop, wall = _run_pinned(r["dir"], core)
+            r["loop"].append(loop)
+            r["wall"].append(wall)
+        print(f"pair {rep + 1}/{pairs} done", flush=True)
+    out = []
+    for r in rows:
+        ref = next(q for q in rows if q["system"] == r["system"] and q["config"] == r["reference"])
+        ratio = [a / b for a, b in zip(r["loop"], ref["loop"])]
+        wall = [a / b for a, b in zip(r["wall"], ref["wall"])]
+        target = r["config"].endswith("nm/ljw")
+        out.append(dict(system=r["system"], config=r["config"], pair_style=r["pair_style"], reference=r["reference"],
+                        natoms=32000, steps=steps, pairs=pairs, loop_s=statistics.median(r["loop"]),
+                        ratio=statistics.median(ratio), ratio_min=min(ratio), ratio_max=max(ratio),
+                        wall_ratio=statistics.median(wall), wall_ratio_min=min(wall), wall_ratio_max=max(wall),
+                        target=TARGET if target else "",
+                        verdict=("met" if max(ratio) <= TARGET else "not shown") if target else ""))
+        print(f"{r['system']:13s} {r['config']:18s} loop {out[-1]['ratio']:.3f} ({min(ratio):.3f}-{max(ratio):.3f}) "
+              f"wall {out[-1]['wall_ratio']:.3f}  {out[-1]['verdict']}", flush=True)
+    return out
+
+
 def eta_sweep(work: Path, cells: int, steps: int) -> list[dict]:
     from ljworkflow import elasticity, lattice
     from ljworkflow.potentials import LJnm
@@ -204,7 +321,9 @@ def chart():
 
 def main(argv=None):
     args = command_line(__doc__, argv, ("--cells", dict(type=int, default=13)), ("--steps", dict(type=int, default=300)),
-                        ("--repeats", dict(type=int, default=5)),
+                        ("--repeats", dict(type=int, default=5)), ("--pairs", dict(type=int, default=7)),
+                        ("--process-steps", dict(type=int, default=100)),
+                        ("--core", dict(type=int, default=max(os.sched_getaffinity(0)))),
                         ("--parts", dict(default="speed,eta,dt", help="comma list of speed, eta, dt (others are read "
                                                                       "back from results/ for the chart)")))
     if args.chart:
@@ -221,6 +340,15 @@ def main(argv=None):
         write_csv(f"{NAME}_eta", eta_sweep(work, 8, 200))
     if "dt" in parts:
         write_csv(f"{NAME}_dt", dt_sweep(work))
+    if "process" in parts:
+        load = os.getloadavg()[1]  # how busy the machine was: the ranges' noise
+        rows = process_speed(work, args.pairs, args.process_steps, args.core)
+        write_csv(f"{NAME}_process", rows,
+                  dict(pairs=args.pairs, steps=args.process_steps, threads=1, pinned_core=args.core,
+                       load_average_5min=[load, os.getloadavg()[1]],
+                       timer="LAMMPS loop time and process wall time of whole lmp processes"))
+        if parts == {"process"}:
+            return
     chart()
     for r in read_csv(NAME):
         print(f"{r['pot']:9s} {r['config']:32s} {r['ratio_lj_cut']:.3f} x lj/cut  force error {r['force_error']:.1e}")

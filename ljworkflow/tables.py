@@ -323,8 +323,8 @@ def _plugin_tables(path, pots, tol, native, length_scale, energy_scale, barrier,
     try:
         lib = build.install(path.parent)
     except build.PluginUnavailable as exc:
-        warnings.warn(f"{exc}\nFalling back to pair_style table (about 1.4x the time of the nm/ljw plugin).",
-                      stacklevel=3)
+        warnings.warn(f"{exc}\nFalling back to pair_style table (force error <= the tolerance instead of "
+                      "round-off; 1.3-1.5x lj/cut's time against the plugin's ~1.0-1.1x)", stacklevel=3)
         return None
     return PairTables("", build.STYLE, "", 0, _sections(pots, barrier), 0.0, float(tol), float(length_scale),
                       float(energy_scale), plugin=lib)

@@ -137,3 +137,10 @@ def test_plugin_rejects_other_potentials(tmp_path):
     mo = Morse(1.0, 1.0, 5.0)
     with pytest.raises(InvalidInput, match="LJnm"):
         tables.write_table_file(tmp_path / "m.table", [(1, 1, mo, mo.cutoff(0.02))], style="plugin")
+
+
+def test_ljw_info_builds_and_loads_the_plugin():
+    from ljworkflow.cli import info
+
+    got = info.collect()
+    assert got["plugin_loads"] is True and got["plugin"].endswith(build.LIBRARY)

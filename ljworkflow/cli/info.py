@@ -1,11 +1,13 @@
-"""``ljw info``: versions and the LAMMPS styles the workflow relies on."""
+"""``ljw info``: versions, the LAMMPS styles the workflow relies on, and the nm/ljw plugin
+(built on first use here, then loaded into a LAMMPS instance)."""
 
 from __future__ import annotations
 
 import json
 
 NAME = "info"
-HELP = "print ljworkflow, LAMMPS and MPI versions and check the LAMMPS styles the workflow uses"
+HELP = ("print ljworkflow, LAMMPS and MPI versions, check the LAMMPS styles the workflow uses and that the "
+        "nm/ljw pair-style plugin builds and loads")
 
 #: (category, style) pairs every stage of the workflow needs from the LAMMPS build.
 REQUIRED_STYLES = (
@@ -21,6 +23,7 @@ def add_arguments(p):
 
 def collect() -> dict:
     from .. import __version__, _runtime, engine
+    from ..native import build
 
     lib = _runtime.preload_mpi()
     from mpi4py import MPI
@@ -39,6 +42,15 @@ def collect() -> dict:
             "templates": str(engine.templates_dir()),
             "styles": styles,
         }
+        try:
+            so = build.plugin_library()
+        except build.PluginUnavailable as exc:  # optional: decks then use pair_style table
+            info["plugin"] = f"unavailable ({exc}); n-m pairs fall back to pair_style table"
+            info["plugin_loads"] = None
+        else:
+            lmp.command(f'plugin load "{so}"')
+            info["plugin"] = str(so)
+            info["plugin_loads"] = bool(lmp.has_style("pair", build.STYLE))
     finally:
         lmp.close()
     return info
@@ -55,4 +67,6 @@ def run(args) -> int:
         print("styles:")
         for s, ok in info["styles"].items():
             print(f"  {'ok     ' if ok else 'MISSING'} {s}")
-    return 0 if all(info["styles"].values()) else 1
+    if info["plugin_loads"] is False:
+        print(f"plugin {info['plugin']} built but LAMMPS does not load it: delete it to rebuild")
+    return 0 if all(info["styles"].values()) and info["plugin_loads"] is not False else 1

@@ -27,8 +27,9 @@ from ..errors import ExecutableMissing
 SOURCE = Path(__file__).with_name("pair_nm_ljw.cpp")
 STYLE = "nm/ljw"
 LIBRARY = "nm_ljw.so"
-#: gnu++17: GCC contracts a*b+c into FMA (the FMA clone of the pair loop). -O3 without -march: the library is copied into run directories that may run on other CPUs;
-#: no -ffast-math: the function must stay nm/cut's to round-off.
+#: gnu++17: GCC then contracts a*b+c into FMA (in the FMA clone of the pair loop).  -O3 without
+#: -march: the library is copied into run directories that may run on other CPUs; no -ffast-math:
+#: the function must stay nm/cut's to round-off.
 CXXFLAGS = ("-std=gnu++17", "-O3", "-fPIC", "-shared", "-DLAMMPS_SMALLBIG")
 
 

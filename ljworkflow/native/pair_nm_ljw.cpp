@@ -7,7 +7,7 @@
 //   pair_style nm/ljw  rc
 //   pair_coeff i j     e0 r0 n m [rc]
 //
-// Why not pow(): nm/cut calls it four times per pair (2-4x the time of lj/cut).  Here F/r and E
+// Why not pow(): nm/cut calls it four times per pair (4-8x the time of lj/cut here).  Here F/r and E
 // are polynomials in t = r^2, of degree DEG on intervals whose width is a fixed fraction 2^-B
 // of t: the interval index is the top bits of t's IEEE-754 representation (exponent and B
 // mantissa bits), one shift, no division, no log.  The Taylor remainder of t^p on such an
@@ -19,12 +19,10 @@
 // than T_LO_R0^2 r0^2 (far inside the repulsive wall) are evaluated with pow(), as nm/cut does.
 
 #include "atom.h"
-#include "comm.h"
 #include "error.h"
 #include "force.h"
 #include "memory.h"
 #include "neigh_list.h"
-#include "neighbor.h"
 #include "pair.h"
 
 #include <cmath>
@@ -54,16 +52,10 @@ typedef void (*lammpsplugin_regfunc)(lammpsplugin_t *, void *);
 
 namespace {
 
-#ifndef LJW_DEG
-#define LJW_DEG 6
-#endif
-#ifndef LJW_REL
-#define LJW_REL 2e-17
-#endif
-constexpr int DEG = LJW_DEG;        // polynomial degree per interval
+constexpr int DEG = 6;              // polynomial degree per interval
 constexpr int STRIDE = DEG + 2;     // DEG+1 coefficients, then the interval's centre
 constexpr int B_MIN = 4, B_MAX = 16;
-constexpr double REL_TRUNC = LJW_REL;
+constexpr double REL_TRUNC = 2e-17;
 constexpr double T_LO_R0 = 0.6;     // polynomial from 0.6 r0 outwards; pow() closer
 
 constexpr int CACHE_LINE = 8;      // doubles
