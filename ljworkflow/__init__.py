@@ -9,6 +9,14 @@ SI or reduced values (:mod:`ljworkflow.particles`); LAMMPS sits behind :mod:`ljw
 
 from importlib.metadata import PackageNotFoundError, version
 
+from . import _runtime
+from .errors import ExecutableMissing
+
+try:  # libmpi of the mpich wheel, loaded globally: `import ljworkflow, lammps; lammps.lammps()` works
+    _runtime.preload_mpi()
+except ExecutableMissing:  # no MPICH: ljworkflow's own LAMMPS calls raise preload_mpi's error, with the fix
+    pass
+
 try:
     __version__ = version("ljworkflow")
 except PackageNotFoundError:  # running from a source tree that was not installed

@@ -23,22 +23,33 @@ from .errors import ExecutableMissing
 _LIBMPI = "libmpi.so.12"
 
 
-def _candidate_lib_dirs() -> list[Path]:
-    dirs = [Path(sys.prefix) / "lib", Path(sys.base_prefix) / "lib"]
-    try:  # the mpich wheel knows where it put its files
+def _wheel_lib_dir() -> Path | None:
+    """Where the mpich wheel put libmpi, from its file list (60 ms: read only when the
+    interpreter's own lib directories do not hold it)."""
+    try:
         for f in files("mpich") or []:
             if f.name == _LIBMPI:
-                dirs.insert(0, Path(f.locate()).resolve().parent)
+                return Path(f.locate()).resolve().parent
     except Exception:  # noqa: BLE001 - metadata missing is not an error here
         pass
-    return dirs
+    return None
+
+
+def _candidate_lib_dirs() -> list[Path]:
+    """The directories that may hold libmpi: the wheel's, then the interpreter's."""
+    wheel = _wheel_lib_dir()
+    return ([wheel] if wheel is not None else []) + [Path(sys.prefix) / "lib", Path(sys.base_prefix) / "lib"]
 
 
 @lru_cache(maxsize=1)
 def preload_mpi() -> Path | None:
-    """Load ``libmpi.so.12`` globally; return its path (None if the system already has it)."""
-    for d in _candidate_lib_dirs():
-        lib = d / _LIBMPI
+    """Load ``libmpi.so.12`` globally; return its path (None if the system already has it).
+
+    Run by ``import ljworkflow`` (about 1 ms: the interpreter's lib directories are looked in
+    before the wheel's file list), so ``lammps.lammps()`` works in a user's own script too.
+    """
+    for d in (Path(sys.prefix) / "lib", Path(sys.base_prefix) / "lib", None):
+        lib = (d if d is not None else _wheel_lib_dir() or Path(sys.prefix)) / _LIBMPI
         if lib.exists():
             ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
             return lib

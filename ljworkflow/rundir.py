@@ -220,8 +220,51 @@ def log_warnings(log_text: str) -> list[str]:
     return sorted({ln[len("WARNING: "):].strip() for ln in log_text.splitlines() if ln.startswith("WARNING: ")})
 
 
+def missed_figures(accuracy: dict | None, accuracy_released: dict | None = None) -> list[str]:
+    """What a fill missed of its acceptance figures: the released object's misses (the figures
+    and the release's own) where it was released, else those of the object held by its walls.
+
+    Parameters
+    ----------
+    accuracy, accuracy_released : dict or None
+        The fill's figures (manifest ``accuracy`` / ``accuracy_released``), each with ``misses``.
+
+    Returns
+    -------
+    list of str
+        Empty: every figure met.
+    """
+    for acc in (accuracy_released, accuracy):
+        if acc and "misses" in acc:
+            return list(acc["misses"])
+    return []
+
+
+def acceptance_of(manifest: dict) -> dict:
+    """``accepted`` and ``missed`` of a complete fill's manifest: as written, else (a manifest
+    from before they were) from its figures; {} where it holds no figures (a scene, a deck).
+
+    Parameters
+    ----------
+    manifest : dict
+
+    Returns
+    -------
+    dict
+        ``accepted`` (bool) and ``missed`` (list of str), or empty.
+    """
+    if "accepted" in manifest:
+        return dict(accepted=bool(manifest["accepted"]), missed=list(manifest.get("missed", [])))
+    if "accuracy" not in manifest:
+        return {}
+    missed = missed_figures(manifest["accuracy"], manifest.get("accuracy_released"))
+    return dict(accepted=not missed, missed=missed)
+
+
 def read_status(path: str | os.PathLike) -> dict:
     """Status of a run directory from what its job left, whoever ran it.
+
+    A complete fill also has ``accepted`` and ``missed`` (:func:`acceptance_of`).
 
     Order: a manifest that says ``complete``/``failed``/``interrupted`` is final (a new
     run rewrites it); a ``running`` job whose
@@ -238,6 +281,8 @@ def read_status(path: str | os.PathLike) -> dict:
     out = {"status": status, "path": str(path)}
     if status in ("complete", "failed", "interrupted"):
         out.update({k: m[k] for k in ("error", "kind", "reason") if k in m})
+        if status == "complete":  # complete, yet its figures missed: a script must be able to tell
+            out.update(acceptance_of(m))
         return out
     if status == "running" and m.get("host") == socket.gethostname() and m.get("pid") and not _pid_alive(m["pid"]):
         if not m.get("external"):

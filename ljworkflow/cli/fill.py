@@ -6,7 +6,10 @@ from pathlib import Path
 
 NAME = "fill"
 HELP = ("fill a mesh (STL/PLY/OBJ/OFF) or a CSG/polygon description (.toml/.json) with a multi-layer "
-        "particle model through LAMMPS (paper §4)")
+        "particle model through LAMMPS (paper §4); exits 3 when the fill misses an accuracy figure "
+        "(unless --accept-missed)")
+#: Exit code of a fill that completed but missed an accuracy figure (``--accept-missed``: 0).
+MISSED_EXIT = 3
 
 
 def add_arguments(p):
@@ -27,6 +30,9 @@ def add_arguments(p):
     p.add_argument("--release-corrections", type=int, default=0,
                    help="fill again (at most this many times) against the input offset by the volume the "
                         "released object lost, where it is off by more than 1 %% (3D; default 0)")
+    p.add_argument("--accept-missed", action="store_true",
+                   help=f"exit 0 even when the fill misses an accuracy figure (default: exit {MISSED_EXIT}; the run "
+                        "directory is complete either way, `ljw status DIR` says accepted: false)")
     p.add_argument("--quiet", action="store_true", help="no estimate, warnings or progress bar")
 
 
@@ -35,6 +41,7 @@ def run(args) -> int:
     # LAMMPS bindings) loads only when this command runs
     from .. import fill as F
     from .. import shapes as S
+    from ..rundir import missed_figures
 
     path = Path(args.shape)
     shape = S.read_shape(path) if path.suffix.lower() in (".toml", ".json") else S.load_mesh(path, args.mesh_scale)
@@ -51,4 +58,11 @@ def run(args) -> int:
         print(f"  release: {rel['rms_displacement']:.3f} r RMS, radius of gyration {100 * rel['rg_change']:+.2f} %")
         for m in res.accuracy_released["misses"]:
             print(f"ljw fill: below target (released): {m}")
-    return 0
+    missed = missed_figures(res.accuracy, res.accuracy_released)
+    if not missed:
+        return 0
+    # the last line, --quiet or not: a script reading it (or the exit code) can tell
+    print(f"ljw fill: complete, not accepted: {len(missed)} accuracy figure(s) missed "
+          f"({'accepted with --accept-missed' if args.accept_missed else f'exit {MISSED_EXIT}; --accept-missed to accept'}"
+          f"); see `ljw status {res.run_dir}`")
+    return 0 if args.accept_missed else MISSED_EXIT

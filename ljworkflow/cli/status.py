@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 
 NAME = "status"
-HELP = "print a run directory's status (complete, failed, interrupted, prepared, running), also for SLURM jobs"
+HELP = ("print a run directory's status (complete, failed, interrupted, prepared, running), also for SLURM jobs; "
+        "a complete fill also says whether it met its accuracy figures (accepted: true/false, and what it missed)")
 
 
 def add_arguments(p):
@@ -23,7 +24,9 @@ def run(args) -> int:
         print(json.dumps(st))
     else:
         print(f"{st['status']:12s} {st['path']}")
-        for k in ("error", "reason", "job", "job_state", "step", "restart_step", "resumable"):
+        for k in ("error", "reason", "job", "job_state", "step", "restart_step", "resumable", "accepted"):
             if st.get(k) is not None:
-                print(f"  {k:12s} {st[k]}")
+                print(f"  {k:12s} {str(st[k]).lower() if k == 'accepted' else st[k]}")
+        for m in st.get("missed", ()):
+            print(f"  missed       {m}")
     return 0 if st["status"] in ("complete", "running", "prepared") else 1

@@ -83,8 +83,14 @@ def clear(tree, pts: np.ndarray, gap: float) -> np.ndarray:
     Returns
     -------
     (n,) bool
+
+    Raises
+    ------
+    NonFinitePoints
+        A point to test is not finite.
     """
-    dist, _ = tree.query(pts, distance_upper_bound=gap, workers=cores())
+    dist, _ = tree.query(G.finite_points(pts, "neighbour test of the fill's candidates"), distance_upper_bound=gap,
+                         workers=cores())
     return dist >= gap
 
 

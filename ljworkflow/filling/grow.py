@@ -248,7 +248,7 @@ class Grower:
         """Add ``pts`` to the layer and relax them; ``held`` (bool per point) hold still for good."""
         n = len(pts)
         t0 = time.perf_counter()
-        added = self.sim.create_atoms(np.full(n, lay.k + 1), pts, np.full(n, lay.radius), np.full(n, lay.mass),
+        added = self.sim.create_atoms(np.full(n, lay.k + 1), G.finite_points(pts, "atoms the growth creates in LAMMPS"), np.full(n, lay.radius), np.full(n, lay.mass),
                                       group=f"ljw_layer{lay.k + 1}")
         self.lammps_time += time.perf_counter() - t0
         x, ids, _ = self._mine(lay)
@@ -347,11 +347,10 @@ class Grower:
         d = self.depth(cand[maybe])
         near = d < reach
         if near.any():
-            # -inf depths beyond a mesh's field: a mesh's depth field ends a few spacings outside
-            # the surface, and a candidate from there has no gradient to follow: NaN, dropped
+            # -inf depths beyond a mesh's field (it ends a few spacings outside the surface): such
+            # a candidate does not move (G.project) and the band test drops it
             at = maybe[near]
-            with np.errstate(invalid="ignore"):
-                cand[at] = G.project(self.shape, cand[at], lo + lay.radius, steps=2, depths=d[near])
+            cand[at] = G.project(self.shape, cand[at], lo + lay.radius, steps=2, depths=d[near])
 
     def _contact_points(self, lay):
         """(n, 3) points on the contact surface one radius inside the input surface, CONTACT_SAMPLES

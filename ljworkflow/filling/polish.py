@@ -391,7 +391,8 @@ def sunk_skin(shape, x, skin, radius, spacing, surface, ids=None):
         return 0, sunk, np.zeros((0, 3)), sunk
     with np.errstate(invalid="ignore"):
         raised = G.project(shape, x[sunk], radius, steps=3, depths=depth[depth > deep])
-    near, _ = G.kd_tree(np.delete(x, sunk, axis=0)).query(raised, workers=cores())
+    near, _ = G.kd_tree(np.delete(x, sunk, axis=0)).query(G.finite_points(raised, "the polish's raised skin"),
+                                                          workers=cores())
     room = np.isfinite(raised).all(axis=1) & (near >= POLISH_ROOM * spacing)
     up = np.flatnonzero(room)
     up = up[G.thin(raised[up], POLISH_ROOM * spacing)]

@@ -135,7 +135,7 @@ def wall_model(surfaces, first_type: int, box: np.ndarray, dim: int) -> Particle
     """
     pts = [p for p in surfaces]
     types = np.concatenate([np.full(len(p), first_type + s) for s, p in enumerate(pts)]) if pts else np.zeros(0, int)
-    x = np.concatenate(pts) if pts else np.zeros((0, 3))
+    x = G.finite_points(np.concatenate(pts) if pts else np.zeros((0, 3)), "wall particles (walls.data)")
     return ParticleModel(x, np.full(len(x), 0.05), types, np.ones(len(x)), box=box, dimension=dim, units="lj")
 
 

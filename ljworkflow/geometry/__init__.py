@@ -19,23 +19,24 @@ A mesh or polygon cannot be a LAMMPS region; :func:`boundary_points` gives the e
 wall particles the fill puts on its surface (see :mod:`ljworkflow.fill`).
 """
 
-from .base import FAR_FIELD_FROM, FIELD_CHUNK, DepthField, Offset, Shape, base_and_level, grid_spacing, project
+from .base import (FAR_FIELD_FROM, FIELD_CHUNK, MIN_GRADIENT, NORMAL_STEP, DepthField, Offset, Shape, base_and_level,
+                   grid_spacing, project, unit_rows)
 from .csg import CSG, SEAM, Complement, Empty, Intersect, RegionCommand, Union
 from .files import read_shape
-from .mesh import Mesh, MeshQuery, mesh_depth
+from .mesh import Mesh, MeshQuery, mesh_depth, mesh_normal
 from .mesh_check import candidate_pairs, check_enclosed_volume, check_mesh, crossing_pairs, load_mesh, triangles_cross
-from .points import as_points, ball_measure, in_threads, kd_tree, quasi_random, row_norm
+from .points import NonFinitePoints, as_points, ball_measure, finite_points, in_threads, kd_tree, quasi_random, row_norm
 from .polygon import Polygon
 from .primitives import FAR, Block, Cone, Cylinder, Ellipsoid, Plane, Prism, Sphere, cube_with_holes
 from .resolution import UnderResolvedRegion, probe_spacing, under_resolved
 from .sampling import boundary_points, polyline_points, subdivided_vertices, surface_samples, thin
 
 __all__ = [
-    "CSG", "FAR", "FAR_FIELD_FROM", "FIELD_CHUNK", "SEAM", "Block", "Complement", "Cone", "Cylinder", "DepthField",
+    "CSG", "FAR", "FAR_FIELD_FROM", "FIELD_CHUNK", "MIN_GRADIENT", "NORMAL_STEP", "NonFinitePoints", "SEAM", "Block", "Complement", "Cone", "Cylinder", "DepthField",
     "Ellipsoid", "Empty", "Intersect", "Mesh", "MeshQuery", "Offset", "Plane", "Polygon", "Prism", "RegionCommand",
     "Shape", "Sphere", "UnderResolvedRegion", "Union", "as_points", "ball_measure", "base_and_level",
-    "boundary_points", "candidate_pairs", "check_enclosed_volume", "check_mesh", "crossing_pairs", "cube_with_holes",
-    "grid_spacing", "in_threads", "kd_tree", "load_mesh", "mesh_depth", "polyline_points", "probe_spacing", "project",
-    "quasi_random", "read_shape", "row_norm", "subdivided_vertices", "surface_samples", "thin", "triangles_cross",
+    "boundary_points", "candidate_pairs", "check_enclosed_volume", "check_mesh", "finite_points", "crossing_pairs", "cube_with_holes",
+    "grid_spacing", "in_threads", "kd_tree", "load_mesh", "mesh_depth", "mesh_normal", "polyline_points", "probe_spacing", "project",
+    "quasi_random", "read_shape", "row_norm", "subdivided_vertices", "surface_samples", "thin", "triangles_cross", "unit_rows",
     "under_resolved",
 ]

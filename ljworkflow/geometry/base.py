@@ -94,6 +94,24 @@ class Shape:
             g[:, k] = (self.depth(q + dp) - self.depth(q - dp)) / (2 * e)
         return g
 
+    def normal(self, points: np.ndarray) -> np.ndarray:
+        """The depth's unit gradient where :meth:`gradient` may vanish or mislead (a sampled
+        field's slope across a ridge of the distance, a central difference straddling an edge):
+        :func:`project`'s fallback.  Here central differences NORMAL_STEP of the shape's size
+        apart, normalised; subclasses with an exact one (a mesh's closest point, its pseudonormal
+        on the surface) override it.
+
+        Parameters
+        ----------
+        points : (n, 3) float
+
+        Returns
+        -------
+        (n, 3) float
+            Unit rows; zero rows where no direction is found (a point on a medial surface).
+        """
+        return unit_rows(self.gradient(points, NORMAL_STEP))
+
     def depth_and_gradient(self, points: np.ndarray, eps: float = 1e-6):
         """Depths, and gradients only where they come with the depth at little cost (a sampled
         field's); :func:`project` asks for them where a point still moves.
@@ -204,6 +222,9 @@ class Offset(Shape):
         d, g = self.base.depth_and_gradient(points, eps)
         return d - self.d, g
 
+    def normal(self, points):
+        return self.base.normal(points)
+
     @property
     def lipschitz(self):
         """The base's."""
@@ -249,6 +270,32 @@ def base_and_level(shape: Shape) -> tuple[Shape, float]:
 #: Points per chunk of a depth field's interpolation on every core (:func:`in_threads`): 400k
 #: points in 7 chunks took 0.52x the time of one on 2 cores.
 FIELD_CHUNK = 65536
+
+
+#: Shape.normal's central differences: this fraction of the shape's size apart.
+NORMAL_STEP = 1e-3
+#: project: a gradient shorter than this is degenerate (a Newton step over 10 times its residual:
+#: a distance's gradient is of unit length, a sampled field's falls below this only across a
+#: ridge), and Shape.normal stands in for it.
+MIN_GRADIENT = 0.1
+
+
+def unit_rows(v: np.ndarray) -> np.ndarray:
+    """Rows of ``v`` scaled to unit length; zero (and non-finite) rows come back zero.
+
+    Parameters
+    ----------
+    v : (n, 3) float
+
+    Returns
+    -------
+    (n, 3) float
+    """
+    n = np.sqrt(np.einsum("ij,ij->i", v, v))
+    ok = np.isfinite(n) & (n > 0)
+    out = np.zeros_like(v)
+    out[ok] = v[ok] / n[ok, None]
+    return out
 
 
 def grid_spacing(shape: Shape, target: float | None = None, max_points: float = 4e5) -> float:
@@ -369,6 +416,13 @@ class DepthField(Shape):
     def depth_and_gradient(self, points, eps=1e-6):
         return self._interpolated(points, gradient=True)
 
+    def normal(self, points):
+        """The sampled shape's own: across a ridge of the distance (a cell straddling the medial
+        surface of a thin wall or a pocket's corner) the interpolation's slope falls to a few
+        per cent of 1 (a contact point of a pocketed box: 0.028, a Newton step 35 times its
+        residual, out of the grid: NaN)."""
+        return self.shape.normal(points)
+
     def _interpolated(self, points, gradient: bool):
         """(depths, gradients or None): the cell's corners gathered at once, then lerped one axis
         after the other, each lerp's difference its axis's derivative; chunks of FIELD_CHUNK
@@ -481,6 +535,13 @@ def project(shape: Shape, points: np.ndarray, level: float = 0.0, steps: int = 3
     is constant along the normal), and a finite-difference gradient, 2D depth evaluations per
     point, was 6/7 of the cost (the polish's 3.4M samples of a CSG surface: 2.3x faster).
 
+    Never returns a non-finite point.  A gradient shorter than MIN_GRADIENT (a sampled field's
+    slope across a ridge of the distance) gives way to :meth:`Shape.normal` (a mesh's exact
+    direction, its pseudonormal on the surface); a point with no direction at all, or whose
+    depth is not finite (beyond a depth field's grid), does not move; one that a step takes
+    beyond the grid goes back to where it was and moves no more.  Such points stay off the
+    level: callers that need the level test the depth (the growth's band test does).
+
     Parameters
     ----------
     shape : Shape
@@ -497,7 +558,7 @@ def project(shape: Shape, points: np.ndarray, level: float = 0.0, steps: int = 3
     Returns
     -------
     (n, 3) float
-        The moved points (a copy).
+        The moved points (a copy), finite where ``points`` are.
     """
     p = as_points(points).copy()
     d = shape.dimension
@@ -506,15 +567,22 @@ def project(shape: Shape, points: np.ndarray, level: float = 0.0, steps: int = 3
     res, g = shape.depth_and_gradient(p, eps) if depths is None else (np.asarray(depths, dtype=float), None)
     res = res - level
     for step in range(steps):
-        moving = ~(np.abs(res) <= 1e-12 * scale)  # NaN / inf stay in: they fail as before
+        moving = np.isfinite(res) & ~(np.abs(res) <= 1e-12 * scale)
         act, res = act[moving], res[moving]
         if len(act) == 0:
             break
         q = p[act]
         g = shape.gradient(q, eps) if g is None else g[moving]
-        n2 = np.maximum(np.einsum("ij,ij->i", g, g), 1e-12)
+        n2 = np.einsum("ij,ij->i", g, g)
+        weak = ~(n2 >= MIN_GRADIENT ** 2)  # NaN too
+        if weak.any():
+            g[weak] = unit_rows(shape.normal(q[weak]))
+            n2[weak] = np.einsum("ij,ij->i", g[weak], g[weak])  # 1, or 0 where there is no direction: no step
+        n2 = np.maximum(n2, 1e-12)
         p[act] = q - (res / n2)[:, None] * g
         if step + 1 < steps:
             res, g = shape.depth_and_gradient(p[act], eps)
             res = res - level
+            lost = ~np.isfinite(res)  # stepped beyond a depth field's grid: back, and still
+            p[act[lost]] = q[lost]
     return p

@@ -52,6 +52,19 @@ class Mesh(Shape):
         """
         return mesh_depth(self._query, as_points(points))
 
+    def normal(self, points):
+        """The exact unit gradient of the depth (:func:`mesh_normal`).
+
+        Parameters
+        ----------
+        points : (n, 3) float
+
+        Returns
+        -------
+        (n, 3) float
+        """
+        return mesh_normal(self._query, as_points(points))
+
     @cached_property
     def _query(self) -> "MeshQuery":
         """The AABB tree and pseudonormals, built at the first depth query."""
@@ -139,10 +152,48 @@ def mesh_depth(q: MeshQuery, p: np.ndarray) -> np.ndarray:
     (n,) float
         Positive inside.
     """
-    import trimesh  # 0.3 s of import: only where there is a mesh
-
     if len(p) == 0:
         return np.zeros(0)
+    d2, best, normal = _closest(q, p)
+    sign = np.where(np.einsum("ij,ij->i", p - best, normal) > 0, -1.0, 1.0)
+    return sign * np.sqrt(d2)
+
+
+def mesh_normal(q: MeshQuery, p: np.ndarray) -> np.ndarray:
+    """The exact depth's gradient, of unit length everywhere: away from (inside) or towards
+    (outside) the closest point, and on the surface itself the inward pseudonormal of the face,
+    edge or vertex the point lies on -- defined on flat faces, edges and corners alike, where a
+    central difference or a sampled field's slope can vanish.
+
+    Parameters
+    ----------
+    q : MeshQuery
+    p : (n, 3) float
+
+    Returns
+    -------
+    (n, 3) float
+        Unit rows (zero only where the mesh has a zero pseudonormal: a degenerate mesh).
+    """
+    if len(p) == 0:
+        return np.zeros((0, 3))
+    d2, best, normal = _closest(q, p)
+    away = p - best
+    sign = np.where(np.einsum("ij,ij->i", away, normal) > 0, -1.0, 1.0)
+    dist = np.sqrt(d2)
+    # on the surface to round-off (1e-9 of the mesh's size) the direction to the closest point is noise
+    on = dist <= 1e-9 * float(np.linalg.norm(np.ptp(q.vertices, axis=0)))
+    g = np.empty_like(away)
+    g[~on] = sign[~on, None] * away[~on] / dist[~on, None]
+    n = -normal[on]
+    g[on] = n / np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
+    return g
+
+
+def _closest(q: MeshQuery, p: np.ndarray):
+    """(squared distances (n,), closest points (n, 3), outward pseudonormals there (n, 3)) of ``p``."""
+    import trimesh  # 0.3 s of import: only where there is a mesh
+
     d2, face, best = q.tree.squared_distance(q.vertices, q.faces, np.ascontiguousarray(p, dtype=np.float64))
     bary = trimesh.triangles.points_to_barycentric(q.triangles[face], best)
     on = bary > 1e-9
@@ -155,5 +206,4 @@ def mesh_depth(q: MeshQuery, p: np.ndarray) -> np.ndarray:
     vert = count <= 1
     if vert.any():
         normal[vert] = q.vertex_normals[face[vert], np.argmax(bary[vert], axis=1)]
-    sign = np.where(np.einsum("ij,ij->i", p - best, normal) > 0, -1.0, 1.0)
-    return sign * np.sqrt(d2)
+    return d2, best, normal

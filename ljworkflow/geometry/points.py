@@ -11,6 +11,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .._runtime import cores
+from ..errors import LjwError
 from ..particles import ball_measure  # noqa: F401 - one definition, re-exported with the geometry
 
 
@@ -73,6 +74,43 @@ def quasi_random(n: int, d: int, seed: int) -> np.ndarray:
     return (shift + np.arange(1, n + 1)[:, None] * alpha) % 1.0
 
 
+class NonFinitePoints(LjwError, ValueError):
+    """A non-finite coordinate reached a neighbour search or a data file: a bug of the geometry
+    steps (every one of them is guarded), never of the input, which is checked on reading."""
+
+
+def finite_points(points: np.ndarray, step: str) -> np.ndarray:
+    """``points``, after checking every coordinate is finite.
+
+    The check at the boundaries (KD-trees, the atoms created in LAMMPS, wall files): scipy's
+    KD-tree would say only "'x' must be finite", from deep inside a fill.
+
+    Parameters
+    ----------
+    points : (n, d) float
+    step : str
+        What was about to use them, for the message.
+
+    Returns
+    -------
+    (n, d) float
+        ``points`` itself.
+
+    Raises
+    ------
+    NonFinitePoints
+        Naming ``step``, how many rows and the first.
+    """
+    p = np.asarray(points)
+    ok = np.isfinite(p).all(axis=-1) if p.size else np.ones(len(p), bool)
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        raise NonFinitePoints(f"{step}: {len(bad)} of {len(p)} points are not finite (first: row {bad[0]}, "
+                              f"{p[bad[0]].tolist()}). This is a bug of ljworkflow, not of the input: "
+                              "please report it with the shape and the command")
+    return points
+
+
 def kd_tree(points: np.ndarray) -> cKDTree:
     """scipy's KD tree of ``points``, built without balancing or compaction: 15 ms against 32 ms
     for 100k fill particles, its queries as fast (a fill builds one or more per round).
@@ -84,8 +122,13 @@ def kd_tree(points: np.ndarray) -> cKDTree:
     Returns
     -------
     scipy.spatial.cKDTree
+
+    Raises
+    ------
+    NonFinitePoints
+        A point is not finite.
     """
-    return cKDTree(points, balanced_tree=False, compact_nodes=False)
+    return cKDTree(finite_points(points, "KD-tree of points"), balanced_tree=False, compact_nodes=False)
 
 
 def in_threads(work, n: int, chunk: int) -> None:
