@@ -79,6 +79,22 @@ def test_import_and_run_in_plain_subprocess():
     assert "rank 0 of 1 natoms 256" in out.stdout
 
 
+def test_import_ljworkflow_makes_the_lammps_module_usable():
+    """A user's script mixing the two: `import ljworkflow` preloads libmpi, so `lammps.lammps()`
+    needs no LD_LIBRARY_PATH (without it: "libmpi.so.12: cannot open shared object file")."""
+    script = ("import ljworkflow, lammps\n"
+              "lmp = lammps.lammps(cmdargs=['-log', 'none', '-screen', 'none'])\n"
+              "lmp.command('units lj')\n"
+              "print('version', lmp.version())\n"
+              "lmp.close()\n")
+    out = subprocess.run([sys.executable, "-c", script], env=clean_env(), capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert int(out.stdout.split()[-1]) > 20200000  # a LAMMPS version date
+    bare = subprocess.run([sys.executable, "-c", script.replace("ljworkflow, ", "")], env=clean_env(),
+                          capture_output=True, text=True, timeout=120)
+    assert bare.returncode != 0 and "libmpi" in bare.stderr  # the test can fail: without the import it does
+
+
 def test_under_mpirun_two_ranks():
     cmd = [str(_runtime.executable("mpirun")), "-np", "2", sys.executable, "-c", MPI_SCRIPT]
     out = subprocess.run(cmd, env=clean_env(), capture_output=True, text=True, timeout=180)
