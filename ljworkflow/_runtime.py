@@ -14,6 +14,7 @@ import importlib.util
 import os
 import shutil
 import sys
+import time
 from functools import lru_cache
 from importlib.metadata import files
 from pathlib import Path
@@ -122,3 +123,98 @@ def subprocess_env() -> dict[str, str]:
         env["LD_LIBRARY_PATH"] = os.pathsep.join(libdirs + [env.get("LD_LIBRARY_PATH", "")]).rstrip(os.pathsep)
     env["PATH"] = os.pathsep.join([str(_env_bin()), env.get("PATH", "")])
     return env
+
+
+#: MPICH's shared-memory segments, ``mpich_shm_<world id>_<node>`` (and its VCI slabs): the
+#: ranks unlink them at MPI_Finalize, so a SIGKILLed run leaves them behind (50 files, 68 MB here).
+MPICH_SEGMENTS = ("mpich_shm_*", "mpich_vci_*")
+#: A segment younger than this (seconds, by its mtime) is kept: a run that starts has created it
+#: but may not have mapped it yet.
+SEGMENT_MIN_AGE = 60.0
+
+
+def stale_mpich_segments(directory: str | os.PathLike = "/dev/shm", min_age: float = SEGMENT_MIN_AGE) -> list[Path]:
+    """MPICH segments of dead runs: this user's, older than ``min_age``, mapped and held open by
+    no process.
+
+    MPICH names a segment by its world id, not by a process id, so only the processes themselves
+    tell whether a run still uses it: every process's ``/proc/PID/maps`` and open files are
+    looked at.  A segment is a 0600 file: only its owner's processes (and root's) can hold it.
+
+    Parameters
+    ----------
+    directory : path-like
+        Where the segments live.
+    min_age : float
+        Seconds since a segment's last change below which it is kept.
+
+    Returns
+    -------
+    list of Path
+        Sorted; empty where /proc is not there to tell (not Linux).
+    """
+    d = Path(directory)
+    if not Path("/proc/self/maps").exists() or not d.is_dir():
+        return []
+    uid, now = os.getuid(), time.time()
+    ours = set()
+    for pattern in MPICH_SEGMENTS:
+        for p in d.glob(pattern):
+            try:
+                st = p.lstat()
+            except FileNotFoundError:  # removed meanwhile
+                continue
+            if st.st_uid == uid and now - st.st_mtime >= min_age:
+                ours.add(str(p.absolute()))
+    if not ours:
+        return []
+    return sorted(Path(p) for p in ours - _files_in_use(ours))
+
+
+def _files_in_use(paths: set[str]) -> set[str]:
+    """Which of ``paths`` some process maps or holds open.  A process that cannot be looked at
+    (another user's; one the kernel hides, as a container's init here) is taken to hold none:
+    a rank is a process of the user who started the run, and those are readable."""
+    used = set()
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            for line in (proc / "maps").read_text().splitlines():
+                parts = line.split(None, 5)
+                if len(parts) == 6 and parts[5] in paths:
+                    used.add(parts[5])
+            for fd in (proc / "fd").iterdir():
+                target = os.readlink(fd)
+                if target in paths:
+                    used.add(target)
+        except (FileNotFoundError, ProcessLookupError, PermissionError):  # ended meanwhile, or not ours
+            continue
+    return used
+
+
+def clean_mpich_segments(directory: str | os.PathLike = "/dev/shm", min_age: float = SEGMENT_MIN_AGE) -> list[Path]:
+    """Remove :func:`stale_mpich_segments`: a full /dev/shm makes the next MPI start die with a
+    SIGBUS before main.
+
+    Parameters
+    ----------
+    directory : path-like
+    min_age : float
+        As for :func:`stale_mpich_segments`.
+
+    Returns
+    -------
+    list of Path
+        The segments removed.
+    """
+    removed = []
+    for p in stale_mpich_segments(directory, min_age):
+        try:
+            p.unlink()
+        except FileNotFoundError:  # another cleaner was first
+            continue
+        except PermissionError:
+            continue
+        removed.append(p)
+    return removed

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 NAME = "fill"
@@ -41,7 +42,13 @@ def run(args) -> int:
     # LAMMPS bindings) loads only when this command runs
     from .. import fill as F
     from .. import shapes as S
+    from .._runtime import clean_mpich_segments
     from ..rundir import missed_figures
+
+    # what SIGKILLed MPI runs left in /dev/shm: a full one makes the next MPI start die (SIGBUS)
+    removed = clean_mpich_segments()
+    if removed and not args.quiet:
+        print(f"ljw fill: removed {len(removed)} MPICH segment(s) of dead runs from /dev/shm", file=sys.stderr)
 
     path = Path(args.shape)
     shape = S.read_shape(path) if path.suffix.lower() in (".toml", ".json") else S.load_mesh(path, args.mesh_scale)
