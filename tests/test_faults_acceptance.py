@@ -8,6 +8,7 @@ from types import SimpleNamespace
 
 import pytest
 
+from ljworkflow import _runtime
 from ljworkflow.cli import fill as fill_cli
 from ljworkflow.cli import main
 from ljworkflow.rundir import RunDirectory, acceptance_of, missed_figures, read_status
@@ -73,6 +74,7 @@ def test_ljw_fill_exit_code_and_last_line(monkeypatch, tmp_path, capsys, release
     desc = tmp_path / "ball.toml"
     desc.write_text("length_unit = 0.001\n[shape]\nsphere = {center = [0, 0, 0], radius = 7}\n")
     monkeypatch.setattr(F, "fill", lambda *a, **k: _fake_fill(tmp_path / "out", HELD, released))
+    monkeypatch.setattr(_runtime, "clean_mpich_segments", lambda: [])  # the real /dev/shm is not this test's
     for quiet in ([], ["--quiet"]):
         assert main(["fill", str(desc), "--radius", "0.001", "--out", str(tmp_path / "out"), *quiet, *flags]) == rc
         last = (capsys.readouterr().out.strip().splitlines() or [""])[-1]
