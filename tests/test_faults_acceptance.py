@@ -82,7 +82,7 @@ def test_ljw_fill_exit_code_and_last_line(monkeypatch, tmp_path, capsys, release
             assert last.startswith("ljw fill: complete, not accepted: 2 accuracy figure(s) missed")
             assert ("--accept-missed to accept" in last) == (rc != 0)
         else:
-            assert "not accepted" not in last
+            assert last.startswith("ljw fill: complete, accepted") if not quiet else last == ""
 
 
 def test_fill_help_states_the_exit_code(capsys):

@@ -67,6 +67,8 @@ def run(args) -> int:
             print(f"ljw fill: below target (released): {m}")
     missed = missed_figures(res.accuracy, res.accuracy_released)
     if not missed:
+        if not args.quiet:
+            print(f"ljw fill: complete, accepted: every accuracy figure met ({res.run_dir})")
         return 0
     # the last line, --quiet or not: a script reading it (or the exit code) can tell
     print(f"ljw fill: complete, not accepted: {len(missed)} accuracy figure(s) missed "

@@ -32,11 +32,12 @@ from .resolution import UnderResolvedRegion, probe_spacing, under_resolved
 from .sampling import boundary_points, polyline_points, subdivided_vertices, surface_samples, thin
 
 __all__ = [
-    "CSG", "FAR", "FAR_FIELD_FROM", "FIELD_CHUNK", "MIN_GRADIENT", "NORMAL_STEP", "NonFinitePoints", "SEAM", "Block", "Complement", "Cone", "Cylinder", "DepthField",
-    "Ellipsoid", "Empty", "Intersect", "Mesh", "MeshQuery", "Offset", "Plane", "Polygon", "Prism", "RegionCommand",
-    "Shape", "Sphere", "UnderResolvedRegion", "Union", "as_points", "ball_measure", "base_and_level",
-    "boundary_points", "candidate_pairs", "check_enclosed_volume", "check_mesh", "finite_points", "crossing_pairs", "cube_with_holes",
-    "grid_spacing", "in_threads", "kd_tree", "load_mesh", "mesh_depth", "mesh_normal", "polyline_points", "probe_spacing", "project",
-    "quasi_random", "read_shape", "row_norm", "subdivided_vertices", "surface_samples", "thin", "triangles_cross", "unit_rows",
-    "under_resolved",
+    "Block", "CSG", "Complement", "Cone", "Cylinder", "DepthField", "Ellipsoid", "Empty", "FAR", "FAR_FIELD_FROM",
+    "FIELD_CHUNK", "Intersect", "MIN_GRADIENT", "Mesh", "MeshQuery", "NORMAL_STEP", "NonFinitePoints", "Offset",
+    "Plane", "Polygon", "Prism", "RegionCommand", "SEAM", "Shape", "Sphere", "UnderResolvedRegion", "Union",
+    "as_points", "ball_measure", "base_and_level", "boundary_points", "candidate_pairs", "check_enclosed_volume",
+    "check_mesh", "crossing_pairs", "cube_with_holes", "finite_points", "grid_spacing", "in_threads", "kd_tree",
+    "load_mesh", "mesh_depth", "mesh_normal", "polyline_points", "probe_spacing", "project", "quasi_random",
+    "read_shape", "row_norm", "subdivided_vertices", "surface_samples", "thin", "triangles_cross", "under_resolved",
+    "unit_rows",
 ]
