@@ -128,6 +128,7 @@ def test_project_leaves_points_beyond_the_grid_finite_and_still(pocketed):
     assert np.mean(np.abs(f.depth(q[ok]) - r) < 0.01 * r) > 0.9
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")  # the NaN rows, on purpose
 def test_kd_tree_and_neighbour_test_name_the_step_on_non_finite_points():
     good = np.random.default_rng(1).random((50, 3))
     bad = good.copy()
