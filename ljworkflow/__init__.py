@@ -10,12 +10,9 @@ SI or reduced values (:mod:`ljworkflow.particles`); LAMMPS sits behind :mod:`ljw
 from importlib.metadata import PackageNotFoundError, version
 
 from . import _runtime
-from .errors import ExecutableMissing
 
-try:  # libmpi of the mpich wheel, loaded globally: `import ljworkflow, lammps; lammps.lammps()` works
-    _runtime.preload_mpi()
-except ExecutableMissing:  # no MPICH: ljworkflow's own LAMMPS calls raise preload_mpi's error, with the fix
-    pass
+# `import ljworkflow, lammps; lammps.lammps()` works: libmpi loads (50 ms) when lammps is imported
+_runtime.preload_mpi_for_lammps()
 
 try:
     __version__ = version("ljworkflow")

@@ -42,15 +42,24 @@ def _candidate_lib_dirs() -> list[Path]:
     return ([wheel] if wheel is not None else []) + [Path(sys.prefix) / "lib", Path(sys.base_prefix) / "lib"]
 
 
+def _libmpi_candidates():
+    """The interpreter's lib directories' libmpi, then (looked up only if needed) the wheel's."""
+    yield Path(sys.prefix) / "lib" / _LIBMPI
+    yield Path(sys.base_prefix) / "lib" / _LIBMPI
+    wheel = _wheel_lib_dir()
+    if wheel is not None:
+        yield wheel / _LIBMPI
+
+
 @lru_cache(maxsize=1)
 def preload_mpi() -> Path | None:
     """Load ``libmpi.so.12`` globally; return its path (None if the system already has it).
 
-    Run by ``import ljworkflow`` (about 1 ms: the interpreter's lib directories are looked in
-    before the wheel's file list), so ``lammps.lammps()`` works in a user's own script too.
+    At the import of ``lammps`` once ljworkflow is imported (:func:`preload_mpi_for_lammps`), so
+    ``lammps.lammps()`` works in a user's own script too.  The interpreter's lib directories are
+    looked in before the wheel's file list (60 ms more).
     """
-    for d in (Path(sys.prefix) / "lib", Path(sys.base_prefix) / "lib", None):
-        lib = (d if d is not None else _wheel_lib_dir() or Path(sys.prefix)) / _LIBMPI
+    for lib in _libmpi_candidates():
         if lib.exists():
             ctypes.CDLL(str(lib), mode=ctypes.RTLD_GLOBAL)
             return lib
@@ -62,6 +71,30 @@ def preload_mpi() -> Path | None:
             'Fix: pip install "lammps[mpi]" mpi4py mpich'
         ) from exc
     return None
+
+
+class _PreloadBeforeLammps:
+    """A meta-path finder that finds nothing: it loads libmpi when ``lammps`` is first imported,
+    then leaves the import to the real finders."""
+
+    @staticmethod
+    def find_spec(name, path=None, target=None):
+        if name == "lammps":
+            try:
+                preload_mpi()
+            except ExecutableMissing:  # ljworkflow's own LAMMPS calls raise it again, with the fix
+                pass
+        return None
+
+
+def preload_mpi_for_lammps() -> None:
+    """Make ``lammps.lammps()`` usable in a user's own script once ljworkflow is imported: libmpi
+    is loaded at the import of ``lammps`` (now, if it is imported already).  Loading it costs
+    ~50 ms, paid only by a process that uses LAMMPS."""
+    if "lammps" in sys.modules:
+        _PreloadBeforeLammps.find_spec("lammps")
+    elif not any(isinstance(f, _PreloadBeforeLammps) for f in sys.meta_path):
+        sys.meta_path.insert(0, _PreloadBeforeLammps())
 
 
 def _env_bin() -> Path:

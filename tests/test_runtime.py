@@ -5,6 +5,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from ljworkflow import _runtime
 
 MPI_SCRIPT = r"""
@@ -79,10 +81,13 @@ def test_import_and_run_in_plain_subprocess():
     assert "rank 0 of 1 natoms 256" in out.stdout
 
 
-def test_import_ljworkflow_makes_the_lammps_module_usable():
-    """A user's script mixing the two: `import ljworkflow` preloads libmpi, so `lammps.lammps()`
-    needs no LD_LIBRARY_PATH (without it: "libmpi.so.12: cannot open shared object file")."""
-    script = ("import ljworkflow, lammps\n"
+@pytest.mark.parametrize("imports", ["ljworkflow, lammps", "lammps, ljworkflow"])
+def test_import_ljworkflow_makes_the_lammps_module_usable(imports):
+    """A user's script mixing the two, in either order: libmpi loads at the import of lammps
+    (or of ljworkflow, lammps already imported), so `lammps.lammps()` needs no LD_LIBRARY_PATH
+    (without ljworkflow: "libmpi.so.12: cannot open shared object file"), and a script that
+    imports ljworkflow alone does not load it."""
+    script = (f"import {imports}\n"
               "lmp = lammps.lammps(cmdargs=['-log', 'none', '-screen', 'none'])\n"
               "lmp.command('units lj')\n"
               "print('version', lmp.version())\n"
@@ -90,9 +95,12 @@ def test_import_ljworkflow_makes_the_lammps_module_usable():
     out = subprocess.run([sys.executable, "-c", script], env=clean_env(), capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert int(out.stdout.split()[-1]) > 20200000  # a LAMMPS version date
-    bare = subprocess.run([sys.executable, "-c", script.replace("ljworkflow, ", "")], env=clean_env(),
+    bare = subprocess.run([sys.executable, "-c", script.replace("ljworkflow", "json")], env=clean_env(),
                           capture_output=True, text=True, timeout=120)
     assert bare.returncode != 0 and "libmpi" in bare.stderr  # the test can fail: without the import it does
+    alone = subprocess.run([sys.executable, "-c", "import ljworkflow; print(any('libmpi' in l for l in "
+                            "open('/proc/self/maps')))"], env=clean_env(), capture_output=True, text=True, timeout=60)
+    assert alone.stdout.strip() == "False"
 
 
 def test_under_mpirun_two_ranks():
