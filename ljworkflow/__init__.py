@@ -9,6 +9,11 @@ SI or reduced values (:mod:`ljworkflow.particles`); LAMMPS sits behind :mod:`ljw
 
 from importlib.metadata import PackageNotFoundError, version
 
+from . import _runtime
+
+# `import ljworkflow, lammps; lammps.lammps()` works: libmpi loads (50 ms) when lammps is imported
+_runtime.preload_mpi_for_lammps()
+
 try:
     __version__ = version("ljworkflow")
 except PackageNotFoundError:  # running from a source tree that was not installed
