@@ -81,6 +81,11 @@ class NonFiniteEnergy(UnstableSimulation):
     """The potential or kinetic energy became NaN or infinite."""
 
 
+class NonFinitePoints(LjwError, ValueError):
+    """A non-finite coordinate reached a neighbour search or a data file: a bug of the geometry
+    steps (every one of them is guarded), never of the input, which is checked on reading."""
+
+
 class MeasurementFailed(LjwError):
     """A scene's run is complete but the figure it is for cannot be read from it (says why)."""
 

@@ -325,9 +325,9 @@ def test_cli_fill(tmp_path, capsys):
     desc = tmp_path / "ball.toml"
     desc.write_text("length_unit = 0.001\n[shape]\nsphere = {center = [0, 0, 0], radius = 7}\n")
     rc = main(["fill", str(desc), "--radius", "0.001", "--out", str(tmp_path / "cli"), "--quiet"])
-    assert rc == 0
     m = json.loads((tmp_path / "cli" / "manifest.json").read_text())
     assert m["status"] == "complete" and m["accuracy"]["centres_outside"] == 0
+    assert rc == (0 if m["accepted"] else 3) and m["accepted"] == (not m["missed"])  # judged released
     rc = main(["fill", str(desc), "--radius", "0.00002", "--out", str(tmp_path / "cli2"), "--quiet"])
     assert rc == 2 and "particles" in capsys.readouterr().err
 
@@ -785,8 +785,8 @@ def test_the_snap_looks_only_near_the_wall_yet_snaps_the_same(kind, monkeypatch)
 
 def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
     """The sampled depth field of a mesh ends a few spacings outside it (-inf beyond): a
-    candidate projected from there has no gradient (NaN) and must be dropped, not passed to
-    the KD-tree (it crashed a torus fill)."""
+    candidate from there has no gradient; it stays finite and unmoved (project's guard) and is
+    dropped by the band test, never passed to the KD-tree as a NaN (it crashed a torus fill)."""
     torus = S.check_mesh(trimesh.creation.torus(10 * R_SKIN, 4 * R_SKIN))
     field = S.DepthField(torus, R_SKIN / 2)
     grower = fgrow.Grower(None, field, None, None, 3, np.random.default_rng(0), None, 0)
@@ -794,8 +794,10 @@ def test_candidates_from_outside_a_mesh_depth_field_are_dropped():
     cand = np.array([[10 * R_SKIN, 0, 3.5 * R_SKIN], [100 * R_SKIN, 0, 0], [10 * R_SKIN, 0, 0]])
     snapped = cand.copy()
     grower._snap(lay, snapped, cand)  # each its own source
+    assert np.all(np.isfinite(snapped))
+    np.testing.assert_array_equal(snapped[1], cand[1])
     src = np.array([[0.0, 0.0, 50 * R_SKIN]])  # far from all three
-    kept = fcand.clear_around(cKDTree(src), src, snapped, R_SKIN)
+    kept = fcand.clear_around(cKDTree(src), src, snapped, R_SKIN) & grower._in_band(lay, snapped)
     assert kept.tolist() == [True, False, True]
     kept = snapped[kept]
     np.testing.assert_allclose(torus.depth(kept[:1]), R_SKIN, atol=0.05 * R_SKIN)  # snapped onto depth r

@@ -58,8 +58,9 @@ def run(args) -> int:
     if not args.quiet:
         print(f"{len(res.model)} particles {res.accuracy['per_layer']} in {res.run_dir}")
         for state, a in (("held by the surface", res.accuracy), ("released", res.accuracy_released)):
+            deep = a["deep_hole"]["max"]  # None: no point deeper than 2 r (a thin part)
             print(f"  {state}: packing {a['packing_fraction']:.3f}, centres outside {a['centres_outside']}, "
-                  f"deep hole {a['deep_hole']['max']:.2f} r, coverage p99 {a['coverage']['p99']:.2f} r, "
+                  f"deep hole {'-' if deep is None else f'{deep:.2f}'} r, coverage p99 {a['coverage']['p99']:.2f} r, "
                   f"outer layer {a['outer_gap']['max']:.3f} d")
         rel = res.accuracy_released["release"]
         print(f"  release: {rel['rms_displacement']:.3f} r RMS, radius of gyration {100 * rel['rg_change']:+.2f} %")

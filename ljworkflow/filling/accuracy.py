@@ -88,7 +88,7 @@ def accuracy(shape: G.Shape, model: ParticleModel, plan: LayerPlan, samples: int
         hole = dist / local_r[deep]
         out["deep_hole"] = dict(max=float(hole.max()), p99=float(np.percentile(hole, 99)), samples=int(deep.sum()))
     else:
-        out["deep_hole"] = dict(max=float("nan"), p99=float("nan"), samples=0)
+        out["deep_hole"] = dict(max=None, p99=None, samples=0, note="no point deeper than 2 r: nothing to judge")
     # surface coverage and the outer layer
     sp = G.surface_samples(shape, samples, seed=seed)
     k = min(8, len(x))

@@ -33,7 +33,7 @@ from .. import lattice, tables
 from ..engine import Simulation, render, run_mpirun
 from ..errors import InvalidInput, UnderResolved
 from ..particles import ParticleModel, read_data, write_data
-from ..rundir import RunDirectory, atomic_write_text, read_manifest
+from ..rundir import RunDirectory, atomic_write_text, missed_figures, read_manifest
 from ..targets import Material, default_material
 from ..units import Scales
 from .accuracy import acceptance, accuracy
@@ -283,8 +283,10 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
         acc_released["misses"] = acceptance(acc_released) + acc_released["release"]["misses"]
         timings = dict(record["timings"], accuracy_s=time.perf_counter() - t_acc,
                        release_s=sum(c["release_s"] for c in corrections), total_s=time.perf_counter() - t_start)
+        missed = missed_figures(acc, acc_released)
         rd.set_status("complete", accuracy=acc, accuracy_released=acc_released, timings=timings,
-                      rounds=record["rounds"], natoms=len(model), boundary=record["boundary"])
+                      rounds=record["rounds"], natoms=len(model), boundary=record["boundary"],
+                      accepted=not missed, missed=missed)
     except BaseException as exc:
         rd.set_status("interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
                       error=f"{type(exc).__name__}: {exc}")

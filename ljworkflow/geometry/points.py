@@ -11,7 +11,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .._runtime import cores
-from ..errors import LjwError
+from ..errors import NonFinitePoints
 from ..particles import ball_measure  # noqa: F401 - one definition, re-exported with the geometry
 
 
@@ -72,11 +72,6 @@ def quasi_random(n: int, d: int, seed: int) -> np.ndarray:
     alpha = phi ** -np.arange(1.0, d + 1)
     shift = np.random.default_rng(seed).random(d)
     return (shift + np.arange(1, n + 1)[:, None] * alpha) % 1.0
-
-
-class NonFinitePoints(LjwError, ValueError):
-    """A non-finite coordinate reached a neighbour search or a data file: a bug of the geometry
-    steps (every one of them is guarded), never of the input, which is checked on reading."""
 
 
 def finite_points(points: np.ndarray, step: str) -> np.ndarray:
