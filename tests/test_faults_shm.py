@@ -26,7 +26,8 @@ RANKS = r"""
 import time
 from mpi4py import MPI
 MPI.COMM_WORLD.Barrier()
-print("ready", flush=True)
+if MPI.COMM_WORLD.Get_rank() == 0:  # one line: two ranks' prints can share it
+    print("ready", flush=True)
 time.sleep(120)
 """
 
