@@ -201,7 +201,8 @@ class Scene:
     height : drop height, m, of the object's bottom above the floor contact
     impact_ratio : if set, the height giving this impact energy per particle / pair binding energy
     release : s of the release phase of a drop (gravity and floor removed: contact gone)
-    strain, strain_rate : compression (dimensionless, 1/s)
+    strain, strain_rate : compression (dimensionless, 1/s); the compression is static (4 increments,
+        each minimised, between gripped end layers): strain_rate, duration, floor and damping do not act on it
     volume_ratio : target V'/V of a volume change
     guard_every : steps between the stability guard's checks; guard_displacement : its limit
     on one step's displacement, in units of the smallest r0
