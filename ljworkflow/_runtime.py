@@ -251,3 +251,10 @@ def clean_mpich_segments(directory: str | os.PathLike = "/dev/shm", min_age: flo
             continue
         removed.append(p)
     return removed
+
+
+@lru_cache(maxsize=1)
+def clean_mpich_segments_once() -> tuple[Path, ...]:
+    """:func:`clean_mpich_segments` once per process: a fill's sweeps start mpirun every round,
+    and the /proc scan (~0.1 s) need not run before each of them."""
+    return tuple(clean_mpich_segments())

@@ -478,7 +478,7 @@ def run_mpirun(directory: str | os.PathLike, ranks: int = 1, deck: str = "in.lmp
     if not (directory / deck).exists():
         raise LammpsMissingFile(f"deck {deck} not found in {directory}", None, "prepare the run directory first")
     cmd = mpirun_command(ranks, deck, log)
-    _runtime.clean_mpich_segments()  # /dev/shm segments that SIGKILLed runs left behind
+    _runtime.clean_mpich_segments_once()  # /dev/shm segments that SIGKILLed runs left behind
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=directory, env=_runtime.subprocess_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)

@@ -50,11 +50,12 @@ def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth"
 
     from .. import fill as fill_mod
     from .. import render, scenes, shapes, skin, surface
+    from ..errors import InvalidInput
     from ..rundir import RunDirectory, atomic_write_json, atomic_write_text
     from ..trajectory import Trajectory, frame_model
 
     if shape not in SHAPES:
-        raise ValueError(f"shape must be one of {SHAPES}")
+        raise InvalidInput("shape", shape, f"one of {', '.join(SHAPES)}")
     rd = RunDirectory.create(out, overwrite=overwrite)
     inputs = dict(radius=radius, size=size, layers=layers, method=method, np=ranks, shape=shape)
     with rd.job("demo", inputs) as record:

@@ -274,7 +274,7 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
             if len(corrections) > release_corrections or abs(volume_ratio - 1.0) <= RELEASE_VOLUME_TOLERANCE:
                 break
             offset += (1.0 - volume_ratio) * shape.volume / surface_measure(shape, dim)
-            target = G.Offset(shape, -offset) if isinstance(shape, G.Mesh) else shape.offset(-offset)
+            target = shape.offset(-offset)  # CSG: its own exact offset; a mesh: an Offset of it
         t_acc = time.perf_counter()
         acc = accuracy(target, model, plan, samples=samples)  # against the surface that held it
         acc["misses"] = acceptance(acc)
