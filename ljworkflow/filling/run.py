@@ -254,7 +254,7 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
     rd.begin("fill", inputs, plan=plan.to_dict(), estimate=est, scales=material.scales.to_dict(),
              material=material.to_dict(), warnings=warnings,
              under_resolved=[w.to_dict() for w in weak],
-             repairs=list(getattr(shape, "repairs", ())))
+             repairs=list(getattr(shape, "repairs", ())), source=getattr(shape, "source", None))
     try:
         target, offset, corrections = shape, 0.0, []
         while True:
