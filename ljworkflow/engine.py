@@ -299,8 +299,7 @@ class Simulation:
                 signal.signal(s, h)
         if hit:
             self.lmp.command("timer timeout off")  # later runs of this instance work again
-            raise RunInterrupted(f"signal {signal.Signals(hit[0]).name} at step {self.step}; "
-                                 "resume from the last restart file")
+            raise RunInterrupted(f"signal {signal.Signals(hit[0]).name} at step {self.step}")  # the caller says what to do
 
     def command(self, line: str):
         self._call(self.lmp.command, line)

@@ -15,7 +15,7 @@ import importlib
 import pkgutil
 import sys
 
-from ..errors import LjwError
+from ..errors import LjwError, RunInterrupted
 
 
 def _commands():
@@ -43,6 +43,9 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args._run(args) or 0)
+    except RunInterrupted as exc:
+        print(f"ljw {args.command}: interrupted: {exc}", file=sys.stderr)
+        return 130
     except LjwError as exc:
         print(f"ljw {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -31,7 +31,7 @@ import numpy as np
 from .. import geometry as G
 from .. import lattice, tables
 from ..engine import Simulation, render, run_mpirun
-from ..errors import InvalidInput, UnderResolved
+from ..errors import InvalidInput, RunInterrupted, UnderResolved
 from ..particles import ParticleModel, read_data, write_data
 from ..rundir import RunDirectory, atomic_write_text, missed_figures, read_manifest
 from ..targets import Material, default_material
@@ -232,8 +232,10 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
     if progress:
         print(msg, file=sys.stderr)
     if est["total"] > max_particles and not force:
+        units = (" -- or the mesh's units are wrong (a mesh in mm read as m is 1000x too big: --mesh-scale 0.001)"
+                 if est["total"] > 1000 * max_particles else "")
         raise InvalidInput("radius", rskin, f"the fill would need ~{est['total']} particles (> {max_particles}): raise "
-                           "the radius, add layers, or pass force=True (--force) if the memory is there")
+                           f"the radius, add layers, or pass force=True (--force) if the memory is there{units}")
     if ranks is None:
         ranks = len(os.sched_getaffinity(0)) if est["total"] >= PARALLEL_FROM else 1
     if not (isinstance(ranks, int) and ranks >= 1):
@@ -287,9 +289,13 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
         rd.set_status("complete", accuracy=acc, accuracy_released=acc_released, timings=timings,
                       rounds=record["rounds"], natoms=len(model), boundary=record["boundary"],
                       accepted=not missed, missed=missed)
+    except (KeyboardInterrupt, RunInterrupted) as exc:
+        # a fill keeps no restart files: what it grew is in grown.data at best, and it starts again
+        again = f"fill again into {rd.path} (an interrupted directory is reused without --overwrite)"
+        rd.set_status("interrupted", error=f"interrupted by a signal ({exc or type(exc).__name__}); {again}")
+        raise RunInterrupted(f"fill in {rd.path} interrupted ({exc or type(exc).__name__}); {again}") from exc
     except BaseException as exc:
-        rd.set_status("interrupted" if isinstance(exc, KeyboardInterrupt) else "failed",
-                      error=f"{type(exc).__name__}: {exc}")
+        rd.set_status("failed", error=f"{type(exc).__name__}: {exc}")
         raise
     return Fill(model, material, plan, acc, method, rd.path, timings, tuple(warnings), released, acc_released)
 
