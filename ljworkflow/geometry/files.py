@@ -15,6 +15,9 @@ A table ``shape`` holding one node; a node is a table with exactly one key::
     polygon   = {outer = [[x, y], ...], holes = [[[x, y], ...], ...]}         # dimension 2
     mesh      = {file = "part.stl", scale = 0.001}                            # path relative to the file
 
+Label volumes (``.npy``, ``.nii``, ``.nii.gz``, TIFF stacks, ``.vti``) are read by
+:func:`~ljworkflow.geometry.image.image_shape`: one label's closed surface.
+
 Coordinates are in metres unless the file sets ``length_unit`` (metres per file unit).
 """
 
@@ -31,6 +34,7 @@ import numpy as np
 from ..errors import InvalidInput
 from .base import Shape
 from .csg import Complement, Intersect, Union
+from .image import image_shape, image_suffix
 from .mesh_check import load_mesh
 from .polygon import Polygon
 from .primitives import Block, Cone, Cylinder, Ellipsoid, Plane, Prism, Sphere
@@ -78,12 +82,17 @@ def _node(d, base_dir: Path, unit: float):
                        "intersect, out, polygon, mesh")
 
 
-def read_shape(path: str | os.PathLike) -> Shape:
-    """A shape from a mesh file (STL, PLY, OBJ, OFF, ...) or a description file (.toml, .json).
+def read_shape(path: str | os.PathLike, *, label: int | None = None, spacing=None) -> Shape:
+    """A shape from a mesh file (STL, PLY, OBJ, OFF, ...), a description file (.toml, .json) or a
+    label volume (.npy, .nii, .nii.gz, .tif, .tiff, .vti: one label's surface).
 
     Parameters
     ----------
     path : str or os.PathLike
+    label : int, optional
+        A label volume's label (default: its one label other than 0).
+    spacing : (3,) float, optional
+        A label volume's voxel edges, m (required for .npy; see :func:`~ljworkflow.geometry.image.image_shape`).
 
     Returns
     -------
@@ -100,6 +109,10 @@ def read_shape(path: str | os.PathLike) -> Shape:
     path = Path(path)
     if not path.exists():
         raise InvalidInput("shape file", str(path), "does not exist")
+    if image_suffix(path):
+        return image_shape(path, label, spacing)
+    if label is not None or spacing is not None:
+        raise InvalidInput("label / spacing", (label, spacing), f"for label volumes only ({path.name} is not one)")
     suffix = path.suffix.lower()
     if suffix not in (".toml", ".json"):
         return load_mesh(path)
