@@ -1,12 +1,16 @@
-"""``ljw fill SHAPE --radius R [--layers K] [--method growth|lattice] --out DIR``."""
+"""``ljw fill SHAPE --radius R [--layers K] [--method growth|lattice] --out DIR``; SHAPE may be a label
+volume (``--label K [--spacing SX SY SZ]``)."""
 
 from __future__ import annotations
 
 import sys
 from pathlib import Path
 
+from ..errors import InvalidInput
+
 NAME = "fill"
-HELP = ("fill a mesh (STL/PLY/OBJ/OFF) or a CSG/polygon description (.toml/.json) with a multi-layer "
+HELP = ("fill a mesh (STL/PLY/OBJ/OFF), a CSG/polygon description (.toml/.json) or one label of a label volume "
+        "(.npy/.nii/.nii.gz/.tif/.vti) with a multi-layer "
         "particle model through LAMMPS (paper §4); exits 3 when the fill misses an accuracy figure "
         "(unless --accept-missed)")
 #: Exit code of a fill that completed but missed an accuracy figure (``--accept-missed``: 0).
@@ -14,13 +18,19 @@ MISSED_EXIT = 3
 
 
 def add_arguments(p):
-    p.add_argument("shape", metavar="SHAPE", help="mesh file or CSG/polygon description file (see ljworkflow.shapes)")
+    p.add_argument("shape", metavar="SHAPE", help="mesh file, CSG/polygon description file (see ljworkflow.shapes) or label volume "
+                   "(.npy, .nii, .nii.gz, TIFF stack, .vti)")
     p.add_argument("--radius", type=float, required=True, help="skin particle radius, m")
     p.add_argument("--layers", type=int, default=1, help="number of layers, kernel included (default 1)")
     p.add_argument("--method", choices=("growth", "lattice"), default="growth",
                    help="growth from seeds (paper §4, default) or fcc/hexagonal lattice then gap filling")
     p.add_argument("--out", required=True, help="run directory to write")
-    p.add_argument("--mesh-scale", type=float, default=1.0, help="metres per mesh file unit (0.001 for mm)")
+    p.add_argument("--mesh-scale", type=float, default=1.0,
+                   help="metres per mesh file unit (0.001 for mm); of a .vti label volume too (VTK names no unit)")
+    p.add_argument("--label", type=int, default=None,
+                   help="the label of a label volume to fill (default: its one label other than 0)")
+    p.add_argument("--spacing", type=float, nargs=3, default=None, metavar=("SX", "SY", "SZ"),
+                   help="a label volume's voxel edges along i, j, k, m (required for .npy; overrides the file's)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
     p.add_argument("--max-particles", type=int, default=None, help="refuse fills estimated above this count")
     p.add_argument("--force", action="store_true", help="fill even above --max-particles")
@@ -51,7 +61,21 @@ def run(args) -> int:
         print(f"ljw fill: removed {len(removed)} MPICH segment(s) of dead runs from /dev/shm", file=sys.stderr)
 
     path = Path(args.shape)
-    shape = S.read_shape(path) if path.suffix.lower() in (".toml", ".json") else S.load_mesh(path, args.mesh_scale)
+    if S.image_suffix(path):
+        shape = S.image_shape(path, args.label, args.spacing, scale=args.mesh_scale)
+        if not args.quiet:
+            src = shape.source
+            print(f"ljw fill: label {src['label']} of {path.name}: {src['voxels']} voxels of "
+                  f"{' x '.join(f'{s:.4g}' for s in src['spacing'])} m, {src['voxels_volume']:.4g} m^3", file=sys.stderr)
+            for w in src["warnings"]:
+                print(f"ljw fill: warning: {w}", file=sys.stderr)
+    elif args.label is not None or args.spacing is not None:
+        raise InvalidInput("--label / --spacing", path.name, "for label volumes only (.npy, .nii, .nii.gz, .tif, "
+                             ".tiff, .vti)")
+    elif path.suffix.lower() in (".toml", ".json"):
+        shape = S.read_shape(path)
+    else:
+        shape = S.load_mesh(path, args.mesh_scale)
     res = F.fill(shape, args.radius, args.layers, args.method, out=args.out, seed=args.seed,
                  max_particles=args.max_particles or F.MAX_PARTICLES, force=args.force, overwrite=args.overwrite,
                  progress=not args.quiet, ranks=args.np, release_corrections=args.release_corrections)
