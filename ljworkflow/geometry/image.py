@@ -180,7 +180,7 @@ def _whole_labels(data: np.ndarray, name: str) -> np.ndarray:
     bad = ~np.isfinite(data) | (data != np.round(data))
     if bad.any():  # a float label map with whole values (common) is fine; intensities are not labels
         at = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise InvalidInput("image", f"{name} ({int(bad.sum())} voxels not whole numbers, e.g. {data[at]!r} at "
+        raise InvalidInput("image", f"{name} ({int(bad.sum())} voxels not whole numbers, e.g. {float(data[at]):.6g} at "
                            f"voxel {at})", "a label volume of whole numbers (a segmentation, not the CT/MRI "
                            "intensities: segment it first, e.g. threshold and save the labels)")
     return data.astype(np.int64)
