@@ -7,7 +7,7 @@ convention: NIfTI's affine (qform/sform, its spatial unit); ``origin + index x s
 otherwise (a TIFF stack's x, y, z are its columns, rows, pages; a ``.vti``'s point data sit on
 its points, cell data mid-cell).
 
-The surface (:func:`label_surface`): scikit-image's marching cubes at 0.5 on the label's mask
+The surface (:func:`label_surface`): scikit-image's marching cubes at :data:`ISO_LEVEL` on the label's mask
 padded by one empty voxel (closed where the label touches the image border), a light Taubin
 smoothing (trimesh) of the staircase, then one shift along the vertex normals that brings the
 enclosed volume to voxel count x voxel volume.  Why this and not a blurred mask or no
@@ -33,6 +33,10 @@ from .mesh_check import check_mesh
 
 #: file name endings read as label volumes
 IMAGE_SUFFIXES = (".npy", ".nii", ".nii.gz", ".tif", ".tiff", ".vti")
+#: the mask's level of the marching cubes: just under 0.5, as at 0.5 exactly the binary mask's
+#: saddles tie with the level and Lewiner's cases meet in non-manifold edges (39 of 40 random
+#: 12^3 masks, 6 edges on nibabel's MRI head); under it diagonal neighbours join (0 of 40)
+ISO_LEVEL = 0.499
 #: Taubin iterations of the label surface (lambda 0.5, mu -0.53): the staircase's steps go, the
 #: shape's features of a few voxels stay (design notes)
 TAUBIN_ITERATIONS = 20
@@ -353,7 +357,7 @@ def label_surface(volume: LabelVolume, label: int, iterations: int = TAUBIN_ITER
     idx = np.argwhere(mask)
     lo, hi = idx.min(0), idx.max(0) + 1
     padded = np.pad(mask[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]], 1).astype(np.float32)
-    verts, faces, _, _ = marching_cubes(padded, 0.5, gradient_direction="ascent", allow_degenerate=False)
+    verts, faces, _, _ = marching_cubes(padded, ISO_LEVEL, gradient_direction="ascent", allow_degenerate=False)
     ijk = verts + (lo - 1)
     points = ijk @ volume.affine[:3, :3].T + volume.affine[:3, 3]
     if np.linalg.det(volume.affine[:3, :3]) < 0:  # a mirroring affine (e.g. LAS) turns the faces inward
