@@ -3,6 +3,7 @@ closed surface holding voxel count x voxel volume, and refusals that name the pr
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from pathlib import Path
 
@@ -169,3 +170,23 @@ def test_npy_needs_its_spacing_and_bad_spacings_are_named(tmp_path):
     with pytest.raises(InvalidInput, match="does not exist"):
         S.read_label_volume(tmp_path / "none.nii.gz")
     assert S.read_shape(tmp_path / "a.npy", label=1, spacing=(0.5e-3,) * 3).source["voxels"] > 0
+
+
+def test_a_real_mri_label_volume_nibabel_ships(tmp_path):
+    """nibabel's bundled MRI (2 mm voxels, a mirroring LAS affine), segmented by
+    examples/mri_label.py: one closed, outward body holding its voxels' volume (to 1e-3), cut by
+    the field of view on all six faces and saying so."""
+    spec = importlib.util.spec_from_file_location("mri_label", Path(__file__).parent.parent / "examples/mri_label.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    path = example.head_label(tmp_path)
+    v = S.read_label_volume(path)
+    assert np.linalg.det(v.affine[:3, :3]) < 0 and np.allclose(v.spacing, 2e-3)
+    shape = S.image_shape(path, 1)
+    assert shape.bodies == 1 and shape.mesh.is_watertight
+    assert shape.volume == pytest.approx(shape.source["voxels"] * 8e-9, rel=1e-3)
+    assert not any("invert" in r for r in shape.repairs)  # the mirror's faces were turned outward
+    assert sorted(w.split(" voxels on ")[1][:1] for w in shape.source["warnings"]) == list("iijjkk")
+    lo, hi = shape.bounds  # the scan's box, corners from the affine (x mirrored), to a voxel
+    corners = np.array([[0, 0, 0], [32, 40, 24]]) @ v.affine[:3, :3].T + v.affine[:3, 3]
+    assert np.allclose(lo, corners.min(0) - 1e-3, atol=2e-3) and np.allclose(hi, corners.max(0) + 1e-3, atol=2e-3)
