@@ -7,6 +7,7 @@ import importlib.util
 import math
 from pathlib import Path
 
+import manifold3d
 import nibabel as nib
 import numpy as np
 import pytest
@@ -15,6 +16,8 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from ljworkflow import shapes as S
+from ljworkflow.cli import fill as fill_cli
+from ljworkflow.cli import main
 from ljworkflow.errors import InvalidInput
 
 DATA = Path(__file__).parent / "data" / "image"
@@ -190,3 +193,30 @@ def test_a_real_mri_label_volume_nibabel_ships(tmp_path):
     lo, hi = shape.bounds  # the scan's box, corners from the affine (x mirrored), to a voxel
     corners = np.array([[0, 0, 0], [32, 40, 24]]) @ v.affine[:3, :3].T + v.affine[:3, 3]
     assert np.allclose(lo, corners.min(0) - 1e-3, atol=2e-3) and np.allclose(hi, corners.max(0) + 1e-3, atol=2e-3)
+
+
+def test_one_object_per_label_each_holding_its_voxels(tmp_path, monkeypatch):
+    """An ellipsoid split across i into labels 1 and 2: two surfaces, each holding its own voxels'
+    volume; surfaced each on its own, they overlap at their interface by 0.05 voxel x its area
+    (measured 0.052 at 0.5 mm, 0.106 at 0.6 x 0.6 x 1.25 mm) -- not the shared interface of one
+    object of several materials.  ``ljw fill --label 1 2`` fills each into OUT/label_K."""
+    sp = (0.5e-3,) * 3
+    lab = ellipsoid_labels(sp).astype(np.int16)
+    n = lab.shape[0]
+    lab[(lab == 1) & (np.arange(n)[:, None, None] >= n // 2)] = 2
+    np.save(tmp_path / "two.npy", lab)
+    shapes = S.image_shapes(tmp_path / "two.npy", None, sp)
+    assert list(shapes) == [1, 2]
+    for k, shape in shapes.items():
+        assert shape.source["voxels"] == int((lab == k).sum())
+        assert shape.volume == pytest.approx(shape.source["voxels_volume"], rel=2e-4)
+    a, b = (manifold3d.Manifold(manifold3d.Mesh(np.asarray(s.mesh.vertices, np.float32),
+                                                np.asarray(s.mesh.faces, np.uint32))) for s in shapes.values())
+    interface = (lab[n // 2 - 1] == 1).sum() * sp[1] * sp[2]
+    assert 0.01 < (a ^ b).volume() / (interface * sp[0]) < 0.1
+
+    calls = []
+    monkeypatch.setattr(fill_cli, "_fill", lambda args, shape, out: calls.append((shape.source["label"], out)) or 0)
+    assert main(["fill", str(tmp_path / "two.npy"), "--label", "2", "1", "--spacing", *map(str, sp),
+                 "--radius", "1e-3", "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    assert calls == [(2, tmp_path / "run" / "label_2"), (1, tmp_path / "run" / "label_1")]

@@ -27,8 +27,9 @@ def add_arguments(p):
     p.add_argument("--out", required=True, help="run directory to write")
     p.add_argument("--mesh-scale", type=float, default=1.0,
                    help="metres per mesh file unit (0.001 for mm); of a .vti label volume too (VTK names no unit)")
-    p.add_argument("--label", type=int, default=None,
-                   help="the label of a label volume to fill (default: its one label other than 0)")
+    p.add_argument("--label", type=int, nargs="+", default=None, metavar="K",
+                   help="the label of a label volume to fill (default: its one label other than 0); several: one "
+                        "object per label, each in OUT/label_K")
     p.add_argument("--spacing", type=float, nargs=3, default=None, metavar=("SX", "SY", "SZ"),
                    help="a label volume's voxel edges along i, j, k, m (required for .npy; overrides the file's)")
     p.add_argument("--seed", type=int, default=0, help="random seed")
@@ -50,33 +51,50 @@ def add_arguments(p):
 def run(args) -> int:
     # ljw imports every command module to build its parser: the fill's stack (scipy, trimesh,
     # LAMMPS bindings) loads only when this command runs
-    from .. import fill as F
     from .. import shapes as S
     from .._runtime import clean_mpich_segments
-    from ..rundir import missed_figures
 
     # what SIGKILLed MPI runs left in /dev/shm: a full one makes the next MPI start die (SIGBUS)
     removed = clean_mpich_segments()
     if removed and not args.quiet:
         print(f"ljw fill: removed {len(removed)} MPICH segment(s) of dead runs from /dev/shm", file=sys.stderr)
 
+    return max(_fill(args, shape, out) for shape, out in _shapes(args, S))
+
+
+def _shapes(args, S) -> list:
+    """[(shape, run directory)] of the command line: one, or one per label of a label volume."""
     path = Path(args.shape)
     if S.image_suffix(path):
-        shape = S.image_shape(path, args.label, args.spacing, scale=args.mesh_scale)
+        labels = args.label or [None]
+        if len(labels) == 1:
+            shapes = [(S.image_shape(path, labels[0], args.spacing, scale=args.mesh_scale), args.out)]
+        else:
+            shapes = [(s, Path(args.out) / f"label_{k}")
+                      for k, s in S.image_shapes(path, labels, args.spacing, scale=args.mesh_scale).items()]
         if not args.quiet:
-            src = shape.source
-            print(f"ljw fill: label {src['label']} of {path.name}: {src['voxels']} voxels of "
-                  f"{' x '.join(f'{s:.4g}' for s in src['spacing'])} m, {src['voxels_volume']:.4g} m^3", file=sys.stderr)
-            for w in src["warnings"]:
-                print(f"ljw fill: warning: {w}", file=sys.stderr)
-    elif args.label is not None or args.spacing is not None:
+            for shape, _ in shapes:
+                src = shape.source
+                print(f"ljw fill: label {src['label']} of {path.name}: {src['voxels']} voxels of "
+                      f"{' x '.join(f'{s:.4g}' for s in src['spacing'])} m, {src['voxels_volume']:.4g} m^3",
+                      file=sys.stderr)
+                for w in src["warnings"]:
+                    print(f"ljw fill: warning: {w}", file=sys.stderr)
+        return shapes
+    if args.label is not None or args.spacing is not None:
         raise InvalidInput("--label / --spacing", path.name, "for label volumes only (.npy, .nii, .nii.gz, .tif, "
-                             ".tiff, .vti)")
-    elif path.suffix.lower() in (".toml", ".json"):
-        shape = S.read_shape(path)
-    else:
-        shape = S.load_mesh(path, args.mesh_scale)
-    res = F.fill(shape, args.radius, args.layers, args.method, out=args.out, seed=args.seed,
+                           ".tiff, .vti)")
+    if path.suffix.lower() in (".toml", ".json"):
+        return [(S.read_shape(path), args.out)]
+    return [(S.load_mesh(path, args.mesh_scale), args.out)]
+
+
+def _fill(args, shape, out) -> int:
+    """Fill one shape into ``out``, report it; the exit code."""
+    from .. import fill as F
+    from ..rundir import missed_figures
+
+    res = F.fill(shape, args.radius, args.layers, args.method, out=out, seed=args.seed,
                  max_particles=args.max_particles or F.MAX_PARTICLES, force=args.force, overwrite=args.overwrite,
                  progress=not args.quiet, ranks=args.np, release_corrections=args.release_corrections)
     if not args.quiet:

@@ -24,8 +24,8 @@ from .base import (FAR_FIELD_FROM, FIELD_CHUNK, MIN_GRADIENT, NORMAL_STEP, Depth
                    grid_spacing, project, unit_rows)
 from .csg import CSG, SEAM, Complement, Empty, Intersect, RegionCommand, Union
 from .files import read_shape
-from .image import (IMAGE_SUFFIXES, TAUBIN_ITERATIONS, LabelMesh, LabelVolume, image_shape, image_suffix,
-                    label_surface, read_label_volume)
+from .image import (IMAGE_SUFFIXES, TAUBIN_ITERATIONS, LabelMesh, LabelVolume, image_shape, image_shapes,
+                    image_suffix, label_shape, label_surface, read_label_volume)
 from .mesh import Mesh, MeshQuery, mesh_depth, mesh_normal
 from .mesh_check import candidate_pairs, check_enclosed_volume, check_mesh, crossing_pairs, load_mesh, triangles_cross
 from .points import NonFinitePoints, as_points, ball_measure, finite_points, in_threads, kd_tree, quasi_random, row_norm
@@ -35,8 +35,8 @@ from .resolution import UnderResolvedRegion, probe_spacing, under_resolved
 from .sampling import boundary_points, polyline_points, subdivided_vertices, surface_samples, thin
 
 __all__ = [
-    "IMAGE_SUFFIXES", "LabelMesh", "LabelVolume", "TAUBIN_ITERATIONS", "image_shape", "image_suffix",
-    "label_surface", "read_label_volume",
+    "IMAGE_SUFFIXES", "LabelMesh", "LabelVolume", "TAUBIN_ITERATIONS", "image_shape", "image_shapes",
+    "image_suffix", "label_shape", "label_surface", "read_label_volume",
     "Block", "CSG", "Complement", "Cone", "Cylinder", "DepthField", "Ellipsoid", "Empty", "FAR", "FAR_FIELD_FROM",
     "FIELD_CHUNK", "Intersect", "MIN_GRADIENT", "Mesh", "MeshQuery", "NORMAL_STEP", "NonFinitePoints", "Offset",
     "Plane", "Polygon", "Prism", "RegionCommand", "SEAM", "Shape", "Sphere", "UnderResolvedRegion", "Union",

@@ -373,8 +373,33 @@ def label_surface(volume: LabelVolume, label: int, iterations: int = TAUBIN_ITER
     return m, dict(voxels=count, raw_volume=raw, smoothed_volume=smoothed, shift=shift, warnings=warnings)
 
 
+def label_shape(volume: LabelVolume, label: int) -> LabelMesh:
+    """The closed, checked surface of one label of ``volume`` (:func:`label_surface`, then
+    :func:`~ljworkflow.geometry.mesh_check.check_mesh`), with its record.
+
+    Parameters
+    ----------
+    volume : LabelVolume
+    label : int
+
+    Returns
+    -------
+    LabelMesh
+        Its ``repairs`` hold the border warnings; ``source`` the image, label, voxels, spacing.
+    """
+    m, notes = label_surface(volume, label)
+    name = Path(volume.path).name or "image"
+    checked = check_mesh(m, name=f"{name} label {label}")
+    source = dict(image=str(Path(volume.path).resolve()) if volume.path else "", label=int(label),
+                  voxels=notes["voxels"], voxel_volume=volume.voxel_volume, spacing=volume.spacing.tolist(),
+                  voxels_volume=notes["voxels"] * volume.voxel_volume, surface_volume=float(checked.mesh.volume),
+                  marching_cubes_volume=notes["raw_volume"], smoothed_volume=notes["smoothed_volume"],
+                  volume_shift=notes["shift"], warnings=notes["warnings"])
+    return LabelMesh(checked.mesh, checked.repairs + tuple(notes["warnings"]), checked.bodies, source)
+
+
 def image_shape(path: str | os.PathLike, label: int | None = None, spacing=None, scale: float = 1.0) -> LabelMesh:
-    """The closed, checked surface of one label of a label volume, ready to fill.
+    """The closed, checked surface of one label of a label volume file, ready to fill.
 
     Parameters
     ----------
@@ -390,7 +415,7 @@ def image_shape(path: str | os.PathLike, label: int | None = None, spacing=None,
     Returns
     -------
     LabelMesh
-        Its ``repairs`` hold the border warnings; ``source`` the image, label, voxels, spacing.
+        See :func:`label_shape`.
 
     Raises
     ------
@@ -403,11 +428,28 @@ def image_shape(path: str | os.PathLike, label: int | None = None, spacing=None,
         if len(present) != 1:
             raise InvalidInput("label", None, f"{Path(path).name} holds labels {present}: choose one (--label K)")
         label = present[0]
-    m, notes = label_surface(volume, label)
-    checked = check_mesh(m, name=f"{Path(path).name} label {label}")
-    source = dict(image=str(Path(path).resolve()), label=int(label), voxels=notes["voxels"],
-                  voxel_volume=volume.voxel_volume, spacing=volume.spacing.tolist(),
-                  voxels_volume=notes["voxels"] * volume.voxel_volume, surface_volume=float(checked.mesh.volume),
-                  marching_cubes_volume=notes["raw_volume"], smoothed_volume=notes["smoothed_volume"],
-                  volume_shift=notes["shift"], warnings=notes["warnings"])
-    return LabelMesh(checked.mesh, checked.repairs + tuple(notes["warnings"]), checked.bodies, source)
+    return label_shape(volume, label)
+
+
+def image_shapes(path: str | os.PathLike, labels=None, spacing=None, scale: float = 1.0) -> dict:
+    """One closed surface per label of a label volume file (the file read once): one object per
+    label.  Touching labels are surfaced each on its own, so their interfaces overlap or part by
+    a fraction of a voxel (design notes); one object of several materials is not there yet.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+    labels : sequence of int, optional
+        Default: every label other than 0.
+    spacing : (3,) float, optional
+    scale : float
+        See :func:`image_shape`.
+
+    Returns
+    -------
+    dict
+        ``{label: LabelMesh}`` in the order of ``labels``.
+    """
+    volume = read_label_volume(path, spacing, scale)
+    labels = [k for k in volume.counts() if k != 0] if labels is None else [int(k) for k in labels]
+    return {k: label_shape(volume, k) for k in labels}
