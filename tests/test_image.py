@@ -158,6 +158,9 @@ def test_image_values_that_are_not_labels_are_refused(tmp_path):
     np.save(tmp_path / "slice.npy", np.ones((8, 8), np.uint8))
     with pytest.raises(InvalidInput, match="a 2D image.*polygon"):
         S.read_label_volume(tmp_path / "slice.npy", (0.5e-3,) * 3)
+    tifffile.imwrite(tmp_path / "page.tif", np.ones((8, 8), np.uint8))
+    with pytest.raises(InvalidInput, match="a 2D image"):
+        S.read_label_volume(tmp_path / "page.tif", (0.5e-3,) * 3)
     np.save(tmp_path / "one.npy", np.ones((8, 1, 8), np.uint8))
     with pytest.raises(InvalidInput, match="a 2D image"):
         S.read_label_volume(tmp_path / "one.npy", (0.5e-3,) * 3)

@@ -216,6 +216,8 @@ def _read_tiff(path: Path, spacing):
         meta = tf.imagej_metadata or {}
         tags = tf.pages[0].tags
         xres, yres, runit = (tags.get(k) for k in ("XResolution", "YResolution", "ResolutionUnit"))
+    if data.ndim == 2:  # one page: one slice (refused as 2D below)
+        data = data[None]
     if set(axes) - set("ZYXQI") or data.ndim != 3:
         raise InvalidInput("TIFF stack", f"{path.name} with axes {axes} and shape {data.shape}",
                            "a stack of single-channel pages (axes ZYX): save the label volume alone")
