@@ -24,16 +24,17 @@ R = 0.5e-3
 def test_label_fill_holds_the_voxels_volume_turns_alike_and_is_recorded(tmp_path):
     """One test, so that the fill (~25 s) runs once under xdist too.
 
-    ``ljw fill ell.npy --label 2 --spacing 0.6e-3 0.6e-3 1.25e-3`` (lattice, one release correction,
-    ~540 particles): the released fill's dilated mesh within 1 % of voxel count x voxel volume
-    (measured +0.75 %; the first fill's released object held 0.924 of it), the image's record in
-    the manifest; the same image turned about i (voxels 0.6 x 1.25 x 0.6 mm) fills with the first
-    fill's particle count within 1 % (measured 503 and 505)."""
+    ``ljw fill ell.npy --label 2 --spacing 0.6e-3 0.6e-3 1.25e-3`` (lattice, up to two release
+    corrections, ~540 particles): the released fill's dilated mesh within 1 % of voxel count x voxel
+    volume (measured -0.53 % after two corrections; the first fill's released object held 0.937 of
+    it, the first correction 0.988: one is not always enough), the image's record in the manifest;
+    the same image turned about i (voxels 0.6 x 1.25 x 0.6 mm) fills with the first fill's particle
+    count within 1 % (measured 508 and 505)."""
     lab = ellipsoid_labels(SPACING, label=2)
     lab[:3, :3, :3] = 5  # another label, in a corner, not filled
     np.save(tmp_path / "ell.npy", lab)
     rc = main(["fill", str(tmp_path / "ell.npy"), "--label", "2", "--spacing", *map(str, SPACING), "--radius", str(R),
-               "--method", "lattice", "--release-corrections", "1", "--accept-missed", "--quiet",
+               "--method", "lattice", "--release-corrections", "2", "--accept-missed", "--quiet",
                "--out", str(tmp_path / "run")])
     assert rc == 0
     res = F.load_fill(tmp_path / "run")
