@@ -18,7 +18,7 @@ from ljworkflow import geometry, shapes
 from ljworkflow.geometry import base
 
 #: the modules of geometry, each importing only modules before it
-LAYERS = ["points", "base", "csg", "primitives", "mesh", "mesh_check", "polygon", "sampling", "resolution", "files"]
+LAYERS = ["points", "base", "csg", "primitives", "mesh", "mesh_check", "polygon", "sampling", "resolution", "image", "files"]
 
 #: names other modules, tests, benchmarks and examples take from ljworkflow.shapes
 FACADE = ["Block", "CSG", "Complement", "Cone", "Cylinder", "DepthField", "Ellipsoid", "Intersect", "Mesh", "Offset",
