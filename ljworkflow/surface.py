@@ -359,7 +359,26 @@ def implicit_field(pos: np.ndarray, rad: np.ndarray, voxel: float, support: floa
 
 def implicit_mesh(particles, radii=None, voxel: float | None = None, support: float = SUPPORT,
                   max_cavity: float | None = None, closing: float | None = None) -> SurfaceMesh:
-    """Marching cubes (scikit-image) of the summed-kernel field at :func:`iso_level`; already dilated.
+    """Marching cubes (scikit-image) of :func:`closed_field` at :func:`iso_level`; already dilated.
+
+    ``voxel``, ``max_cavity`` and ``closing`` as :func:`closed_field`'s.
+    """
+    from skimage.measure import marching_cubes  # scikit-image takes ~0.5 s to import: only the implicit mesh needs it
+
+    F, origin, voxel = closed_field(particles, radii, voxel, support, max_cavity, closing)
+    verts, faces, _, _ = marching_cubes(F, level=iso_level(support), spacing=(voxel,) * 3, allow_degenerate=False)
+    mesh = trimesh.Trimesh(verts + origin, faces, process=False)  # Lewiner's vertices are already shared
+    if mesh.volume < 0:
+        mesh.invert()
+    holes, nonmanifold = _edge_stats(np.asarray(mesh.faces))
+    return SurfaceMesh(vertices=np.asarray(mesh.vertices), faces=np.asarray(mesh.faces), method="implicit",
+                       dilated=True, holes=holes, nonmanifold_edges=nonmanifold)
+
+
+def closed_field(particles, radii=None, voxel: float | None = None, support: float = SUPPORT,
+                 max_cavity: float | None = None, closing: float | None = None):
+    """The summed-kernel field whose :func:`iso_level` surface is the implicit mesh: the inside is
+    where it is at least that level.
 
     max_cavity : enclosed pockets of low field up to this volume are packing voids and are
         filled (a real fill has some: without this they come out as inner bubbles, wrong
@@ -371,9 +390,15 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
         particles (Hausdorff 1.16 d); closed with one radius, 0.20 d.  It rounds concave
         edges to about that radius (0.2 d) and adds 0.1-0.7 % to the volume (most on a
         coarse cube with holes, whose bores' edges are concave).
-    """
-    from skimage.measure import marching_cubes  # scikit-image takes ~0.5 s to import: only the implicit mesh needs it
 
+    Returns
+    -------
+    field : (a, b, c) float
+    origin : (3,) float
+        The position of node (0, 0, 0).
+    voxel : float
+        The node spacing (default half the smallest radius).
+    """
     pos, rad, _, dim = particle_arrays(particles, radii)
     if dim != 3:
         raise InvalidInput("dimension", dim, "implicit meshes are 3D")
@@ -401,13 +426,7 @@ def implicit_mesh(particles, radii=None, voxel: float | None = None, support: fl
         ball = ax[:, None, None] ** 2 + ax[None, :, None] ** 2 + ax[None, None, :] ** 2 <= k * k
         # the field's pad (>= 2 r + 2 voxels) keeps the dilation off the grid's border
         F[ndimage.binary_closing(inside, structure=ball) & ~inside] = 2.0 * level
-    verts, faces, _, _ = marching_cubes(F, level=level, spacing=(voxel,) * 3, allow_degenerate=False)
-    mesh = trimesh.Trimesh(verts + origin, faces, process=False)  # Lewiner's vertices are already shared
-    if mesh.volume < 0:
-        mesh.invert()
-    holes, nonmanifold = _edge_stats(np.asarray(mesh.faces))
-    return SurfaceMesh(vertices=np.asarray(mesh.vertices), faces=np.asarray(mesh.faces), method="implicit",
-                       dilated=True, holes=holes, nonmanifold_edges=nonmanifold)
+    return F, origin, voxel
 
 
 def dilated_mesh(particles, radii=None, method: str = DEFAULT_METHOD, voxel: float | None = None,

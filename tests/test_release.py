@@ -15,8 +15,10 @@ from ljworkflow import fill as F
 from ljworkflow import scenes
 from ljworkflow import shapes as S
 from ljworkflow.errors import InvalidInput
-from ljworkflow.filling.release import (RELEASE_TARGETS, RELEASE_VOLUME_TOLERANCE, release_figures, released_volume,
-                                        rigid_alignment)
+from ljworkflow import geometry as G
+from ljworkflow import lattice
+from ljworkflow.filling.release import (RELEASE_TARGETS, RELEASE_VOLUME_TOLERANCE, SHAPE_TARGETS, release_figures,
+                                        released_shape, released_volume, rigid_alignment, sharp_edged)
 from ljworkflow.particles import ParticleModel, read_data
 
 R = 1e-3
@@ -57,6 +59,40 @@ def test_release_figures_see_deformation_and_not_rigid_motion():
     assert np.allclose(rigid_alignment(x, moved.positions), x, atol=1e-15)
 
 
+def _crystal_ball(radius: float) -> ParticleModel:
+    """fcc spheres of radius R at close contact, centres at depth >= R in a ball of ``radius``."""
+    p = lattice.points("fcc", 2 * R, int(radius / (1.4 * R)) + 2)
+    return ParticleModel(p[radius - np.linalg.norm(p, axis=1) >= R], R, 1, 1.0)
+
+
+def test_released_shape_figures_are_the_voxels_and_the_surfaces():
+    """The shape figures of a crystal ball of 8 r against its ball, against a ball 10 % wider, and the
+    voxel IoU against a brute-force count of grid points inside both (exact mesh depths)."""
+    ball = S.Sphere((0, 0, 0), 8 * R)
+    model = _crystal_ball(8 * R)
+    f = released_shape(ball, model)
+    assert f["watertight"] and 0.6 < f["volume_ratio"] < 1.0 and 0.6 < f["iou"] < f["volume_ratio"] + 0.01
+    wide = released_shape(S.Sphere((0, 0, 0), 8.8 * R), model)
+    assert wide["volume_ratio"] == pytest.approx(f["volume_ratio"] / 1.1**3, rel=1e-6)  # the same mesh
+    assert wide["iou"] < f["iou"] - 0.1 and wide["hausdorff"] > f["hausdorff"] + 0.35  # 0.8 r = 0.4 d further
+    assert any("IoU" in m for m in wide["misses"]) and any("volume" in m for m in wide["misses"])
+    from ljworkflow import surface
+    mesh = surface.dilated_mesh(model.positions, model.radii)
+    g = np.stack(np.meshgrid(*[np.arange(-9.5 * R, 9.5 * R, R / 3)] * 3, indexing="ij"), -1).reshape(-1, 3)
+    a, b = ball.depth(g) > 0, G.Mesh(mesh.trimesh).depth(g) > 0
+    assert f["iou"] == pytest.approx((a & b).sum() / (a | b).sum(), abs=0.01)
+    # the Hausdorff figure is the mesh's, in skin diameters
+    ref = surface.compare(mesh, G.DepthField(ball, R / 4, pad=2 * R).iso(0.0), samples=10_000)
+    assert f["hausdorff"] == pytest.approx(ref["hausdorff"] / (2 * R), abs=0.02)
+
+
+def test_sharp_edges_get_the_csg_hausdorff_target():
+    assert not sharp_edged(S.Sphere((0, 0, 0), R)) and not sharp_edged(_blob(5 * R))
+    assert sharp_edged(S.cube_with_holes(20 * R, 5 * R)) and sharp_edged(S.check_mesh(trimesh.creation.box((R,) * 3)))
+    assert sharp_edged(G.Offset(S.check_mesh(trimesh.creation.box((R,) * 3)), 0.1 * R))
+    assert SHAPE_TARGETS["hausdorff_csg"] > SHAPE_TARGETS["hausdorff"]
+
+
 def test_the_release_is_the_scenes_first_minimisation(blob_fill, tmp_path):
     """A scene of the fill starts from released.data, an equilibrium of the scene's own material and
     minimiser: its own release (its deck, centred, from SI: FIRE from a point already within its
@@ -88,6 +124,9 @@ def test_manifest_holds_both_states_and_the_correction(blob_fill):
     assert corr[0]["offset"] == 0.0 and corr[0]["volume_ratio"] < 1 - RELEASE_VOLUME_TOLERANCE
     assert len(corr) == 2 and corr[1]["offset"] > 0 and corr[1]["particles"] > corr[0]["particles"]
     assert abs(released_volume(res.released) / shape.volume - 1) < 2 * RELEASE_VOLUME_TOLERANCE
+    # the shape figures are the last round's: its volume is the one the loop stopped on
+    assert rel["shape"]["volume_ratio"] == pytest.approx(corr[-1]["volume_ratio"], rel=1e-12)
+    assert rel["shape"]["watertight"] and set(rel["shape"]["misses"]) <= set(rel["misses"])
     assert rel["release"]["rms_displacement"] == pytest.approx(release_figures(res.model, res.released)["rms_displacement"])
     loaded = F.load_fill(res.run_dir)
     assert np.array_equal(loaded.released.positions, res.released.positions)

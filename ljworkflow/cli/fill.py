@@ -106,6 +106,10 @@ def _fill(args, shape, out) -> int:
                   f"outer layer {a['outer_gap']['max']:.3f} d")
         rel = res.accuracy_released["release"]
         print(f"  release: {rel['rms_displacement']:.3f} r RMS, radius of gyration {100 * rel['rg_change']:+.2f} %")
+        shp = res.accuracy_released.get("shape")
+        if shp:
+            print(f"  released shape: volume {shp['volume_ratio']:.3f} of the input's, voxel IoU {shp['iou']:.3f}, "
+                  f"Hausdorff {shp['hausdorff']:.2f} d")
         for m in res.accuracy_released["misses"]:
             print(f"ljw fill: below target (released): {m}")
     missed = missed_figures(res.accuracy, res.accuracy_released)

@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import analysis, tables
+from .. import analysis, surface, tables
+from .. import geometry as G
 from ..engine import Simulation, render
 from ..particles import ParticleModel, read_data, write_data
 from ..rundir import RunDirectory, atomic_write_text
@@ -29,6 +30,13 @@ RELEASE_TARGETS = dict(rms_displacement=0.25, rg_change=0.005)
 #: a released object whose volume is off the input's by more than this is filled again against
 #: the input offset by the missing volume over its area (issue 24: within 2 %)
 RELEASE_VOLUME_TOLERANCE = 0.01
+#: issue 24's shape figures of the released object against the input (3D): its implicit dilated
+#: mesh's volume within ``volume`` of the input's, voxel IoU at least ``iou``, Hausdorff distance
+#: at most ``hausdorff`` skin diameters (``hausdorff_csg`` on CSG shapes, whose sharp edges round
+#: over about a radius)
+SHAPE_TARGETS = dict(volume=0.02, iou=0.95, hausdorff=0.75, hausdorff_csg=1.0)
+#: a mesh is sharp-edged where two faces meet at more than this (degrees between their normals)
+SHARP_EDGE = 60.0
 
 
 def release(rd: RunDirectory, held: ParticleModel, material) -> ParticleModel:
@@ -84,6 +92,70 @@ def released_volume(model: ParticleModel) -> float:
     if model.dimension == 3:
         return analysis.volume(model.positions, model.radii, "implicit")
     return analysis.area(model.positions, model.radii)
+
+
+def released_shape(shape: G.Shape, model: ParticleModel, depth: G.Shape | None = None) -> dict:
+    """The released object's shape against the input, judged on :data:`SHAPE_TARGETS` (3D).
+
+    The object is its implicit dilated mesh (:func:`ljworkflow.surface.dilated_mesh`, the
+    default ``ljw mesh``).  The voxel IoU counts the nodes of the mesh's own grid (spacing half
+    the smallest radius, :func:`ljworkflow.surface.closed_field`) inside both, against the
+    input's exact volume; the
+    Hausdorff distance is :func:`ljworkflow.surface.compare`'s against the input mesh (a CSG
+    shape's: marching cubes of its depth at a quarter radius).
+
+    Parameters
+    ----------
+    shape : Shape
+        The input surface, SI.
+    model : ParticleModel
+        The released object, SI.
+    depth : Shape, optional
+        A faster stand-in for ``shape.depth`` at the grid nodes (a mesh's sampled depth field).
+
+    Returns
+    -------
+    dict
+        ``volume_ratio``, ``iou``, ``hausdorff`` and ``mean_distance`` (skin diameters),
+        ``watertight``; ``misses``: the targets not met, in words.
+    """
+    x, rad = model.positions, model.radii
+    d = 2 * float(rad.min())
+    mesh = surface.dilated_mesh(x, rad)
+    field_, origin, voxel = surface.closed_field(x, rad)  # the mesh's inside, on its own grid
+    nodes = np.argwhere(field_ >= surface.iso_level()) * voxel + origin
+    both = float(np.count_nonzero((depth or shape).depth(nodes) > 0)) * voxel**3
+    iou = both / (float(shape.volume) + len(nodes) * voxel**3 - both)
+    reference = getattr(shape, "mesh", None)
+    if reference is None:
+        reference = G.DepthField(shape, d / 8, pad=d).iso(0.0)
+    cmp = surface.compare(mesh, reference, samples=10_000)
+    fig = dict(volume_ratio=mesh.volume / float(shape.volume), iou=iou, hausdorff=cmp["hausdorff"] / d,
+               mean_distance=cmp["mean_distance"] / d, watertight=bool(mesh.watertight))
+    h_target = SHAPE_TARGETS["hausdorff_csg" if sharp_edged(shape) else "hausdorff"]
+    misses = []
+    if abs(fig["volume_ratio"] - 1) > SHAPE_TARGETS["volume"]:
+        misses.append(f"the released object's volume is {fig['volume_ratio']:.3f} of the input's (target within "
+                      f"{100 * SHAPE_TARGETS['volume']:.0f} %)")
+    if fig["iou"] < SHAPE_TARGETS["iou"]:
+        misses.append(f"the released object's voxel IoU with the input is {fig['iou']:.3f} (target >= "
+                      f"{SHAPE_TARGETS['iou']})")
+    if fig["hausdorff"] > h_target:
+        misses.append(f"the released object's surface is up to {fig['hausdorff']:.2f} skin diameters from the input's "
+                      f"(Hausdorff; target <= {h_target})")
+    fig["misses"] = misses
+    return fig
+
+
+def sharp_edged(shape: G.Shape) -> bool:
+    """Whether ``shape`` has sharp edges: a CSG shape other than a sphere or an ellipsoid, a mesh
+    with faces meeting at more than SHARP_EDGE degrees (an offset: its base's)."""
+    while isinstance(shape, G.Offset):
+        shape = shape.base
+    if isinstance(shape, G.Mesh):
+        angles = shape.mesh.face_adjacency_angles
+        return bool(len(angles) and np.degrees(angles.max()) > SHARP_EDGE)
+    return not isinstance(shape, (G.Sphere, G.Ellipsoid))
 
 
 def rigid_alignment(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -40,7 +40,8 @@ from .accuracy import acceptance, accuracy
 from .grow import SWEEP_ETOL, SWEEP_ITERATIONS, SWEEP_OUT, SWEEP_STATE, Grower
 from .plan import PARALLEL_FROM, Layer, LayerPlan, estimate, surface_measure
 from .polish import POLISH_MIN_SAMPLES, POLISH_SAMPLES, polish, polish_samples
-from .release import RELEASE_VOLUME_TOLERANCE, RELEASED, release, release_figures, released_volume
+from .release import (RELEASE_VOLUME_TOLERANCE, RELEASED, release, release_figures, released_shape,
+                      released_volume)
 from .walls import WALL_SPACING, exclusions, iso_points, region_wall, wall_depth, wall_model, wall_pairs
 
 #: The fill methods: growth from seeds (paper §4), or an fcc / hexagonal lattice then gap filling.
@@ -269,7 +270,11 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
             t_release = time.perf_counter()
             released = release(rd, held, material).to_si(material.scales)
             t_release = time.perf_counter() - t_release
-            volume_ratio = released_volume(released) / shape.volume
+            t_shape = time.perf_counter()
+            shape_figures = released_shape(shape, released, probe if isinstance(shape, G.Mesh) else None) \
+                if dim == 3 else None
+            t_shape = time.perf_counter() - t_shape
+            volume_ratio = shape_figures["volume_ratio"] if dim == 3 else released_volume(released) / shape.volume
             corrections.append(dict(offset=offset, volume_ratio=volume_ratio, particles=len(model),
                                     fill_s=record["timings"]["lammps_s"] + record["timings"]["final_relax_s"],
                                     release_s=t_release))
@@ -282,8 +287,11 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
         acc["misses"] = acceptance(acc)
         acc_released = accuracy(shape, released, plan, samples=samples)
         acc_released["release"] = dict(release_figures(model, released), corrections=corrections)
-        acc_released["misses"] = acceptance(acc_released) + acc_released["release"]["misses"]
-        timings = dict(record["timings"], accuracy_s=time.perf_counter() - t_acc,
+        if shape_figures is not None:
+            acc_released["shape"] = shape_figures
+        acc_released["misses"] = (acceptance(acc_released) + acc_released["release"]["misses"]
+                                  + acc_released.get("shape", {}).get("misses", []))
+        timings = dict(record["timings"], accuracy_s=time.perf_counter() - t_acc + t_shape,
                        release_s=sum(c["release_s"] for c in corrections), total_s=time.perf_counter() - t_start)
         missed = missed_figures(acc, acc_released)
         rd.set_status("complete", accuracy=acc, accuracy_released=acc_released, timings=timings,
