@@ -61,13 +61,14 @@ def subplots(*args, **kwargs):
     return plt.subplots(*args, **kwargs)
 
 
-def save_figure(fig, name: str) -> None:
+def save_figure(fig, name: str, measured: str | None = None) -> None:
     """Stamp ``fig`` with the machine and date of ``results/<name>.meta.json``, lay it out, write
     ``results/<name>.png`` and close it.
 
     The stamp comes from the meta.json, not :func:`meta`, so a redraw (``--chart``) keeps the date
-    of the run that measured the CSV.  Written atomically: a reader never sees half a PNG, and an
-    interrupted redraw keeps the old one.
+    of the run that measured the CSV (``measured``: the meta.json of another name, for a second
+    chart of one run).  Written atomically: a reader never sees half a PNG, and an interrupted
+    redraw keeps the old one.
     """
     import io
 
@@ -75,7 +76,7 @@ def save_figure(fig, name: str) -> None:
 
     from ljworkflow.rundir import atomic_write_bytes
 
-    info = read_meta(name)
+    info = read_meta(measured or name)  # a second chart of one run: that run's stamp
     fig.text(0.01, 0.01, f"{info['host']} {info['date'][:10]} {info['cpu'][:40]} {info['cores']} cores", fontsize=6)
     fig.tight_layout()
     buf = io.BytesIO()

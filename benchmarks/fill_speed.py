@@ -100,6 +100,18 @@ def measure(name, size, shape, method, radius, np_=None) -> dict:
                packing_fraction=round(a["packing_fraction"], 4), deep_hole_max=round(a["deep_hole"]["max"], 3),
                coverage_p99=round(a["coverage"]["p99"], 3), outer_gap_max=round(a["outer_gap"]["max"], 3),
                centres_outside=a["centres_outside"], misses="; ".join(a["misses"]))
+    b = res.accuracy_released  # the object a scene simulates (issue 24)
+    if b is not None:
+        rel, shp = b["release"], b.get("shape", {})
+        row.update(release_rms_r=round(rel["rms_displacement"], 3), release_rg_change=round(rel["rg_change"], 4),
+                   released_deep_hole_max=round(b["deep_hole"]["max"], 3) if b["deep_hole"]["max"] else None,
+                   released_coverage_p99=round(b["coverage"]["p99"], 3),
+                   released_outer_gap_max=round(b["outer_gap"]["max"], 3),
+                   released_centres_outside=b["centres_outside"],
+                   released_volume_ratio=round(shp["volume_ratio"], 4) if shp else None,
+                   released_iou=round(shp["iou"], 4) if shp else None,
+                   released_hausdorff_d=round(shp["hausdorff"], 3) if shp else None,
+                   release_s=round(res.timings.get("release_s", 0.0), 2))
     print(row, flush=True)
     return row
 

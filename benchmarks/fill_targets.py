@@ -77,6 +77,36 @@ def chart():
     save_figure(fig, NAME)
 
 
+#: the released object's figures over their targets (issue 24): (column, target, label, how far off);
+#: below 1 is met
+RELEASED = (("coverage_p99", 0.75, "coverage p99 held", abs), ("released_coverage_p99", 0.75, "released", abs),
+            ("outer_gap_max", 0.25, "outer layer held", abs), ("released_outer_gap_max", 0.25, "released", abs),
+            ("release_rms_r", 0.25, "release RMS", abs), ("release_rg_change", 0.005, "|Rg change|", abs),
+            ("released_volume_ratio", 0.02, "|volume - 1|", lambda v: abs(v - 1)),
+            ("released_iou", 0.05, "1 - IoU", lambda v: 1 - v), ("released_hausdorff_d", 0.75, "Hausdorff", abs))
+
+
+def chart_release():
+    """results/fill_targets_release.png: the held and released figures per shape over their targets."""
+    rows_ = [r for r in read_csv(NAME) if r.get("release_rms_r") is not None]
+    if not rows_:
+        return
+    fig, ax = subplots(1, 1, figsize=(13, 4.5))
+    width = 0.8 / len(RELEASED)
+    for k, (key, target, label, off) in enumerate(RELEASED):
+        vals = [off(r[key]) / target if r.get(key) is not None else 0.0 for r in rows_]
+        ax.bar([i + (k - len(RELEASED) / 2 + 0.5) * width for i in range(len(rows_))], vals, width,
+               label=f"{label} / {target:g}", color=f"C{k}", hatch="" if "held" in label or k > 3 else "//")
+    ax.axhline(1.0, color="k", ls="--", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_xticks(range(len(rows_)))
+    ax.set_xticklabels([f"{r['shape']}\n{r['method']}, {int(r['particles']):,}" for r in rows_], fontsize=8)
+    ax.set_ylabel("figure / target (below 1: met)")
+    ax.legend(fontsize=7, ncol=3, loc="upper left")
+    fig.suptitle("ljw fill: held vs released (the object a scene simulates), ~20k particles per shape")
+    save_figure(fig, f"{NAME}_release", measured=NAME)
+
+
 def main(argv=None):
     args = command_line(__doc__, argv, ("--big", dict(action="store_true", help="only the scan-like mesh at "
                                                                                  "~100k particles, both methods")))
@@ -91,6 +121,7 @@ def main(argv=None):
                                  "note": "growth in-process on one core; sweeps from 20k particles and the final "
                                          "relaxation on both; machine shared: compare within one run"})
     chart()
+    chart_release()
 
 
 if __name__ == "__main__":
