@@ -10,6 +10,7 @@ them, so post-processing never depends on how the deck was run.
 from __future__ import annotations
 
 import datetime as _dt
+import errno
 import json
 import os
 import platform
@@ -28,6 +29,10 @@ import numpy as np
 from .errors import LjwError, RunDirectoryError, RunInterrupted
 
 MANIFEST = "manifest.json"
+#: Space kept free for the manifest while a job runs: a full disk (a dump filling it) must still
+#: let the job say how it ended.  Freed to write that status, removed when the job ends.
+RESERVE, RESERVE_BYTES = ".ljw_reserve", 1 << 18
+_FULL = (errno.ENOSPC, errno.EDQUOT)
 STATUSES = ("prepared", "running", "complete", "failed", "interrupted")
 _ERROR_LINE = re.compile(r"^ERROR(?: on proc \d+)?: (.*)$", re.M)
 
@@ -142,14 +147,44 @@ class RunDirectory:
             else:
                 m[k] = v
         m["updated"] = now()
-        atomic_write_json(self.path / MANIFEST, m)
+        try:
+            atomic_write_json(self.path / MANIFEST, m)
+        except OSError as exc:
+            reserve = self.path / RESERVE
+            if exc.errno not in _FULL or not reserve.exists():
+                raise RunDirectoryError(f"cannot write {self.path / MANIFEST}: {exc.strerror}. Fix: free space on "
+                                        "the disk holding the run directory (or choose another --out)") from exc
+            reserve.unlink()  # the status of a job on a full disk still gets written
+            atomic_write_json(self.path / MANIFEST, m)
         return m
 
     def set_status(self, status: str, **fields) -> dict:
         if status not in STATUSES:
             raise ValueError(f"status must be one of {STATUSES}")
         extra = {"pid": os.getpid(), "host": socket.gethostname()} if status == "running" else {}
-        return self.update(status=status, **extra, **fields)
+        m = self.update(status=status, **extra, **fields)
+        if status == "running":
+            self._reserve()
+        elif status != "prepared":
+            (self.path / RESERVE).unlink(missing_ok=True)
+        return m
+
+    def _reserve(self):
+        """Keep RESERVE_BYTES for the manifest while the job runs (see RESERVE)."""
+        reserve = self.path / RESERVE
+        if reserve.exists():
+            return
+        try:
+            with open(reserve, "wb") as f:
+                f.write(bytes(RESERVE_BYTES))
+                f.flush()
+                os.fsync(f.fileno())
+        except OSError as exc:
+            reserve.unlink(missing_ok=True)
+            if exc.errno in _FULL:
+                raise RunDirectoryError(f"the disk holding {self.path} is full ({exc.strerror}). Fix: free space "
+                                        "or choose another --out") from exc
+            raise
 
     def begin(self, kind: str, inputs: dict, **fields) -> dict:
         """Start a job: record what it is and mark it ``running``."""
