@@ -240,7 +240,47 @@ def _relax(f: _Frame, damping: dict):
     return [dict(name="relax", steps=f.steps(duration), begin=[])], {}, f.velocity
 
 
-_KINDS = {"drop": _drop, "fall": _fall, "compress": _compress, "volume": _volume, "relax": _relax}
+def _cut(f: _Frame, damping: dict):
+    """A thin blade down through the object (paper figures 2-3) onto a floor just below it.
+
+    The blade (unless the scene gives a ``block`` obstacle) is a slab half a skin diameter thick
+    across x through the centroid, unbounded along the other horizontal axis, starting just above
+    the top and stopping one skin diameter above the floor's contact.  A blade moving more than the
+    guard's per-step displacement is refused: a particle it pushes moves with it, and the guard
+    would stop the run at once."""
+    scene, S, r_skin = f.scene, f.S, f.r_skin
+    D = f.model.dimension
+    up = np.array([0.0, 1.0, 0.0]) if D == 2 else np.array([0.0, 0.0, 1.0])
+    v_axis = 1 if D == 2 else 2
+    wall = f.wall(scene.floor)
+    h = f.pos @ up
+    floor_level = float(h.min()) - wall[2] - 0.25 * f.r0_min
+    chain = f.r0_min * S.length * f.omega / math.sqrt(2)  # m/s, the chain sound speed
+    speed = scene.blade_speed if scene.blade_speed is not None else 0.02 * chain
+    v_max = scene.guard_displacement * f.r0_min * S.length / f.dt
+    if speed > v_max:
+        raise InvalidInput("blade_speed", speed, f"at most {v_max:.4g} m/s at dt = {f.dt:.4g} s (the guard's "
+                           f"{scene.guard_displacement:g} r0 per step); lower the speed or the time step")
+    extra = dict(floor=dict(style=scene.floor.style, eps=wall[0], sigma=wall[1], cutoff=wall[2],
+                            point=(up * floor_level).tolist(), normal=up.tolist()), blade_speed=speed,
+                 blade_speed_max=v_max)
+    if not any(ob.shape == "block" for ob in scene.obstacles):
+        bw = f.wall(Wall(style="lj93"))
+        lo = [-0.25 * r_skin, None, None]
+        hi = [0.25 * r_skin, None, None]
+        bottom = float(h.max()) + bw[2] + 0.25 * f.r0_min
+        lo[v_axis], hi[v_axis] = bottom, bottom + float(h.max() - h.min()) + 4 * f.r0_min
+        travel = bottom - (float(h.min()) + 2 * r_skin)
+        extra["blade"] = [dict(id="ljw_blade", shape="block", lo=lo, hi=hi,
+                               velocity=(-up * speed / S.velocity).tolist(), omega=0.0, style="lj93",
+                               eps=bw[0], sigma=bw[1], cutoff=bw[2])]
+        duration = scene.duration if scene.duration is not None else travel * S.length / speed
+    else:
+        duration = scene.duration if scene.duration is not None else 12 * f.t_wave
+    return [dict(name="cut", steps=f.steps(duration), begin=[])], extra, f.velocity
+
+
+_KINDS = {"drop": _drop, "fall": _fall, "compress": _compress, "volume": _volume, "relax": _relax, "cut": _cut}
 
 
 def _obstacles(f: _Frame) -> list[dict]:
@@ -248,7 +288,8 @@ def _obstacles(f: _Frame) -> list[dict]:
     S, out = f.S, []
     for k, ob in enumerate(f.scene.obstacles):
         w = f.wall(ob.wall)
-        out.append(dict(id=f"ljw_tool{k}", shape=ob.shape, axis=ob.axis,
+        c, half = np.asarray(ob.center, float) / S.length, 0.5 * np.asarray(ob.size, float) / S.length
+        out.append(dict(id=f"ljw_tool{k}", shape=ob.shape, axis=ob.axis, lo=(c - half).tolist(), hi=(c + half).tolist(),
                         center=(np.asarray(ob.center, float) / S.length).tolist(), radius=ob.radius / S.length,
                         velocity=(np.asarray(ob.velocity, float) / S.velocity).tolist(),
                         omega=ob.angular_velocity * S.time, pivot=(np.asarray(ob.pivot, float) / S.length).tolist(),
@@ -274,6 +315,9 @@ def _figures(f: _Frame, damping: dict, relax_time: float, steps: int, extra: dic
                    omega_max=f.omega, wave_time=f.t_wave, relaxation_time=relax_time,
                    load_ratio=f.density * f.gnorm * f.height / (f.young * stiffness),
                    steps=steps, natoms=len(f.model), layer_spacing=kernel_spacing(material) / math.sqrt(2.0))
+    for key in ("blade_speed", "blade_speed_max"):
+        if key in extra:
+            figures[key] = extra[key]
     if "height" in extra:
         figures["height"] = extra["height"]
         eps1 = material.pair(1, 1).epsilon * stiffness
@@ -308,7 +352,7 @@ def deck_context(scene: Scene, model: ParticleModel, material) -> dict:
     S = f.S
     damping, relax_time = _damping(f)
     phases, extra, vel = _KINDS[scene.kind](f, damping)
-    extra["obstacles"] = _obstacles(f)
+    extra["obstacles"] = _obstacles(f) + extra.pop("blade", [])
     extra.setdefault("min_iterations", MIN_ITERATIONS)
     steps = _number_phases(phases)
     g_red = f.g / S.acceleration

@@ -29,6 +29,7 @@ from ..errors import InvalidInput, LammpsError, LostAtoms, RunInterrupted, Unsta
 from ..particles import ParticleModel, write_data
 from ..rundir import RunDirectory, atomic_write_text, now
 from ..tables import write_tables
+from . import cut
 from .deck import deck_context, render_deck
 from .objects import load_object
 from .restarts import RESTART_FILE, DECK, DUMP, RESUME_DECK, THERMO, latest_restart, prepare_resume, prune_restarts, \
@@ -36,8 +37,16 @@ from .restarts import RESTART_FILE, DECK, DUMP, RESUME_DECK, THERMO, latest_rest
 from .spec import BUILTIN, Scene, resolve
 
 
+def _refuse_standalone(scene: Scene, where: str):
+    """A cut with subdivision runs only in this process: its deck alone would not subdivide."""
+    if scene.kind == "cut" and scene.subdivision:
+        raise InvalidInput(where, scene.name, "a cut with subdivision runs in this process only (the standalone "
+                           "deck does not subdivide): run it with --np 1, or give --no-subdivision "
+                           "(Scene.subdivision = False) for a standalone or mpirun deck")
+
+
 def prepare(scene: Scene, out: str | os.PathLike, model: ParticleModel | None = None, material=None,
-            overwrite: bool = False) -> RunDirectory:
+            overwrite: bool = False, inprocess: bool = False) -> RunDirectory:
     """Write a standalone run directory for ``scene``: object.data, in.lmp, its pair tables,
     manifest (status ``prepared``).
 
@@ -51,17 +60,27 @@ def prepare(scene: Scene, out: str | os.PathLike, model: ParticleModel | None = 
         (fill run directory or built-in).
     overwrite : bool
         Replace a complete run in ``out``.
+    inprocess : bool
+        The deck will run in this process (:func:`run`); a cut with subdivision needs it.
 
     Returns
     -------
     RunDirectory
+
+    Raises
+    ------
+    InvalidInput
+        A cut with subdivision for a standalone deck (it would not subdivide).
     """
+    if not inprocess:
+        _refuse_standalone(scene, "standalone deck")
     if model is None or material is None:
         model, material = load_object(scene.object)
     rd = RunDirectory.create(out, overwrite=overwrite)
     for p in rd.path.iterdir():  # a fresh deck never mixes with an older run's outputs
         if p.is_file() and (RESTART_FILE.match(p.name) or p.name in (DUMP, THERMO, "log.lammps", RESUME_DECK,
-                                                                   "final.data", "initial.data")):
+                                                                   "final.data", "initial.data", cut.EVENTS,
+                                                                   cut.METRICS)):
             p.unlink()
     c = deck_context(scene, model, material)
     S = material.scales
@@ -120,8 +139,11 @@ def _unstable(exc: LammpsError, rd: RunDirectory) -> UnstableSimulation:
 _RUN = re.compile(r"^run\s+(\d+)\s+upto\s*$")
 
 
-def _execute_inprocess(rd: RunDirectory, deck: str, segment: int, keep: int, protect=()):
+def _execute_inprocess(rd: RunDirectory, deck: str, segment: int, keep: int, protect=(), between=None):
     """Run a deck in this process; long ``run N upto`` lines go in segments so SIGINT is seen.
+
+    ``between(sim)``, if given, runs after each segment (a cut's subdivision); when it returns
+    True the atoms changed and the next segment starts with its setup (``pre yes``).
 
     Segments continue with ``pre no``: no extra neighbour rebuild, so the trajectory equals
     the one of ``lmp -in`` on the same deck.  After each segment the restart files are pruned
@@ -145,6 +167,8 @@ def _execute_inprocess(rd: RunDirectory, deck: str, segment: int, keep: int, pro
                     sim.command(f"run {nxt} upto pre {'yes' if first else 'no'} post no")
                     first = False
                     sim.check_finite()
+                    if between is not None:
+                        first = bool(between(sim))
                     prune_restarts(rd.path, keep, protect)
             sim.commands("\n".join(block))
         except KeyboardInterrupt:
@@ -208,9 +232,19 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, ranks: int = 1, mpir
         scene = resolve(scene_or_dir)
         if out is None:
             out = Path("runs") / scene.name
-        rd = prepare(scene, out, model=model, material=material, overwrite=overwrite)
+        use_mpirun = (ranks > 1) if mpirun is None else mpirun
+        if use_mpirun:
+            _refuse_standalone(scene, "mpirun")
+        rd = prepare(scene, out, model=model, material=material, overwrite=overwrite, inprocess=not use_mpirun)
         deck = DECK
     use_mpirun = (ranks > 1) if mpirun is None else mpirun
+    sc = rd.manifest.get("scene", {})
+    subdivider = None
+    if sc.get("kind") == "cut" and sc.get("subdivision"):
+        if resume:
+            raise InvalidInput("--resume", str(out), "a cut with subdivision cannot resume (its events are kept in "
+                               "this process): run it again")
+        subdivider = cut.Subdivider(rd.path, rd.manifest)
     rd.begin("scene", rd.manifest.get("scene", {}), np=int(ranks), launcher="mpirun" if use_mpirun else "in-process",
              resumed=bool(resume))
     old_term = None
@@ -224,7 +258,10 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, ranks: int = 1, mpir
             if threading.current_thread() is threading.main_thread():
                 old_term = signal.signal(signal.SIGTERM, signal.default_int_handler)
             seg = max(1, int(rd.manifest["deck"]["restart_every"]))
-            _execute_inprocess(rd, deck, seg, restart_keep(rd.manifest), protect=(rs[0],) if rs else ())
+            if subdivider is not None:
+                seg = int(sc["subdivide_every"])
+            _execute_inprocess(rd, deck, seg, restart_keep(rd.manifest), protect=(rs[0],) if rs else (),
+                               between=subdivider)
             timing = {"wall_time": time.perf_counter() - t0}
     except (KeyboardInterrupt, RunInterrupted) as exc:
         rd.set_status("interrupted", error="interrupted by a signal; continue with ljw run --resume")
@@ -242,7 +279,15 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, ranks: int = 1, mpir
     if resume:
         timing["resumed_from"] = rs
     prune_restarts(rd.path, restart_keep(rd.manifest))  # the resume source is no longer needed
-    figures = analysis.measure(rd.path) if measure_figures else {}
+    # a cut's atom count changes: its own figures (the volume series' reader needs a fixed count)
+    figures = analysis.measure(rd.path) if measure_figures and sc.get("kind") != "cut" else {}
+    if measure_figures and sc.get("kind") == "cut":
+        if subdivider is not None:
+            subdivider.write()
+        else:  # the run without subdivision has its (empty) event log too
+            atomic_write_text(rd.file(cut.EVENTS), "step,parent_id,parent_type,child_ids,child_type,"
+                              "energy_jump_reduced,gap_over_r0\n")
+        figures.update(cut.figures(rd.path, rd.manifest, subdivider))
     return rd.set_status("complete", timing=timing, figures=figures, finished=now())
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InvalidInput
 
-KINDS = ("drop", "fall", "compress", "volume", "relax")
+KINDS = ("drop", "fall", "compress", "volume", "relax", "cut")
 WALL_STYLES = ("lj93", "lj126", "lj1043", "colloid", "harmonic")
 DAMPING_KINDS = ("none", "langevin", "friction")
 
@@ -116,8 +116,9 @@ class Obstacle:
     translation at constant ``velocity`` (m/s; region ``move`` variables) of the whole, pivot
     included.  Positions in m relative to the object's centroid.
 
-    shape : ``sphere`` (center, radius) or ``cylinder`` (axis "x"/"y"/"z", center: the two
-    coordinates across the axis + unused third, radius; infinite along the axis).  A wall is
+    shape : ``sphere`` (center, radius), ``cylinder`` (axis "x"/"y"/"z", center: the two
+    coordinates across the axis + unused third, radius; infinite along the axis) or ``block``
+    (center, ``size``: its three edge lengths; a blade is a thin one).  A wall is
     frictionless: a tool turning about its own axis pushes nothing, a paddle (an off-pivot
     cylinder) sweeps.
     """
@@ -131,10 +132,16 @@ class Obstacle:
     rotation_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
     pivot: tuple[float, float, float] = (0.0, 0.0, 0.0)
     wall: Wall = field(default_factory=Wall)
+    size: tuple[float, float, float] = (1e-3, 1e-3, 1e-3)
 
     def __post_init__(self):
-        if self.shape not in ("sphere", "cylinder"):
-            raise InvalidInput("obstacle shape", self.shape, "sphere or cylinder")
+        if self.shape not in ("sphere", "cylinder", "block"):
+            raise InvalidInput("obstacle shape", self.shape, "sphere, cylinder or block")
+        if self.shape == "block" and self.angular_velocity:
+            raise InvalidInput("obstacle angular_velocity", self.angular_velocity, "0 for a block (it translates)")
+        _vector("obstacle size", self.size, "m, the block's edge lengths")
+        if min(self.size) <= 0:
+            raise InvalidInput("obstacle size", self.size, "three edge lengths > 0, m")
         if self.axis not in ("x", "y", "z"):
             raise InvalidInput("obstacle axis", self.axis, "x, y or z")
         _positive("obstacle radius", self.radius, "m")
@@ -206,6 +213,10 @@ class Scene:
     volume_ratio : target V'/V of a volume change
     guard_every : steps between the stability guard's checks; guard_displacement : its limit
     on one step's displacement, in units of the smallest r0
+    subdivision : cut: subdivide big particles near the tool (paper §4.1.1), in-process only
+    subdivide_every : steps between the subdivision checks; subdivide_distance : m, a particle
+        whose surface is nearer the tool is subdivided (None: one skin diameter)
+    blade_speed : m/s of the cut's default blade (None: 2 % of the chain sound speed)
     """
 
     kind: str = "drop"
@@ -228,6 +239,10 @@ class Scene:
     minimize: bool = True
     guard_every: int = 5
     guard_displacement: float = 0.05
+    subdivision: bool = True
+    subdivide_every: int = 20
+    subdivide_distance: float | None = None
+    blade_speed: float | None = None
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -256,6 +271,11 @@ class Scene:
         _steps("guard_every", self.guard_every, "steps between the stability guard's checks, e.g. 5")
         _positive("guard_displacement", self.guard_displacement, "the largest step's displacement in units "
                   "of r0, e.g. 0.05")
+        _steps("subdivide_every", self.subdivide_every, "steps between subdivision checks, e.g. 20")
+        _positive("subdivide_distance", self.subdivide_distance, "m from the tool", optional=True)
+        _positive("blade_speed", self.blade_speed, "m/s", optional=True)
+        if not isinstance(self.subdivision, bool):
+            raise InvalidInput("subdivision", self.subdivision, "true or false")
 
     def to_dict(self) -> dict:
         """The scene as the manifest stores it.
@@ -362,6 +382,11 @@ BUILTIN: dict[str, Scene] = {
     "relax": Scene(kind="relax", name="relax", gravity=(0, 0, 0), minimize=False,
                    damping=Damping("langevin", periods=20.0)),
     "free-fall": Scene(kind="fall", name="free-fall", minimize=False),
+    # a thin blade down through the object onto the floor (paper figures 2-3); the default
+    # blade is made by the deck from the object (scene.deck._cut)
+    "cut": Scene(kind="cut", name="cut", gravity=(0, 0, 0), damping=Damping("friction", periods=10.0)),
+    "cut-2d": Scene(kind="cut", name="cut-2d", gravity=(0, 0, 0), damping=Damping("friction", periods=10.0),
+                    object=ObjectSpec(dimension=2)),
 }
 
 

@@ -218,14 +218,18 @@ def conservation(before: ParticleModel, after: ParticleModel) -> dict:
             "volume": rel(abs(b["volume"] - a["volume"]), a["volume"])}
 
 
-def _pair_list(tree: cKDTree, pos: np.ndarray, alive: np.ndarray, members: np.ndarray, reach: float):
-    """(i, j) index pairs with i in ``members`` and j any living particle within ``reach``, each pair once."""
-    nb = tree.query_ball_point(pos[members], reach)
+def _pair_list(tree: cKDTree, pos: np.ndarray, typ, alive: np.ndarray, members: np.ndarray, pairs: _Pairs,
+               margin: float = 1.0):
+    """(i, j) index pairs with i in ``members`` and j any living particle within ``margin`` times
+    their pair's cutoff, each pair once."""
+    nb = tree.query_ball_point(pos[members], margin * pairs.reach)
     i = np.repeat(members, [len(x) for x in nb])
     j = np.fromiter((x for row in nb for x in row), np.int64, len(i))
     inside = np.zeros(len(pos), bool)
     inside[members] = True
     keep = alive[j] & (i != j) & ((i < j) | ~inside[j])
+    i, j = i[keep], j[keep]
+    keep = np.linalg.norm(pos[i] - pos[j], axis=1) < margin * pairs.rc[typ[i], typ[j]]
     return i[keep], j[keep]
 
 
@@ -267,7 +271,7 @@ def _relax(pairs: _Pairs, pos, typ, alive, mobile, iterations: int):
     near = np.unique(np.concatenate([idx[np.asarray(x, dtype=np.int64)] for x in nb] + [mobile]))
     lpos, ltyp = pos[near], typ[near]
     lmob = np.searchsorted(near, mobile)
-    i, j = _pair_list(cKDTree(lpos), lpos, np.ones(len(near), bool), lmob, 1.2 * pairs.reach)
+    i, j = _pair_list(cKDTree(lpos), lpos, ltyp, np.ones(len(near), bool), lmob, pairs, 1.2)
     groups = _groups(pairs, ltyp, i, j)
 
     def fun(x):
@@ -275,7 +279,7 @@ def _relax(pairs: _Pairs, pos, typ, alive, mobile, iterations: int):
         e, g = _energy(pairs, lpos, ltyp, i, j, grad=True, groups=groups)
         return e, g[lmob].ravel()
 
-    res = minimize(fun, lpos[lmob].ravel(), jac=True, method="BFGS", options={"maxiter": iterations})
+    res = minimize(fun, lpos[lmob].ravel(), jac=True, method="CG", options={"maxiter": iterations})
     pos[mobile] = res.x.reshape(-1, 3)
 
 
@@ -349,7 +353,7 @@ def subdivide(model: ParticleModel, parents, material, *, tool=None, min_gap: fl
         tree = cKDTree(pos)
         # the parent's contact shell: what the children push, and what the relaxation moves
         shell = np.array([j for j in tree.query_ball_point(pos[k], SHELL * rad[k]) if alive[j] and j != k], np.int64)
-        i0, j0 = _pair_list(tree, pos, alive, np.concatenate([[k], shell]), pairs.reach)
+        i0, j0 = _pair_list(tree, pos, typ, alive, np.concatenate([[k], shell]), pairs)
         e_before = _energy(pairs, pos, typ, i0, j0)
         around = np.array([j for j in tree.query_ball_point(pos[k], pairs.reach) if alive[j] and j != k], np.int64)
         npos, ntyp = pos[around], typ[around]
@@ -373,18 +377,23 @@ def subdivide(model: ParticleModel, parents, material, *, tool=None, min_gap: fl
         typ = np.concatenate([typ, np.full(n, ct)])
         alive = np.concatenate([alive, np.ones(n, bool)])
         alive[k] = False
+        held = shell
+        if tool is not None:  # what the tool touches stays (the relaxation does not see the tool)
+            shell = shell[np.asarray(tool(pos[shell])) > 2 * rad[shell]]
         mobile = np.concatenate([kids, shell])
         if relax:
             _relax(pairs, pos, typ, alive, mobile, relax)
         tree = cKDTree(pos)
-        i1, j1 = _pair_list(tree, pos, alive, mobile, pairs.reach)
+        # the energy over what the event touched: children and the whole contact shell (as before)
+        i1, j1 = _pair_list(tree, pos, typ, alive, np.concatenate([kids, held]), pairs)
         rr = np.linalg.norm(pos[i1] - pos[j1], axis=1) / pairs.r0[typ[i1], typ[j1]]
         touch = np.isin(i1, kids) | np.isin(j1, kids)
         gap = float(rr[touch].min()) if touch.any() else math.inf
-        inside = tool is not None and bool((np.asarray(tool(pos[kids])) < radii_by_type[ct]).any())
+        inside = tool is not None and bool((np.asarray(tool(pos[mobile])) < np.concatenate(
+            [np.full(n, radii_by_type[ct]), rad[shell]])).any())
         if gap < min_gap or inside:  # undo: the parent stays
             pos, typ, alive = pos[:-n], typ[:-n], alive[:-n]
-            pos[shell], alive[k] = saved, True
+            pos[held], alive[k] = saved, True
             refused.append(Refusal(int(pid), t, "no room", gap))
             continue
         e_after = _energy(pairs, pos, typ, i1, j1)
