@@ -9,7 +9,8 @@ from pathlib import Path
 from ..errors import InvalidInput
 
 NAME = "run"
-HELP = "run a scene (SCENE.toml or a built-in: drop-elastic, drop-plastic, compress, volume-change, relax, free-fall)"
+HELP = ("run a scene (SCENE.toml or a built-in: drop-elastic, drop-plastic, compress, volume-change, relax, free-fall, "
+        "cut, cut-2d)")
 
 
 def add_arguments(p):
@@ -18,6 +19,10 @@ def add_arguments(p):
     p.add_argument("--object", dest="object", metavar="FILL_DIR", help="fill run directory of the object "
                    "(default: the scene's object, or a small built-in fcc ball)")
     p.add_argument("--np", type=int, default=1, help="MPI ranks (> 1 runs mpirun -np N lmp -in in.lmp)")
+    p.add_argument("--no-subdivision", action="store_true", help="cut, cut-2d: no adaptive subdivision (paper "
+                   "§4.1.1); the deck then also runs standalone and under mpirun")
+    p.add_argument("--blade-speed", type=float, default=None, help="cut, cut-2d: blade speed, m/s (default 2 %% of "
+                   "the chain sound speed; refused above the stable limit)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run from its newest restart file")
     p.add_argument("--overwrite", action="store_true", help="replace a complete run in --out")
     p.add_argument("--deck-only", action="store_true", help="write in.lmp, its files, submit.sh and the manifest "
@@ -43,7 +48,14 @@ def run(args) -> int:
                                f"({', '.join(sorted(BUILTIN))}), or --resume")
         scene = resolve(args.scene)
         if args.object:
+            # the object's dimension is the fill's (a 2D built-in scene on a 3D fill is caught by the deck)
             scene = replace(scene, object=replace(scene.object, fill=str(Path(args.object).absolute())))
+        if args.no_subdivision or args.blade_speed is not None:
+            if scene.kind != "cut":
+                raise InvalidInput("--no-subdivision / --blade-speed", scene.name, "options of the cut scenes "
+                                   "(cut, cut-2d)")
+            scene = replace(scene, subdivision=scene.subdivision and not args.no_subdivision,
+                            blade_speed=args.blade_speed if args.blade_speed is not None else scene.blade_speed)
         if args.deck_only:
             rd = prepare(scene, args.out, overwrite=args.overwrite)
             write_submit(rd.path, ntasks=args.np, nodes=args.nodes, time=args.time, partition=args.partition,

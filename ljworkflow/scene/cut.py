@@ -194,24 +194,27 @@ def dump_frames(path: Path):
                                   ids=a[:, 0].astype(int), velocities=a[:, 5:8], dimension=dim, units="lj")
 
 
-def kernel_near_surface(model: ParticleModel) -> int:
+def kernel_near_surface(model: ParticleModel, tool=None) -> int:
     """Kernel particles within one skin diameter of the current surface.
 
-    The surface is that of the external particles (voxel skin test, paper §5.1); a kernel
-    particle is near it when its own surface is less than one skin diameter deep:
-    ``min_e |x_k - x_e| + r_e - R_k < 2 r_skin`` (a correctly layered kernel, under two skin
-    layers, is four skin radii deep).
+    The surface is that of the external particles (voxel skin test, paper §5.1) and the tool's
+    (a slit narrower than a voxel is closed to the skin test); a kernel particle is near it when
+    its own surface is less than one skin diameter deep: ``min_e |x_k - x_e| + r_e - R_k < 2 r_skin``
+    or ``d_tool(x_k) - R_k < 2 r_skin`` (a correctly layered kernel, under two skin layers, is four
+    skin radii deep).
     """
     r_skin = float(model.radii.min())
     kernel = model.types == model.types.max()
     if not kernel.any() or model.types.max() == 1:
         return 0
     ext = skin_mask(model)
-    if not ext.any():
-        return 0
-    d, j = cKDTree(model.positions[ext]).query(model.positions[kernel])
-    depth = d + model.radii[ext][j] - model.radii[kernel]
-    return int(np.count_nonzero((depth < 2 * r_skin) | ext[kernel]))
+    near = ext[kernel].copy()
+    if ext.any():
+        d, j = cKDTree(model.positions[ext]).query(model.positions[kernel])
+        near |= d + model.radii[ext][j] - model.radii[kernel] < 2 * r_skin
+    if tool is not None:
+        near |= np.asarray(tool(model.positions[kernel])) - model.radii[kernel] < 2 * r_skin
+    return int(np.count_nonzero(near))
 
 
 def figures(run_dir: Path, manifest: dict, subdivider: Subdivider | None) -> dict:
@@ -229,7 +232,8 @@ def figures(run_dir: Path, manifest: dict, subdivider: Subdivider | None) -> dic
     rows = []
     for step, m in dump_frames(run_dir / "traj.lammpstrj"):
         counts = np.bincount(m.types, minlength=ntypes + 1)[1:]
-        rows.append([step, kernel_near_surface(m), len(m), *counts])
+        rows.append([step, kernel_near_surface(m, blade(manifest["deck"], step * manifest["deck"]["dt"])), len(m),
+                     *counts])
     rows = np.array(rows, dtype=float)
     header = "step,kernel_near_surface,particles," + ",".join(f"type{t}" for t in range(1, ntypes + 1))
     atomic_write_text(run_dir / METRICS, header + "\n" + "".join(",".join(f"{v:.0f}" for v in r) + "\n" for r in rows))
