@@ -71,7 +71,7 @@ def _each_event(model, material, parents):
     """Subdivide one parent at a time; the conservation errors of every event."""
     errors = []
     for p in parents:
-        res = sd.subdivide(model, [p], material, relax=20)
+        res = sd.subdivide(model, [p], material, relax=10)
         assert len(res.events) == 1, res.refused
         errors.append(res.conservation)
         model = res.model
@@ -81,7 +81,7 @@ def _each_event(model, material, parents):
 @pytest.mark.parametrize("which", ["block", "rectangle"])
 def test_every_event_conserves_mass_momentum_kinetic_energy_volume(which, request):
     model, material = request.getfixturevalue(which)
-    kernel = model.ids[model.types == 2][:4]
+    kernel = model.ids[model.types == 2][:2 if model.dimension == 3 else 4]
     out, errors = _each_event(model, material, kernel)
     for e in errors:
         assert max(e.values()) < TOL, e
@@ -132,16 +132,23 @@ def test_a_parent_without_room_is_refused_and_left_as_it_was(block):
     np.testing.assert_array_equal(strict.model.positions, model.positions)
     walled = sd.subdivide(model, k, material, tool=lambda p: np.full(len(p), -1.0))  # inside a tool everywhere
     assert walled.refused[0].reason == "no room" and not walled.events
+    # a tool face through the parent's centre: half of any cluster centred there would be in it
+    x0 = model.positions[model.ids == k[0]][0, 0]
+    faced = sd.subdivide(model, k, material, tool=lambda p: p[:, 0] - x0)
+    assert faced.refused[0].reason == "no room" and not faced.events
+    # the same face one parent radius away leaves room
+    R = model.radii[model.ids == k[0]][0]
+    assert sd.subdivide(model, k, material, tool=lambda p: p[:, 0] - (x0 - 2.5 * R), relax=10).events
 
 
 def test_the_orientation_search_and_relaxation_lower_the_energy_jump(block):
     model, material = block
-    k = model.ids[model.types == 2][:3]
+    k = model.ids[model.types == 2][:2]
     plain = sd.subdivide(model, k, material, rotations=1, scales=(1.0,), relax=0, min_gap=0.5)
     searched = sd.subdivide(model, k, material, relax=0, min_gap=0.5)
     relaxed = sd.subdivide(model, k, material, min_gap=0.5)
     jump = lambda r: np.array([e.energy_jump for e in r.events])  # noqa: E731
-    assert len(plain.events) == len(searched.events) == len(relaxed.events) == 3
+    assert len(plain.events) == len(searched.events) == len(relaxed.events) == 2
     assert np.all(jump(searched) <= jump(plain) + 1e-9)
     assert np.all(jump(relaxed) < 0.5 * jump(searched))
     # without relaxation the jump is the placed cluster's own

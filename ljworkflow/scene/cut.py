@@ -17,6 +17,7 @@ from the cut.
 from __future__ import annotations
 
 import math
+import time
 from pathlib import Path
 
 import numpy as np
@@ -103,6 +104,7 @@ class Subdivider:
         self.jumps: list[float] = []  # NumPy, per event (pair energies, reduced)
         self.lammps_jumps: list[tuple[float, float]] = []  # per batch: (LAMMPS pe change, NumPy sum)
         self.children = 0
+        self.seconds = 0.0  # wall time of the bookkeeping: detection, subdivision, re-reading
         self.initial = None
 
     def model(self, sim) -> ParticleModel:
@@ -112,6 +114,13 @@ class Subdivider:
 
     def __call__(self, sim) -> bool:
         """One check; True if atoms changed (the next segment then needs its setup)."""
+        t0 = time.perf_counter()
+        try:
+            return self._check(sim)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def _check(self, sim) -> bool:
         model = self.model(sim)
         if self.initial is None:
             self.initial = model
@@ -160,11 +169,12 @@ class Subdivider:
         atomic_write_text(self.path / EVENTS, "step,parent_id,parent_type,child_ids,child_type,energy_jump_reduced,"
                           "gap_over_r0\n" + "".join(r + "\n" for r in self.rows))
 
-    def summary(self, final: ParticleModel | None = None) -> dict:
+    def summary(self) -> dict:
         """``figures.subdivision``: events, children, refusals, worst conservation errors, energy jumps."""
         eps = self.material.pair(self.material.ntypes, self.material.ntypes).epsilon / self.scales.energy
         lj = np.array(self.lammps_jumps) if self.lammps_jumps else np.zeros((0, 2))
         return {"events": len(self.jumps), "children": self.children, "refused": dict(self.refused),
+                "bookkeeping_seconds": self.seconds,
                 "conservation": dict(self.worst), "distance_reduced": self.distance,
                 "energy_jump_mean_kernel_eps": float(np.mean(self.jumps) / eps) if self.jumps else 0.0,
                 "energy_jump_max_kernel_eps": float(np.max(self.jumps) / eps) if self.jumps else 0.0,

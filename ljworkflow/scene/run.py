@@ -288,6 +288,8 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, ranks: int = 1, mpir
             atomic_write_text(rd.file(cut.EVENTS), "step,parent_id,parent_type,child_ids,child_type,"
                               "energy_jump_reduced,gap_over_r0\n")
         figures.update(cut.figures(rd.path, rd.manifest, subdivider))
+        figures["subdivision"]["bookkeeping_fraction"] = (figures["subdivision"].get("bookkeeping_seconds", 0.0)
+                                                          / timing["wall_time"] if timing.get("wall_time") else None)
     return rd.set_status("complete", timing=timing, figures=figures, finished=now())
 
 
