@@ -24,6 +24,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .. import engine
+from ..errors import LammpsError
 from ..particles import ParticleModel, read_data
 from ..rundir import atomic_write_text
 from ..skin import skin_mask
@@ -79,7 +80,10 @@ class Subdivider:
     Parameters
     ----------
     run_dir : Path
-        The run directory (manifest: material, deck, derived, scene).
+        The run directory.
+    manifest : dict
+        Its manifest: material, scales, deck (blade, floor), derived (stiffness), scene
+        (``subdivide_distance``).
     """
 
     def __init__(self, run_dir: Path, manifest: dict):
@@ -105,7 +109,6 @@ class Subdivider:
         self.lammps_jumps: list[tuple[float, float]] = []  # per batch: (LAMMPS pe change, NumPy sum)
         self.children = 0
         self.seconds = 0.0  # wall time of the bookkeeping: detection, subdivision, re-reading
-        self.initial = None
 
     def model(self, sim) -> ParticleModel:
         return ParticleModel(positions=sim.gather("x"), radii=sim.gather("radius"), types=sim.gather("type"),
@@ -122,8 +125,6 @@ class Subdivider:
 
     def _check(self, sim) -> bool:
         model = self.model(sim)
-        if self.initial is None:
-            self.initial = model
         tool = blade(self.deck, sim.thermo("time"))
         ids = near_tool(model, tool, self.distance)
         fresh = [int(i) for i in ids if int(i) not in self.reported]
@@ -142,18 +143,19 @@ class Subdivider:
         step = sim.step
         pe0 = sim.thermo("pe")
         out = res.model
-        old = np.isin(out.ids, model.ids)
+        old = np.isin(out.ids, model.ids)  # model.ids are sorted (gathered by id)
         kids = ~old
+        # children first: read_data add append numbers them from the largest id, as subdivide did
         sim.create_atoms(out.types[kids], out.positions[kids], out.radii[kids], out.masses[kids],
                          out.velocities[kids])
-        moved = old & np.any(out.positions != model.positions[np.searchsorted(model.ids, out.ids.clip(
-            max=model.ids.max()))], axis=1)
-        sim.set_positions(out.ids[moved], out.positions[moved])
+        before = model.positions[np.searchsorted(model.ids, out.ids[old])]
+        moved = np.any(out.positions[old] != before, axis=1)  # by the local relaxation
+        sim.set_positions(out.ids[old][moved], out.positions[old][moved])
         sim.commands(engine.render(TEMPLATE, parents=[e.parent for e in res.events]))
         got = sim.gather("id")
-        expect = np.sort(out.ids)
-        if len(got) != len(expect) or np.any(got != expect):
-            raise RuntimeError(f"LAMMPS ids after the subdivision at step {step} differ from the children's")
+        if len(got) != len(out) or np.any(got != np.sort(out.ids)):
+            raise LammpsError(f"atom ids after the subdivision at step {step} are not the children's",
+                              str(sim.log_path))
         pe1 = sim.thermo("pe")
         batch = sum(e.energy_jump for e in res.events)
         self.lammps_jumps.append((pe1 - pe0, batch))

@@ -12,8 +12,13 @@ The skin (type 1) is never subdivided: repeated subdivision stops there.
 Placement.  The n children form a compact cluster centred on the parent (:func:`cluster`), turned
 and shrunk against the neighbours: of a fixed, seeded set of rotations and scales the one with the
 smallest potential-energy change (the pair potentials the tables tabulate, shifted to zero at the
-cutoff) is kept.  A parent whose best cluster still puts a child closer than ``min_gap`` r0 to a
-neighbour (or inside the tool) has no room: it is refused and reported, not subdivided.
+cutoff; LAMMPS's own energies agree to 1e-11) is kept.  No cluster of n touching children fits in
+the parent's sphere, so the placed cluster always presses on the neighbours (measured: ~160 skin
+pair energies per 3D event in a released block); a local relaxation (conjugate gradients on the
+children and the parent's contact shell, velocities untouched, what touches a tool held) takes
+three quarters of it away.  A parent whose relaxed cluster still puts a child closer than
+``min_gap`` r0 to any particle, or a child or moved particle into the tool, has no room: the event
+is undone, refused and reported.
 """
 
 from __future__ import annotations
