@@ -33,10 +33,18 @@ def test_a_scene_on_a_full_disk_fails_clearly_and_says_so_in_its_manifest(small_
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 2, p.stderr
     assert "No space left on device" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert "ljw run --resume" in p.stderr  # what to do once there is space
     man = read_manifest(out)
     assert man["status"] == "failed" and "No space left on device" in man["error"], man
     assert read_status(out)["status"] == "failed"
     assert not (out / RESERVE).exists()  # spent on the last status, or removed when the job ended
+    # with space again, the run resumes and ends complete, its earlier error kept as history only
+    subprocess.run(["mount", "-o", "remount,size=16m", str(small_disk)], check=True)
+    p = subprocess.run([sys.executable, "-m", "ljworkflow.cli", "run", "--resume", "--out", str(out)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    man = read_manifest(out)
+    assert man["status"] == "complete" and "error" not in man and "No space" in man["previous_error"]
 
 
 def test_the_reserve_lives_while_the_job_runs(tmp_path, monkeypatch):

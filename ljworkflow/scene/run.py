@@ -270,6 +270,10 @@ def run(scene_or_dir, out: str | os.PathLike | None = None, ranks: int = 1, mpir
         err = exc
         if isinstance(exc, (UnstableSimulation, LostAtoms)) or _EXPLODED.search(exc.lammps_message or ""):
             err = _unstable(exc, rd)
+        elif "No space left on device" in (exc.lammps_message or ""):
+            err = LammpsError(exc.lammps_message, exc.log_path,
+                              fix=f"the disk holding {rd.path} is full: free space, then `ljw run --resume --out "
+                                  f"{rd.path}` continues from the newest restart file")
         rd.set_status("failed", error=str(err), failed_step=getattr(err, "step", None),
                       suggested_dt=getattr(err, "suggested_dt", None))
         raise err from None
