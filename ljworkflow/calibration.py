@@ -11,21 +11,30 @@ spread is the object's anisotropy, reported, not hidden.
 :func:`directional_young` gives E along any direction of a measured stiffness matrix (an
 interior sample's, :func:`ljworkflow.elasticity.measure_moduli`): [100], [111] and the
 direction average of a lattice fill's anisotropy.
+
+:func:`calibrate_to_curve` (issue 30) fits the material to a measured force-displacement curve:
+the filled object compressed quasi-statically between gripped end layers at the curve's own
+displacements (``Scene.strain_steps``), then epsilon by least squares (the static forces scale
+with it, so the one run fits every epsilon).
 """
 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from .analysis import read_thermo
 from .elasticity import scale_epsilon
 from .errors import InvalidInput
 from .fill import load_fill
 from .particles import ParticleModel
+from .rundir import RunDirectory, atomic_write_json, atomic_write_text
 from .scene import run as scene_run
+from .scene.deck import GRIP
 from .scene.spec import builtin
 
 #: an axis of the object -> the cyclic permutation of its coordinates that turns it onto z
@@ -149,3 +158,257 @@ def calibrate_on_fill(fill, directory, material=None, target: float | None = Non
                        {a: before[a]["young_modulus_plates"] * factor for a in axes},
                        {a: before[a]["young_modulus_interior"] * factor for a in axes},
                        {a: before[a]["poisson"] for a in axes})
+
+
+# ---------------------------------------------------------------- a measured curve (issue 30)
+
+#: the fits ``ljw calibrate --fit`` names; only ``young`` is built
+FITS = ("young", "young,exponents", "young,damping")
+TESTS = ("compress", "indent")
+#: a measured curve needs this many points, and a compression may strain the object this much
+MIN_POINTS, MAX_STRAIN = 4, 0.3
+#: a curve whose end stiffness is below this share of its start one is called softening
+SOFTENING = 0.8
+
+
+@dataclass(frozen=True)
+class MeasuredCurve:
+    """A force-displacement curve of a test machine: ``displacement`` (n,) float m of the moving
+    plate, ascending, > 0; ``force`` (n,) float N on it, compression positive."""
+
+    displacement: np.ndarray
+    force: np.ndarray
+    path: str | None = None
+
+    def __post_init__(self):
+        d, f = np.asarray(self.displacement, float), np.asarray(self.force, float)
+        if d.ndim != 1 or d.shape != f.shape:
+            raise InvalidInput("curve", self.path, "displacement_m and force_N columns of equal length")
+        if len(d) < MIN_POINTS:
+            raise InvalidInput("curve", self.path, f"too few points ({len(d)}): a fit needs {MIN_POINTS} or more")
+        if not (np.all(np.isfinite(d)) and np.all(np.isfinite(f))):
+            raise InvalidInput("curve", self.path, "a displacement or force is not a finite number")
+        if not (d[0] > 0 and np.all(np.diff(d) > 0)):
+            raise InvalidInput("curve", self.path, "displacements must be > 0 and strictly ascending (the "
+                               "unloaded point 0, 0 is implied)")
+        start, end = tangent_stiffness(d, f)
+        if start <= 0 or end <= 0:
+            where = "at the start" if start <= 0 else f"by {d[-1]:.4g} m"
+            raise InvalidInput("curve", self.path, f"negative stiffness {where} (force falls as the plate "
+                               "advances): an n-m solid under compression cannot produce it")
+        object.__setattr__(self, "displacement", d)
+        object.__setattr__(self, "force", f)
+
+    @property
+    def stiffening(self) -> float:
+        """End over start tangent stiffness (:func:`tangent_stiffness`): > 1 stiffening."""
+        start, end = tangent_stiffness(self.displacement, self.force)
+        return end / start
+
+
+def tangent_stiffness(d: np.ndarray, f: np.ndarray) -> tuple[float, float]:
+    """Tangent stiffness at the first and last displacement of the least-squares quadratic through
+    the origin, f = a d + b d^2 (robust to a measured curve's noise).
+
+    Parameters
+    ----------
+    d, f : (n,) float
+
+    Returns
+    -------
+    (float, float)
+        a, a + 2 b d[-1].
+    """
+    a, b = np.linalg.lstsq(np.stack([d, d * d], 1), f, rcond=None)[0]
+    return float(a), float(a + 2 * b * d[-1])
+
+
+def read_curve(path: str | os.PathLike) -> MeasuredCurve:
+    """A CSV with a header line and the columns ``displacement_m,force_N`` (others ignored).
+
+    Parameters
+    ----------
+    path : path-like
+
+    Returns
+    -------
+    MeasuredCurve
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InvalidInput("curve", str(path), "does not exist: a CSV file with columns displacement_m,force_N")
+    lines = [ln for ln in path.read_text().splitlines() if ln.strip() and not ln.startswith("#")]
+    head = [h.strip() for h in lines[0].split(",")] if lines else []
+    if "displacement_m" not in head or "force_N" not in head:
+        raise InvalidInput("curve", str(path), f"needs a header with displacement_m and force_N (found {head})")
+    try:
+        rows = np.array([[float(v) for v in ln.split(",")] for ln in lines[1:]], dtype=float).reshape(-1, len(head))
+    except ValueError as exc:
+        raise InvalidInput("curve", str(path), f"a value is not a number ({exc})") from None
+    d, f = rows[:, head.index("displacement_m")], rows[:, head.index("force_N")]
+    keep = ~((d == 0) & (f == 0))  # the unloaded point, if given
+    return MeasuredCurve(d[keep], f[keep], str(path))
+
+
+def grip_distance(model: ParticleModel, material) -> float:
+    """Distance along z between the centres of the compress scene's gripped end layers, m (the
+    deck grips the atoms within GRIP r0 of the relaxed faces)."""
+    r0 = min(p.r0 for _, _, p in material.pairs)
+    z = model.positions[:, 2]
+    lo, hi = z <= z.min() + GRIP * r0, z >= z.max() - GRIP * r0
+    return float(z[hi].mean() - z[lo].mean())
+
+
+def simulated_curve(model: ParticleModel, material, displacements, axis: str, directory) -> tuple:
+    """The compress scene of ``model`` along ``axis`` at the plate ``displacements`` (SI).
+
+    Returns
+    -------
+    displacement, force : (k,) float
+        The grips' distance change (m) and load (N, compression positive, the unloaded state's
+        preload taken off) of the relaxed increments.
+    run_dir : Path
+    """
+    if axis not in AXES:
+        raise InvalidInput("axis", axis, f"one of {sorted(AXES)}")
+    turned = replace(model, positions=model.positions[:, list(AXES[axis])])
+    h0 = grip_distance(turned, material)
+    strains = np.asarray(displacements, float) / h0
+    if strains[-1] > MAX_STRAIN:
+        raise InvalidInput("curve", f"{displacements[-1]:.4g} m", f"beyond what a compression of this object can "
+                           f"reach: {strains[-1]:.3g} of its gripped length along {axis} ({h0:.4g} m; at most "
+                           f"{MAX_STRAIN})")
+    out = Path(directory) / f"compress_{axis}"
+    scene_run.run(builtin("compress", strain_steps=tuple(strains)), out, model=turned, material=material,
+                  overwrite=True, measure_figures=False)
+    th, sc = read_thermo(out), material.scales
+    load = 0.5 * (th["f_top_z"] - th["f_bottom_z"])
+    return (th["h"][0] - th["h"][1:]) * sc.length, (load[1:] - load[0]) * sc.force, out
+
+
+@dataclass(frozen=True)
+class CurveFit:
+    """A material fitted to a measured curve.
+
+    material : the fitted Material;  factor : epsilon's scale on the given material;  young : its
+    Young modulus target, Pa, scaled by the factor;  rms : RMS residual over the peak force;
+    displacement, measured, simulated : (n,) float the fit's table (m, N, N);  runs : the LAMMPS
+    run directories used;  notes : what the user should know about the fit (e.g. a softening curve).
+    """
+
+    material: object
+    factor: float
+    young: float | None
+    rms: float
+    displacement: np.ndarray
+    measured: np.ndarray
+    simulated: np.ndarray
+    runs: tuple
+    notes: tuple
+
+
+def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, test: str = "compress",
+                       axis: str = "z", fit: str = "young") -> CurveFit:
+    """Fit the material of a filled object to a measured force-displacement curve.
+
+    Pseudocode::
+
+        model = the fill's released object
+        sim = compress(model, material, curve.displacement)    # one LAMMPS run, static increments
+        s = argmin_s sum (F_measured - s F_sim)^2              # forces scale with epsilon
+        material' = material with every epsilon times s        # young' = s young
+
+    Inertia stays out: each point is a minimised equilibrium (conjugate gradients, grips held),
+    so neither the loading rate nor damping enters.  Writes ``directory/fit.csv``, ``fit.png``,
+    ``material.json`` (the fitted material, for ``ljw run --material``) and ``manifest.json``.
+
+    Parameters
+    ----------
+    curve : MeasuredCurve
+    fill : str or path-like
+        A fill run directory (its released object is compressed).
+    directory : path-like
+        The calibration's run directory.
+    material : Material, optional
+        Default: the fill's.
+    test : {"compress", "indent"}
+    axis : {"x", "y", "z"}
+        The compression's axis in the object's frame.
+    fit : {"young", "young,exponents", "young,damping"}
+
+    Returns
+    -------
+    CurveFit
+    """
+    if test not in TESTS:
+        raise InvalidInput("test", test, f"one of {TESTS}")
+    if test == "indent":
+        raise InvalidInput("test", test, "the spherical indentation is not built yet: use --test compress")
+    if fit not in FITS:
+        raise InvalidInput("fit", fit, f"one of {FITS}")
+    if fit == "young,damping":
+        raise InvalidInput("fit", fit, "a static test has no damping to fit (no inertia enters it): use --fit young")
+    if fit == "young,exponents":
+        raise InvalidInput("fit", fit, "fitting n and m is not built yet: use --fit young")
+    rec = load_fill(fill)
+    material = material or rec.material
+    model = rec.released if rec.released is not None else rec.model
+    rd = RunDirectory.create(directory, overwrite=True)
+    rd.begin("calibration", dict(curve=curve.path, fill=str(Path(fill).absolute()), test=test, axis=axis, fit=fit))
+    try:
+        d_sim, f_sim, run = simulated_curve(model, material, curve.displacement, axis, rd.path)
+        sim = np.interp(curve.displacement, np.r_[0.0, d_sim], np.r_[0.0, f_sim])
+        factor = float(np.dot(curve.force, sim) / np.dot(sim, sim))
+        if not factor > 0:
+            raise InvalidInput("curve", curve.path, "the simulated object does not resist the compression")
+        fitted = scale_epsilon(material, factor)
+        rms = float(np.sqrt(np.mean((curve.force - factor * sim) ** 2)) / np.abs(curve.force).max())
+        start, end = tangent_stiffness(d_sim, f_sim)
+        sim_stiffening = end / start
+        notes = []
+        if curve.stiffening < SOFTENING:
+            notes.append(f"softening curve (end stiffness {curve.stiffening:.2f} of the start's): a compressed n-m "
+                         f"solid stiffens ({sim_stiffening:.2f} here); the closest fit reaches RMS {100 * rms:.1f} %")
+        result = CurveFit(fitted, factor, fitted.young, rms, curve.displacement, curve.force, factor * sim,
+                          (str(run),), tuple(notes))
+        _write_fit(rd, result)
+        rd.set_status("complete", fitted=dict(factor=factor, young=fitted.young, rms=rms, runs=[str(run)],
+                                              stiffening_measured=curve.stiffening, stiffening_simulated=sim_stiffening,
+                                              notes=notes), material=fitted.to_dict())
+    except BaseException as exc:
+        rd.set_status("failed", error=f"{type(exc).__name__}: {exc}")
+        raise
+    return result
+
+
+def _write_fit(rd: RunDirectory, fit: CurveFit) -> None:
+    """fit.csv, fit.png and material.json in the calibration's run directory."""
+    import matplotlib  # heavy optional: only a calibration draws
+
+    matplotlib.use("Agg")
+    import io
+
+    import matplotlib.pyplot as plt
+
+    from .rundir import atomic_write_bytes
+
+    rows = "\n".join(f"{float(d)!r},{float(m)!r},{float(s)!r}" for d, m, s in zip(fit.displacement, fit.measured,
+                                                                               fit.simulated))
+    atomic_write_text(rd.file("fit.csv"), "displacement_m,force_N,force_sim_N\n" + rows + "\n")
+    atomic_write_json(rd.file("material.json"), fit.material.to_dict())
+    fig, (ax, res) = plt.subplots(2, 1, figsize=(6, 5), sharex=True, gridspec_kw=dict(height_ratios=(3, 1)))
+    mm = 1e3 * fit.displacement
+    ax.plot(mm, fit.measured, "o", ms=4, label="measured")
+    ax.plot(mm, fit.simulated, "-", label=f"simulated, fitted (E = {fit.young:.4g} Pa)" if fit.young else "simulated")
+    ax.set_ylabel("force (N)")
+    ax.legend(fontsize=8)
+    ax.set_title(f"ljw calibrate: RMS residual {100 * fit.rms:.2f} % of the peak force")
+    res.plot(mm, 100 * (fit.measured - fit.simulated) / np.abs(fit.measured).max(), "o-", ms=3)
+    res.axhline(0.0, color="k", lw=0.6)
+    res.set_xlabel("plate displacement (mm)")
+    res.set_ylabel("residual (% peak)")
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=110, format="png")
+    plt.close(fig)
+    atomic_write_bytes(rd.file("fit.png"), buf.getvalue())

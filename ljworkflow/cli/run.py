@@ -18,6 +18,8 @@ def add_arguments(p):
     p.add_argument("--out", required=True, help="run directory")
     p.add_argument("--object", dest="object", metavar="FILL_DIR", help="fill run directory of the object "
                    "(default: the scene's object, or a small built-in fcc ball)")
+    p.add_argument("--material", default=None, metavar="MATERIAL.json", help="the object's material from a file "
+                   "(e.g. `ljw calibrate`'s material.json; default: the fill's)")
     p.add_argument("--np", type=int, default=1, help="MPI ranks (> 1 runs mpirun -np N lmp -in in.lmp)")
     p.add_argument("--no-subdivision", action="store_true", help="cut, cut-2d: no adaptive subdivision (paper "
                    "§4.1.1); the deck then also runs standalone and under mpirun")
@@ -56,13 +58,14 @@ def run(args) -> int:
                                    "(cut, cut-2d)")
             scene = replace(scene, subdivision=scene.subdivision and not args.no_subdivision,
                             blade_speed=args.blade_speed if args.blade_speed is not None else scene.blade_speed)
+        material = _material(args.material) if args.material else None
         if args.deck_only:
-            rd = prepare(scene, args.out, overwrite=args.overwrite)
+            rd = prepare(scene, args.out, material=material, overwrite=args.overwrite)
             write_submit(rd.path, ntasks=args.np, nodes=args.nodes, time=args.time, partition=args.partition,
                          account=args.account)
             man = rd.update(status="prepared")
         else:
-            man = run_scene(scene, args.out, ranks=args.np, overwrite=args.overwrite)
+            man = run_scene(scene, args.out, ranks=args.np, material=material, overwrite=args.overwrite)
     summary = {"status": man.get("status"), "path": str(args.out), "figures": man.get("figures", {})}
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
@@ -72,3 +75,14 @@ def run(args) -> int:
             if not isinstance(v, dict):
                 print(f"  {k:32s} {v}")
     return 0
+
+
+def _material(path):
+    """A Material from a JSON file (Material.to_dict's form)."""
+    from ..targets import Material
+
+    try:
+        return Material.from_dict(json.loads(Path(path).read_text()))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InvalidInput("--material", str(path), f"a material JSON file as `ljw calibrate` writes it ({exc})") \
+            from None

@@ -202,14 +202,19 @@ def _fall(f: _Frame, damping: dict):
 
 def _compress(f: _Frame, damping: dict):
     """Quasi-static compression along the vertical between gripped end layers (the deck places
-    the grips at the relaxed faces), in ``COMPRESS_INCREMENTS`` relaxed increments of the strain;
+    the grips at the relaxed faces), in ``COMPRESS_INCREMENTS`` relaxed increments of the strain
+    (or at the scene's ``strain_steps``);
     the strain from the grips' centres of mass, the interior core's measured in the deck."""
     scene, r0_min = f.scene, f.r0_min
     ez = f.up
     lo, hi = float((f.pos @ ez).min()), float((f.pos @ ez).max())
     length = hi - lo
-    extra = dict(plates=dict(grip=GRIP * r0_min, increments=COMPRESS_INCREMENTS,
-                             increment=scene.strain / COMPRESS_INCREMENTS, ftol=COMPRESS_FTOL,
+    totals = scene.strain_steps or [scene.strain * (k + 1) / COMPRESS_INCREMENTS for k in range(COMPRESS_INCREMENTS)]
+    # each increment maps the current positions about the bottom: the k-th total strain s_k is
+    # reached by 1 - (1 - s_k) / (1 - s_k-1) of the current length
+    before = [0.0, *totals[:-1]]
+    extra = dict(plates=dict(grip=GRIP * r0_min, increments=[1 - (1 - s) / (1 - b) for s, b in zip(totals, before)],
+                             ftol=COMPRESS_FTOL, dmax=0.5 * scene.guard_displacement * r0_min,
                              iterations=COMPRESS_ITERATIONS,
                              mid_lo=0.5 * (lo + hi) - 0.6 * r0_min, mid_hi=0.5 * (lo + hi) + 0.6 * r0_min,
                              core_half=0.25 * length + 0.1 * r0_min, half_gap=0.2 * r0_min,

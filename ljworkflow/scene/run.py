@@ -57,7 +57,8 @@ def prepare(scene: Scene, out: str | os.PathLike, model: ParticleModel | None = 
         The run directory; outputs of an earlier run in it are removed.
     model, material : ParticleModel and Material, optional
         Override the scene's object (Python API); otherwise loaded from ``scene.object``
-        (fill run directory or built-in).
+        (fill run directory or built-in).  A material alone replaces the object's (e.g. one
+        fitted by ``ljw calibrate``): it must cover the object's types.
     overwrite : bool
         Replace a complete run in ``out``.
     inprocess : bool
@@ -74,8 +75,15 @@ def prepare(scene: Scene, out: str | os.PathLike, model: ParticleModel | None = 
     """
     if not inprocess:
         _refuse_standalone(scene, "standalone deck")
-    if model is None or material is None:
-        model, material = load_object(scene.object)
+    if model is None:
+        model, own = load_object(scene.object)
+        material = material or own
+    elif material is None:
+        raise InvalidInput("material", None, "give the material of the particle model")
+    if int(model.types.max()) > material.ntypes or material.dimension != model.dimension:
+        raise InvalidInput("material", f"{material.ntypes} types, {material.dimension}D",
+                           f"does not fit the object ({int(model.types.max())} types, {model.dimension}D): use the "
+                           "material of its fill, or one calibrated on it")
     rd = RunDirectory.create(out, overwrite=overwrite)
     for p in rd.path.iterdir():  # a fresh deck never mixes with an older run's outputs
         if p.is_file() and (RESTART_FILE.match(p.name) or p.name in (DUMP, THERMO, "log.lammps", RESUME_DECK,

@@ -210,6 +210,8 @@ class Scene:
     release : s of the release phase of a drop (gravity and floor removed: contact gone)
     strain, strain_rate : compression (dimensionless, 1/s); the compression is static (4 increments,
         each minimised, between gripped end layers): strain_rate, duration, floor and damping do not act on it
+    strain_steps : compression: the total strains of its increments, ascending in (0, 0.5) (default
+        empty: ``strain`` in 4 equal increments); a measured curve's displacements over the length
     volume_ratio : target V'/V of a volume change
     guard_every : steps between the stability guard's checks; guard_displacement : its limit
     on one step's displacement, in units of the smallest r0
@@ -235,6 +237,7 @@ class Scene:
     release: float | None = None
     strain: float = 0.01
     strain_rate: float | None = None
+    strain_steps: tuple[float, ...] = ()
     volume_ratio: float = 1.2
     minimize: bool = True
     guard_every: int = 5
@@ -259,6 +262,12 @@ class Scene:
         _positive("release", self.release, "s of the release phase; 0: none", optional=True, zero=True)
         _positive("strain", self.strain, "the compression's strain, e.g. 0.01")
         _positive("strain_rate", self.strain_rate, "1/s", optional=True)
+        steps = np.asarray(self.strain_steps, float) if all(_number(v) for v in self.strain_steps) else None
+        if steps is None or (len(steps) and not (steps[0] > 0 and steps[-1] < 0.5 and np.all(np.diff(steps) > 0))) \
+                or len(steps) > 100:
+            raise InvalidInput("strain_steps", self.strain_steps, "at most 100 total strains, ascending, each in "
+                               "(0, 0.5), e.g. [0.002, 0.004, 0.01]; or none for `strain` in 4 increments")
+        object.__setattr__(self, "strain_steps", tuple(float(v) for v in steps))
         _positive("volume_ratio", self.volume_ratio, "V'/V of a volume change, e.g. 1.2")
         if self.kind == "drop" and not np.any(np.asarray(self.gravity, float)):
             # the drop height and the time to contact come from g

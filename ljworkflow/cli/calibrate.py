@@ -1,0 +1,48 @@
+"""``ljw calibrate``: fit the material of a filled object to a measured force-displacement curve."""
+
+from __future__ import annotations
+
+import json
+
+NAME = "calibrate"
+HELP = "fit the material to a measured force-displacement curve (CSV: displacement_m,force_N)"
+
+
+def add_arguments(p):
+    p.add_argument("curve", metavar="CURVE.csv", help="header line, columns displacement_m,force_N (the moving "
+                   "plate's displacement and the force on it, compression positive)")
+    p.add_argument("--object", required=True, metavar="FILL_DIR", help="fill run directory of the specimen")
+    p.add_argument("--test", choices=("compress", "indent"), default="compress",
+                   help="the test the curve comes from (default compress; indent is not built yet)")
+    p.add_argument("--axis", choices=("x", "y", "z"), default="z", help="compression axis in the object's frame")
+    p.add_argument("--indenter-radius", type=float, default=None, help="indent: the indenter's radius, m")
+    p.add_argument("--fit", default="young", help="young (default) | young,exponents | young,damping")
+    p.add_argument("--out", required=True, help="the calibration's run directory (fit.csv, fit.png, "
+                   "material.json for `ljw run --material`, the LAMMPS runs)")
+    p.add_argument("--json", action="store_true", help="print the fitted parameters and material as JSON")
+
+
+def run(args) -> int:
+    from ..calibration import calibrate_to_curve, read_curve  # the stack loads only when the command runs
+    from ..errors import InvalidInput
+
+    if args.indenter_radius is not None and args.test != "indent":
+        raise InvalidInput("--indenter-radius", args.indenter_radius, "for --test indent only")
+    fit = calibrate_to_curve(read_curve(args.curve), args.object, args.out, test=args.test, axis=args.axis,
+                             fit=args.fit)
+    m = fit.material
+    summary = dict(factor=fit.factor, young=fit.young, rms=fit.rms, runs=list(fit.runs), notes=list(fit.notes),
+                   out=str(args.out), material=m.to_dict())
+    if args.json:
+        print(json.dumps(summary, indent=2))
+        return 0
+    print(f"epsilon x {fit.factor:.6g}: Young modulus {fit.young:.6g} Pa; RMS residual {100 * fit.rms:.3g} % of the "
+          f"peak force ({len(fit.runs)} LAMMPS run(s))")
+    for i, j, p in m.pairs:
+        print(f"  pair {i}-{j}: epsilon {p.epsilon:.6g} J, r0 {p.r0:.6g} m, n {p.n:g}, m {p.m:g}, rc {p.rc:.6g} m")
+    print(f"  dt {m.dt:.6g} s")
+    for note in fit.notes:
+        print(f"ljw calibrate: note: {note}")
+    print(f"ljw calibrate: fit.csv, fit.png and material.json in {args.out} (`ljw run SCENE --object "
+          f"{args.object} --material {args.out}/material.json`)")
+    return 0

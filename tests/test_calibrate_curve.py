@@ -1,0 +1,112 @@
+"""Calibration to a measured force-displacement curve (issue 30): a curve made by the real LAMMPS
+compression of the same object with a known material is recovered; a measured-like curve (1 %
+noise, stiffening by a tenth) is fitted within the issue's RMS; curves no n-m solid can give, and
+displacements beyond the object, are refused before any run."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ljworkflow import fill as F
+from ljworkflow import shapes as S
+from ljworkflow.calibration import MeasuredCurve, calibrate_to_curve, read_curve, simulated_curve
+from ljworkflow.elasticity import scale_epsilon
+from ljworkflow.errors import InvalidInput
+from ljworkflow.targets import Material
+
+SIDE, R = 8e-3, 0.6e-3
+TRUE = 1.37  # the "specimen's" epsilon over the fill's
+DISPLACEMENTS = np.linspace(1, 8, 8) * 1e-3 * SIDE  # 0.1 .. 0.8 % of the side
+
+
+@pytest.fixture(scope="module")
+def specimen(tmp_path_factory):
+    """A lattice box of 355 particles, and its curve under the real compression at TRUE x epsilon."""
+    d = tmp_path_factory.mktemp("cal")
+    res = F.fill(S.Block((0, 0, 0), (SIDE,) * 3), R, 1, "lattice", out=d / "box", progress=False)
+    disp, force, _ = simulated_curve(res.released, scale_epsilon(res.material, TRUE), DISPLACEMENTS, "z", d / "gen")
+    return res, MeasuredCurve(disp, force), d
+
+
+def _csv(path, d, f):
+    path.write_text("displacement_m,force_N\n" + "".join(f"{float(a)!r},{float(b)!r}\n" for a, b in zip(d, f)))
+    return path
+
+
+def test_a_curve_of_a_known_material_is_recovered(specimen):
+    res, curve, d = specimen
+    fit = calibrate_to_curve(read_curve(_csv(d / "known.csv", curve.displacement, curve.force)), res.run_dir,
+                             d / "fit_known")
+    # the issue: E within 2 %, RMS <= 1 %; measured 1e-4 and 2e-5 (the grips' length known to 0.3 %)
+    assert fit.factor == pytest.approx(TRUE, rel=2e-3) and fit.young == pytest.approx(TRUE * res.material.young,
+                                                                                     rel=2e-3)
+    assert fit.rms < 1e-3 and len(fit.runs) == 1 and fit.notes == ()
+    table = np.loadtxt(d / "fit_known" / "fit.csv", delimiter=",", skiprows=1)
+    assert table.shape == (8, 3) and np.allclose(table[:, 1], curve.force, rtol=1e-15)
+    assert (d / "fit_known" / "fit.png").read_bytes()[:4] == b"\x89PNG"
+    mat = Material.from_dict(json.loads((d / "fit_known" / "material.json").read_text()))
+    assert mat.scales.energy == pytest.approx(fit.factor * res.material.scales.energy, rel=1e-12)
+    man = json.loads((d / "fit_known" / "manifest.json").read_text())
+    assert man["status"] == "complete" and man["fitted"]["rms"] == fit.rms
+
+
+def test_a_noisy_stiffening_curve_is_fitted_within_five_percent(specimen):
+    res, curve, d = specimen
+    rng = np.random.default_rng(3)
+    x = curve.displacement
+    measured = curve.force * (1 + 0.1 * x / x[-1]) * (1 + 0.01 * rng.standard_normal(len(x)))
+    fit = calibrate_to_curve(MeasuredCurve(x, measured), res.run_dir, d / "fit_noisy")
+    assert fit.rms <= 0.05 and TRUE < fit.factor < 1.1 * TRUE  # measured RMS 1.2 %, epsilon x 1.47
+    assert np.sqrt(np.mean((fit.measured - fit.simulated) ** 2)) / measured.max() == pytest.approx(fit.rms)
+
+
+def test_a_softening_curve_is_fitted_and_named(specimen):
+    res, curve, d = specimen
+    x = curve.displacement
+    fit = calibrate_to_curve(MeasuredCurve(x, curve.force * (1 - 0.4 * x / x[-1])), res.run_dir, d / "fit_soft")
+    assert len(fit.notes) == 1 and "softening" in fit.notes[0] and f"{100 * fit.rms:.1f} %" in fit.notes[0]
+    assert fit.rms > 0.05  # a stiffening family cannot follow it
+
+
+def test_curves_no_solid_gives_are_refused_before_any_run(specimen, tmp_path):
+    res, curve, _ = specimen
+    x = curve.displacement
+    with pytest.raises(InvalidInput, match="too few points"):
+        MeasuredCurve(x[:3], curve.force[:3])
+    with pytest.raises(InvalidInput, match="negative stiffness"):
+        MeasuredCurve(x, curve.force * (1 - 1.2 * x / x[-1]))
+    with pytest.raises(InvalidInput, match="ascending"):
+        MeasuredCurve(x[::-1], curve.force)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("d,f\n1,2\n")
+    with pytest.raises(InvalidInput, match="displacement_m and force_N"):
+        read_curve(bad)
+    with pytest.raises(InvalidInput, match="beyond what a compression"):
+        calibrate_to_curve(MeasuredCurve(x * 60, curve.force), res.run_dir, tmp_path / "far")
+    with pytest.raises(InvalidInput, match="not built yet"):
+        calibrate_to_curve(curve, res.run_dir, tmp_path / "ind", test="indent")
+    assert not (tmp_path / "ind").exists()
+
+
+def test_ljw_calibrate_then_ljw_run_with_the_fitted_material(specimen, tmp_path):
+    res, curve, _ = specimen
+    csv = _csv(tmp_path / "c.csv", curve.displacement, curve.force)
+    out = tmp_path / "cal"
+    p = subprocess.run([sys.executable, "-m", "ljworkflow.cli", "calibrate", str(csv), "--object", str(res.run_dir),
+                        "--test", "compress", "--axis", "z", "--fit", "young", "--out", str(out), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    got = json.loads(p.stdout)
+    assert got["factor"] == pytest.approx(TRUE, rel=2e-3) and got["rms"] < 1e-3
+    run = tmp_path / "run"
+    p = subprocess.run([sys.executable, "-m", "ljworkflow.cli", "run", "compress", "--object", str(res.run_dir),
+                        "--material", str(out / "material.json"), "--deck-only", "--out", str(run)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    man = json.loads((run / "manifest.json").read_text())
+    assert man["material"]["scales"]["energy"] == pytest.approx(got["material"]["scales"]["energy"], rel=1e-12)
