@@ -70,14 +70,15 @@ def rows():
 
 
 def fit(rows_):
-    """PACKING_DENSITY and SHEET_PER_AREA by least squares over every layer of every fill."""
+    """PACKING_DENSITY and SHEET_PER_AREA by least squares over every layer of every fill, each
+    weighted by 1 / its fill's count (relative errors: small fills count as much as big ones)."""
     A, y = [], []
     for r in rows_:
         counts = [float(x) for x in str(r["per_layer"]).split()]
         cells = [float(x) for x in str(r["band_cells"]).split()]
         for k, (n, c) in enumerate(zip(counts, cells)):
-            A.append([c, r["area_over_r2"] if k == 0 else 0.0])
-            y.append(n)
+            A.append([c / r["particles"], (r["area_over_r2"] if k == 0 else 0.0) / r["particles"]])
+            y.append(n / r["particles"])
     (phi, s), *_ = np.linalg.lstsq(np.array(A), np.array(y), rcond=None)
     return float(phi), float(s)
 
@@ -86,8 +87,13 @@ def main(argv=None):
     args = command_line(__doc__, argv)
     if not args.chart:
         write_csv(NAME, rows(), {"method": "growth", "note": "one core, machine shared"})
-    phi, s = fit(read_csv(NAME))
+    rows_ = read_csv(NAME)
+    phi, s = fit(rows_)
     print(f"PACKING_DENSITY = {phi:.3f}, SHEET_PER_AREA = {s:.3f}")
+    for r in rows_:
+        est = phi * sum(float(x) for x in str(r["band_cells"]).split()) + s * r["area_over_r2"]
+        print(f"  {r['shape']} {r['layers']:g} layers, thickness {r['thickness']}: {r['particles']:g} particles, "
+              f"estimate {est / r['particles'] - 1:+.3f}, released coverage p99 {r['released_coverage_p99']} r")
 
 
 if __name__ == "__main__":

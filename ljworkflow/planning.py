@@ -41,16 +41,17 @@ from .targets import DEFAULT_ETA_C, Material, derive
 #: diameters (None: one layer), the largest measured on the calibration fills
 #: (benchmarks/results/plan_calibration.csv: a ball 20 and a cube with holes 25 skin diameters across,
 #: growth).
-SURFACE_ERROR_PER_RADIUS = {None: 1.40, 1.0: 1.65, 2.0: 1.40}
+SURFACE_ERROR_PER_RADIUS = {None: 1.46, 1.0: 1.74, 2.0: 1.48}
 #: Layer thicknesses considered, in the layer's own particle diameters (LayerPlan's least is 1).
 THICKNESSES = (1.0, 2.0)
 #: Radius ratio of neighbouring layers.
 RATIO = 2.0
-#: Particle count model (:func:`particle_estimate`), fitted on the calibration fills: packing
-#: density of a layer relative to close packing, and skin particles per r_skin^2 of surface of the
-#: sheet packed against it.
-PACKING_DENSITY = 0.729
-SHEET_PER_AREA = 0.152
+#: Particle count model (:func:`particle_estimate`), fitted on the calibration fills (least squares
+#: of the relative error): packing density of a layer relative to close packing, and skin particles
+#: per r_skin^2 of surface of the sheet packed against it.  On those fills the estimate is within
+#: -11 % .. +7 % of the count (ball low, cube with holes high); a ball 12 skin diameters across: +15 %.
+PACKING_DENSITY = 0.767
+SHEET_PER_AREA = 0.084
 #: CPU seconds per particle step of a scene on one core (benchmarks/results/scene_speed.csv:
 #: 0.54-0.56 us, 99k particles, 12-6 at eta_c = 0.02).
 SECONDS_PER_PARTICLE_STEP = 0.55e-6

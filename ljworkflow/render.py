@@ -1,8 +1,11 @@
-"""Headless figures of particle systems and their meshes (matplotlib Agg), as the paper's figure 5:
-(a) the particles as spheres, (b) the mesh, (c) the shaded mesh; frame sequences to PNG and GIF.
+"""Headless figures of particle systems and their meshes, as the paper's figure 5: (a) the
+particles as spheres, (b) the mesh, (c) the shaded mesh; frame sequences to PNG and GIF.
 
-Camera: ``elev`` / ``azim`` in degrees (matplotlib 3D view); image ``size`` in pixels;
-``colors``: one colour per type (layer), matplotlib names or RGB.
+Images a person would look at: the spheres ray cast and lit (:mod:`ljworkflow.raster`), the
+meshes drawn by matplotlib (Agg, orthographic) at twice the size and scaled down (antialiased),
+every image cropped so the object (or the sequence's common bounds) fills the frame, with a
+scale bar.  Camera: ``elev`` / ``azim`` in degrees (matplotlib 3D view); image ``size`` in
+pixels; ``colors``: one colour per type (layer), matplotlib names or RGB.
 
 Every image is written atomically (encoded in memory, then :func:`~ljworkflow.rundir.atomic_write_bytes`):
 a killed or failed render leaves the old file or none, never a half-written PNG or GIF.
@@ -16,11 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
+from . import raster
 from .errors import InvalidInput
 from .rundir import atomic_write_bytes
 from .surface import DEFAULT_METHOD, dilated_mesh
 
 STYLES = ("spheres", "mesh", "shaded")
+#: Supersampling per axis of the matplotlib (mesh) images.
+MESH_SUPERSAMPLE = 2
 _LAYER_COLORS = ("tab:orange", "tab:blue", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
 
@@ -31,78 +37,35 @@ def _write_image(path, save) -> Path:
     return atomic_write_bytes(path, buf.getvalue())
 
 
-def _savefig(fig, path, dpi) -> Path:
-    """``fig`` to ``path`` (format from the extension, PNG without one), atomically."""
-    fmt = Path(path).suffix.lstrip(".").lower() or "png"
-    return _write_image(path, lambda f: fig.savefig(f, dpi=dpi, format=fmt))
-
-
-def _figure(size, dpi):
-    # matplotlib (0.5 s) only where a figure is drawn, its Agg backend chosen before pyplot loads
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    w, h = size
-    if w < 16 or h < 16:
-        raise InvalidInput("size", size, "image size must be at least 16 x 16 pixels")
-    fig = plt.figure(figsize=(w / dpi, h / dpi), dpi=dpi)
-    ax = fig.add_subplot(projection="3d")
-    return fig, ax
-
-
-def _frame_axes(ax, lo, hi, elev, azim):
-    c, half = 0.5 * (lo + hi), 0.5 * float(np.max(hi - lo))
-    for set_, k in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):
-        set_(c[k] - half, c[k] + half)
-    ax.set_box_aspect((1, 1, 1))
-    ax.view_init(elev=elev, azim=azim)
-    ax.set_axis_off()
-
-
 def _view_dir(elev, azim):
-    e, a = np.radians(elev), np.radians(azim)
-    return np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
+    """Unit vector towards the camera."""
+    return raster.camera(elev, azim)[2]
 
 
-def draw(ax, model=None, mesh=None, style: str = "shaded", colors=None, elev: float = 25.0, azim: float = -60.0,
-         light=None, bounds=None):
-    """Draw one frame on a 3D axis: ``model`` (ParticleModel) for spheres, ``mesh`` (SurfaceMesh) otherwise.
+def _colors(model, colors):
+    from matplotlib.colors import to_rgb
 
-    light : (3,) direction towards the light; default above and left of the camera
-    """
+    colors = colors or _LAYER_COLORS
+    return np.array([to_rgb(colors[(t - 1) % len(colors)]) for t in model.types])
+
+
+def _draw_mesh(ax, mesh, style, colors, elev, azim, light, bounds):
+    """The mesh (``style`` "mesh": its edges; "shaded": Lambert-lit faces) on a 3D axis."""
     from matplotlib.colors import to_rgb
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-    if style not in STYLES:
-        raise InvalidInput("style", style, f"must be one of {', '.join(STYLES)}")
-    if style == "spheres":
-        if model is None:
-            raise InvalidInput("model", None, "the spheres style needs particles")
-        pos, lo, hi = model.positions, model.positions.min(0), model.positions.max(0)
-        lo, hi = (lo, hi) if bounds is None else bounds
-        _frame_axes(ax, lo, hi, elev, azim)
-        colors = colors or _LAYER_COLORS
-        rgb = np.array([to_rgb(colors[(t - 1) % len(colors)]) for t in model.types])
-        depth = pos @ _view_dir(elev, azim)
-        order = np.argsort(depth)  # far first, near ones drawn over them
-        shade = 0.55 + 0.45 * (depth - depth.min()) / max(np.ptp(depth), 1e-300)
-        # marker area in points^2 from the radius in data units over the axis span
-        fig = ax.figure
-        span_pts = 0.8 * min(fig.get_size_inches()) * 72.0
-        s = (2.0 * model.radii / float(np.max(hi - lo)) * span_pts) ** 2
-        ax.scatter(*pos[order].T, s=s[order], c=rgb[order] * shade[order, None], depthshade=False,
-                   edgecolors="none", alpha=1.0)
-        return ax
-    if mesh is None:
-        raise InvalidInput("mesh", None, f"the {style} style needs a mesh")
     v, f = mesh.vertices, mesh.faces
     lo, hi = (v.min(0), v.max(0)) if bounds is None else bounds
-    _frame_axes(ax, lo, hi, elev, azim)
+    c, half = 0.5 * (np.asarray(lo) + hi), 0.5 * float(np.max(np.asarray(hi) - lo))
+    for set_, k in ((ax.set_xlim, 0), (ax.set_ylim, 1), (ax.set_zlim, 2)):
+        set_(c[k] - half, c[k] + half)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_proj_type("ortho")
+    ax.view_init(elev=elev, azim=azim)
+    ax.set_axis_off()
     tris = v[f]
     if style == "mesh":
-        coll = Poly3DCollection(tris, facecolors=(1, 1, 1, 0.0), edgecolors=(0.1, 0.1, 0.3, 0.8), linewidths=0.3)
+        coll = Poly3DCollection(tris, facecolors=(1, 1, 1, 0.0), edgecolors=(0.1, 0.1, 0.3, 0.8), linewidths=0.4)
     else:
         n = np.cross(tris[:, 1] - tris[:, 0], tris[:, 2] - tris[:, 0])
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
@@ -113,46 +76,124 @@ def draw(ax, model=None, mesh=None, style: str = "shaded", colors=None, elev: fl
         rgb = np.clip(base * (0.25 + 0.75 * lambert[:, None]), 0, 1)
         coll = Poly3DCollection(tris, facecolors=rgb, edgecolors=rgb, linewidths=0.2)  # no seams between faces
     ax.add_collection3d(coll)
-    return ax
+    return np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])]) \
+        if bounds is not None else v
 
 
-def render(path: str | os.PathLike, model=None, mesh=None, style: str = "shaded", size=(800, 800), dpi: int = 100,
-           **kw) -> Path:
-    """One PNG of ``style`` ("spheres", "mesh" or "shaded"), ``size`` (width, height) pixels."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = _figure(size, dpi)
-    try:
-        draw(ax, model=model, mesh=mesh, style=style, **kw)
-        return _savefig(fig, path, dpi)
-    finally:
-        plt.close(fig)
-
-
-def figure5(path, model, mesh, size=(1500, 500), dpi: int = 100, **kw) -> Path:
-    """The paper's figure 5: spheres, mesh and shaded mesh side by side in one PNG."""
+def _mesh_image(mesh, style, size, colors, elev, azim, light, bounds):
+    """(PIL image, pixels per unit): the mesh drawn at MESH_SUPERSAMPLE x ``size``, cropped to the
+    object (or ``bounds``) with a margin, scaled to ``size``."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d import proj3d
+    from PIL import Image
 
-    fig = plt.figure(figsize=(size[0] / dpi, size[1] / dpi), dpi=dpi)
-    lo = np.minimum(model.positions.min(0), mesh.vertices.min(0))
-    hi = np.maximum(model.positions.max(0), mesh.vertices.max(0))
+    w, h = size
+    S, dpi = MESH_SUPERSAMPLE, 100
+    fig = plt.figure(figsize=(S * w / dpi, S * h / dpi), dpi=dpi)
     try:
-        for k, (style, title) in enumerate((("spheres", "(a) spheres"), ("mesh", "(b) meshing"),
-                                            ("shaded", "(c) mesh with rendering"))):
-            ax = fig.add_subplot(1, 3, k + 1, projection="3d")
-            draw(ax, model=model, mesh=mesh, style=style, bounds=(lo, hi), **kw)
-            ax.set_title(title)
-        return _savefig(fig, path, dpi)
+        ax = fig.add_axes((0, 0, 1, 1), projection="3d")
+        pts = _draw_mesh(ax, mesh, style, colors, elev, azim, light, bounds)
+        fig.canvas.draw()
+        buf = io.BytesIO()
+        fig.savefig(buf, dpi=dpi, format="png")
+        # where the object's points (or the bounds' corners) and one unit along the screen land, in pixels
+        right = raster.camera(elev, azim)[0]
+        probe = np.vstack([pts, pts[:1] + right])
+        xs, ys, _ = proj3d.proj_transform(*probe.T, ax.get_proj())
+        pix = ax.transData.transform(np.c_[xs, ys])
+        H = fig.canvas.get_width_height()[1]
     finally:
         plt.close(fig)
+    per_unit = float(np.linalg.norm(pix[-1] - pix[0]))
+    x0, x1 = pix[:-1, 0].min(), pix[:-1, 0].max()
+    y0, y1 = H - pix[:-1, 1].max(), H - pix[:-1, 1].min()
+    # the crop: the object's box grown to the image's aspect, FILL of it
+    cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    k = max((x1 - x0) / w, (y1 - y0) / h) / raster.FILL
+    box = (cx - k * w / 2, cy - k * h / 2, cx + k * w / 2, cy + k * h / 2)
+    with Image.open(buf) as im:
+        out = im.convert("RGB").crop(tuple(int(round(b)) for b in box)).resize((w, h), Image.LANCZOS)
+    return out, per_unit / k
+
+
+def image(model=None, mesh=None, style: str = "shaded", size=(800, 800), colors=None, elev: float = 25.0,
+          azim: float = -60.0, light=None, bounds=None, scale_bar: bool = True, length_scale: float = 1.0):
+    """One image (PIL, RGB) of ``style``: "spheres" (``model``), "mesh" or "shaded" (``mesh``).
+
+    Parameters
+    ----------
+    model : ParticleModel, optional
+    mesh : SurfaceMesh, optional
+    style : str
+        One of STYLES.
+    size : (2,) int
+        Width, height, pixels (each >= 16).
+    colors : sequence, optional
+        One colour per type (spheres) or the mesh's colour (shaded).
+    elev, azim : float
+        Camera, degrees.
+    light : (3,) float, optional
+        Direction towards the light of the shaded mesh (default above and left of the camera).
+    bounds : ((3,), (3,)), optional
+        Box to frame (a sequence's common one); default: the object.
+    scale_bar : bool
+        Draw one (lengths in ``length_scale`` metres per unit: SI models 1).
+    length_scale : float
+        Metres per model unit.
+
+    Returns
+    -------
+    PIL.Image.Image
+    """
+    if style not in STYLES:
+        raise InvalidInput("style", style, f"must be one of {', '.join(STYLES)}")
+    w, h = (int(v) for v in size)
+    if w < 16 or h < 16:
+        raise InvalidInput("size", size, "image size must be at least 16 x 16 pixels")
+    band = raster.bar_band(h) if scale_bar else 0
+    h -= band  # the object framed above the bar's band
+    if style == "spheres":
+        if model is None:
+            raise InvalidInput("model", None, "the spheres style needs particles")
+        rgb, per_unit = raster.spheres(model.positions, model.radii, _colors(model, colors), (w, h), elev, azim,
+                                       bounds)
+        from PIL import Image
+
+        im = Image.fromarray((rgb * 255).round().astype(np.uint8))
+    else:
+        if mesh is None:
+            raise InvalidInput("mesh", None, f"the {style} style needs a mesh")
+        im, per_unit = _mesh_image(mesh, style, (w, h), colors, elev, azim, light, bounds)
+    return raster.scale_bar(im, per_unit / length_scale, band) if scale_bar else im
+
+
+def render(path: str | os.PathLike, model=None, mesh=None, style: str = "shaded", size=(800, 800), **kw) -> Path:
+    """One PNG of ``style`` ("spheres", "mesh" or "shaded"), ``size`` (width, height) pixels (:func:`image`)."""
+    im = image(model=model, mesh=mesh, style=style, size=size, **kw)
+    return _write_image(path, lambda f: im.save(f, format="PNG"))
+
+
+def figure5(path, model, mesh, size=(1500, 500), **kw) -> Path:
+    """The paper's figure 5: spheres, mesh and shaded mesh side by side in one PNG, each filling its panel."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    w, h = int(size[0]) // 3, int(size[1])
+    band = max(16, h // 12)
+    out = Image.new("RGB", (3 * w, h), "white")
+    draw_ = ImageDraw.Draw(out)
+    font = ImageFont.load_default(size=max(10, band * 2 // 3))
+    for k, (style, title) in enumerate((("spheres", "(a) spheres"), ("mesh", "(b) meshing"),
+                                        ("shaded", "(c) mesh with rendering"))):
+        out.paste(image(model=model, mesh=mesh, style=style, size=(w, h - band), **kw), (k * w, band))
+        draw_.text((k * w + w / 2, band / 2), title, fill=(20, 20, 20), anchor="mm", font=font)
+    return _write_image(path, lambda f: out.save(f, format="PNG"))
 
 
 def render_frames(trajectory, out_dir, style: str = "shaded", method: str = DEFAULT_METHOD, frames=None,
-                  gif: str | os.PathLike | None = None, fps: float = 5.0, size=(600, 600), dpi: int = 100,
-                  **kw) -> list[Path]:
+                  gif: str | os.PathLike | None = None, fps: float = 5.0, size=(600, 600), **kw) -> list[Path]:
     """PNG per frame of a :class:`~ljworkflow.trajectory.Trajectory` (same camera and bounds), plus a GIF."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -165,7 +206,7 @@ def render_frames(trajectory, out_dir, style: str = "shaded", method: str = DEFA
     for k, f in zip(frames, models):
         mesh = None if style == "spheres" else dilated_mesh(f.model, method=method)
         paths.append(render(out / f"frame_{k:05d}.png", model=f.model, mesh=mesh, style=style, size=size,
-                            dpi=dpi, bounds=(lo, hi), **kw))
+                            bounds=(lo, hi), **kw))
     if gif is not None:
         from PIL import Image
 

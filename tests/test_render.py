@@ -117,8 +117,7 @@ def test_failed_image_write_keeps_old_file(ball, tmp_path, monkeypatch):
     figure5.png / drop.gif untouched and no temp file; so does a failure in the final write."""
     import os
 
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from PIL import GifImagePlugin  # noqa: F401 - registers the GIF writer before it is replaced
+    from PIL import GifImagePlugin, PngImagePlugin  # noqa: F401 - register the writers before they are replaced
 
     def half(fp, magic):
         f = open(fp, "wb") if isinstance(fp, (str, os.PathLike)) else fp
@@ -131,7 +130,8 @@ def test_failed_image_write_keeps_old_file(ball, tmp_path, monkeypatch):
     png.write_bytes(b"old png")
     gif.write_bytes(b"old gif")
     with monkeypatch.context() as m:
-        m.setattr(FigureCanvasAgg, "print_png", lambda self, fp, **kw: half(fp, PNG_MAGIC))
+        # the images are encoded by PIL (the meshes' matplotlib canvas too, into memory)
+        m.setitem(Image.SAVE, "PNG", lambda im, fp, filename: half(fp, PNG_MAGIC))
         for call in (lambda: R.render(png, model=ball, style="spheres", size=(64, 64)),
                      lambda: R.figure5(png, ball, dilated_mesh(ball), size=(192, 64))):
             with pytest.raises(OSError, match="midway"):
@@ -152,3 +152,32 @@ def test_failed_image_write_keeps_old_file(ball, tmp_path, monkeypatch):
             R.render(png, model=ball, style="spheres", size=(64, 64))
         assert png.read_bytes() == b"old png"
     assert _leftovers(tmp_path) == [] and _leftovers(tmp_path / "fr") == []
+
+
+def test_spheres_fill_the_frame_lit_antialiased_with_a_true_scale_bar(ball, tmp_path):
+    from ljworkflow import raster
+
+    n = 400
+    R.render(tmp_path / "s.png", model=ball, style="spheres", size=(n, n))
+    img = _image(tmp_path / "s.png", "RGB")[2]
+    assert img.shape == (n, n, 3)
+    h = n - raster.bar_band(n)
+    body = img[:h]  # the object's frame, above the scale bar's band
+    fg = body.min(axis=2) < 235
+    ys, xs = np.nonzero(fg)
+    # the object fills the frame: raster.FILL (0.9) of its larger side
+    assert max(np.ptp(xs) / n, np.ptp(ys) / h) > 0.85
+    # lit from the upper left: the brightest pixels of the object are there
+    lum = body.sum(axis=2)
+    by, bx = np.nonzero((lum > np.percentile(lum[fg], 99)) & fg)
+    assert bx.mean() < xs.mean() and by.mean() < ys.mean()
+    # antialiased: the silhouette's edge pixels blend object and background
+    edge = fg & ~np.roll(fg, 1, axis=1)
+    assert ((lum[edge] > lum[fg].mean()) & (lum[edge] < 3 * 250)).mean() > 0.2
+    # the scale bar's length in pixels: its label's length times the frame's pixels per unit
+    lo, hi = raster.extent(raster.camera(25.0, -60.0), ball.positions, ball.radii)
+    per_unit = raster.FILL * min(n / (hi[0] - lo[0]), h / (hi[1] - lo[1]))
+    bar = img[h:].min(axis=2) < 60
+    row = bar[bar.sum(axis=1).argmax()].astype(int)
+    edges = np.flatnonzero(np.diff(np.r_[0, row, 0]))  # starts and ends of the dark runs: the longest is the bar
+    assert abs(np.max(edges[1::2] - edges[::2]) - raster.nice_length(n / per_unit) * per_unit) <= 1.5
