@@ -42,6 +42,9 @@ from .targets import DEFAULT_ETA_C, Material, derive
 #: (benchmarks/results/plan_calibration.csv: a ball 20 and a cube with holes 25 skin diameters across,
 #: growth).
 SURFACE_ERROR_PER_RADIUS = {None: 1.46, 1.0: 1.74, 2.0: 1.48}
+#: The same in 2D, one value from two released polygon fills only (the plate with holes, 2 layers:
+#: 1.92 r at thickness 2 (/tmp/ref's plate2), 1.78 r at thickness 1 (examples/figures/figure1)).
+SURFACE_ERROR_PER_RADIUS_2D = {None: 1.95, 1.0: 1.95, 2.0: 1.95}
 #: Layer thicknesses considered, in the layer's own particle diameters (LayerPlan's least is 1).
 THICKNESSES = (1.0, 2.0)
 #: Radius ratio of neighbouring layers.
@@ -149,7 +152,7 @@ class Plan:
         return dict(surface_tolerance=self.tolerance, feasible=self.feasible, chosen=self.chosen.to_dict(),
                     single_layer=self.single_layer.to_dict(), particles_vs_single_layer=self.savings,
                     considered=[p.to_dict() for p in self.considered], notes=list(self.notes),
-                    relation=dict(surface_error_per_radius={str(k): v for k, v in SURFACE_ERROR_PER_RADIUS.items()},
+                    relation=dict(surface_error_per_radius=self.chosen.surface_error / self.chosen.layers.radii[0],
                                   measure="released coverage p99 (accuracy_released.coverage.p99 x r_skin)"))
 
 
@@ -234,16 +237,17 @@ def plan(shape: G.Shape, surface_tolerance: float, *, layers_max: int = 4, mater
     dim = shape.dimension
     area = surface_measure(shape, dim)
     considered, notes = [], []
+    per_radius = SURFACE_ERROR_PER_RADIUS if dim == 3 else SURFACE_ERROR_PER_RADIUS_2D
     for thickness in (None, *THICKNESSES):
-        rskin = surface_tolerance / SURFACE_ERROR_PER_RADIUS[thickness]
+        rskin = surface_tolerance / per_radius[thickness]
         # the shape's thickness at this skin radius: layers a thin shape cannot hold are dropped
         probe = G.DepthField(shape, G.probe_spacing(shape, rskin), pad=3 * rskin)
         max_depth = float(probe.values.max())
         if max_depth < rskin:
             raise InvalidInput("surface tolerance", surface_tolerance,
-                               f"a skin radius of {rskin:.3g} m (tolerance / {SURFACE_ERROR_PER_RADIUS[thickness]}) "
+                               f"a skin radius of {rskin:.3g} m (tolerance / {per_radius[thickness]}) "
                                f"does not fit the shape, at most {2 * max_depth:.3g} m thick: give a tolerance "
-                               f"below {max_depth * SURFACE_ERROR_PER_RADIUS[thickness]:.3g} m")
+                               f"below {max_depth * per_radius[thickness]:.3g} m")
         for k in ((1,) if thickness is None else range(2, layers_max + 1)):
             full = layer_plan(rskin, k, thickness, dim)
             fitted, dropped = full.fitted(max_depth)
@@ -252,7 +256,7 @@ def plan(shape: G.Shape, surface_tolerance: float, *, layers_max: int = 4, mater
                 continue
             mat = derive(fitted.radii, dimension=dim, **targets)
             considered.append(ModelPlan(fitted, thickness, mat.eta_c, mat.dt, particle_estimate(shape, fitted, area),
-                                        SURFACE_ERROR_PER_RADIUS[thickness] * rskin))
+                                        per_radius[thickness] * rskin))
     single = considered[0]
     chosen = min(considered, key=lambda p: p.cost_per_simulated_second)
     material_ = derive(chosen.layers.radii, dimension=dim, **targets)

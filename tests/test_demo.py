@@ -9,8 +9,9 @@ from ljworkflow.rundir import read_status
 
 def test_demo_end_to_end(tmp_path):
     out = tmp_path / "demo"
-    size, radius = 6e-3, 1e-3
-    assert main(["demo", "--out", str(out), "--size", str(size), "--radius", str(radius), "--shape", "ball"]) == 0
+    size, tolerance = 6e-3, 1.5e-3
+    assert main(["demo", "--out", str(out), "--size", str(size), "--surface-tolerance", str(tolerance),
+                 "--shape", "ball"]) == 0
     assert read_status(out)["status"] == "complete"
     for sub in ("fill", "drop", "drop-plastic", "compress"):
         assert read_status(out / sub)["status"] == "complete"
@@ -36,6 +37,12 @@ def test_demo_end_to_end(tmp_path):
     report = (out / "report.html").read_text()
     assert report.count('src="data:image/png;base64,') >= 2 and report.count('src="data:image/gif;base64,') == 2
     assert "released" in report and "Young modulus from the plates" in report and "Speed against accuracy" in report
+    # the plan: its fill is the demo's, judged on the released object against the tolerance
+    v = s["plan_verified"]
+    fill_manifest = read_manifest(out / "fill")
+    assert v["particles"] == fill_manifest["natoms"] == s["particles"]
+    assert v["surface_error"] == fill_manifest["accuracy_released"]["coverage"]["p99"] * fill_manifest["plan"]["radii"][0]
+    assert ("tolerance met" if v["tolerance_met"] else "tolerance missed") in report and "ljw plan" in report
     s_plastic = s["drop_plastic"]
     assert s_plastic["regime"] != "elastic" or s_plastic["recovery_rmsd_ratio"] > s["drop"]["recovery_rmsd_ratio"]
     # refuses to overwrite a complete demo unless told

@@ -1,6 +1,7 @@
 """``ljw demo``: the main job on the paper's figure-5 object, end to end, with a report.
 
-targets -> fill (two layers, growth from seeds; also released as every scene first does) ->
+targets -> plan (``ljw plan``: the cheapest layers meeting the surface tolerance) -> fill (growth
+from seeds; also released as every scene first does) ->
 an elastic and a plastic drop onto a floor -> a static compression (the measured Young
 modulus) -> skin particles -> dilated mesh -> renders, each stage in its own run directory
 under ``--out``, with ``summary.json`` and ``report.html`` (self-contained: every image and
@@ -20,7 +21,8 @@ SHAPES = ("cube-with-holes", "ball")
 #: small cube with holes fly apart at impact: "Too many neighbor bins")
 PLASTIC_DT_FACTOR = 0.25
 #: the benchmarks' speed-vs-accuracy charts the report shows, where the source tree has them
-CHARTS = (("fill_targets.png", "fill accuracy and time against size"),
+CHARTS = (("plan_pareto.png", "the plans considered: CPU time per simulated second against released surface error"),
+          ("fill_targets.png", "fill accuracy and time against size"),
           ("fill_layers.png", "particles and time against layers"),
           ("pair_speed.png", "pair styles: time against force error"),
           ("skin_mesh.png", "skin and mesh: time and accuracy against size"))
@@ -28,19 +30,19 @@ CHARTS = (("fill_targets.png", "fill accuracy and time against size"),
 
 def add_arguments(p):
     p.add_argument("--out", default="runs/demo", help="output directory (default runs/demo)")
-    p.add_argument("--radius", type=float, default=1.0e-3, help="skin particle radius, m (default 1 mm)")
+    p.add_argument("--surface-tolerance", type=float, default=1.5e-3,
+                   help="released surface error the plan must meet, m (default 1.5 mm: a skin of about 1 mm)")
+    p.add_argument("--layers-max", type=int, default=3, help="most layers the plan may use (default 3)")
     p.add_argument("--size", type=float, default=10.0e-3,
                    help="half the object's width, m: the cube's half side (its bores of half that radius) or the "
                         "ball's radius (default 10 mm)")
     p.add_argument("--shape", choices=SHAPES, default="cube-with-holes", help="the object (default the paper's "
                    "figure 5: a cube with a hole through each face)")
-    p.add_argument("--layers", type=int, default=2, help="number of layers, kernel included (default 2)")
-    p.add_argument("--method", choices=("growth", "lattice"), default="growth", help="fill method")
     p.add_argument("--np", type=int, default=1, help="MPI ranks for the scenes (1: in-process)")
     p.add_argument("--overwrite", action="store_true", help="replace a complete earlier demo")
 
 
-def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth", ranks=1, overwrite=False,
+def demo(out="runs/demo", surface_tolerance=1.5e-3, size=10.0e-3, layers_max=3, ranks=1, overwrite=False,
          shape="cube-with-holes") -> dict:
     """Run the demo; return its manifest (the summary is also in ``out/summary.json``, the report in
     ``out/report.html``)."""
@@ -49,7 +51,7 @@ def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth"
     from pathlib import Path
 
     from .. import fill as fill_mod
-    from .. import render, scenes, shapes, skin, surface
+    from .. import planning, render, scenes, shapes, skin, surface
     from ..errors import InvalidInput
     from ..rundir import RunDirectory, atomic_write_json, atomic_write_text
     from ..trajectory import Trajectory, frame_model
@@ -57,14 +59,17 @@ def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth"
     if shape not in SHAPES:
         raise InvalidInput("shape", shape, f"one of {', '.join(SHAPES)}")
     rd = RunDirectory.create(out, overwrite=overwrite)
-    inputs = dict(radius=radius, size=size, layers=layers, method=method, np=ranks, shape=shape)
+    inputs = dict(surface_tolerance=surface_tolerance, size=size, layers_max=layers_max, np=ranks, shape=shape)
     with rd.job("demo", inputs) as record:
         times = {}
         t = time.perf_counter()
         obj = (shapes.cube_with_holes(side=2 * size, hole_radius=size / 2) if shape == "cube-with-holes"
                else shapes.Sphere(center=(0.0, 0.0, 0.0), radius=size))
-        filled = fill_mod.fill(obj, radius=radius, layers=layers, method=method, out=rd.path / "fill",
-                               overwrite=True, progress=True)
+        planned = planning.plan(obj, surface_tolerance, layers_max=layers_max)
+        times["plan"] = time.perf_counter() - t
+        t = time.perf_counter()
+        verified = planning.verify(obj, planned, rd.path / "fill", overwrite=True)
+        filled = fill_mod.load_fill(rd.path / "fill")
         times["fill"] = time.perf_counter() - t
         drops = {}
         for kind, sub in (("elastic", "drop"), ("plastic", "drop-plastic")):
@@ -91,6 +96,8 @@ def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth"
             render.render_frames(Trajectory(rd.path / sub), rd.path / f"frames_{sub}", gif=rd.path / gif)
         times["skin_mesh_render"] = time.perf_counter() - t
         record.update(
+            plan=planned.to_dict(),
+            plan_verified=verified,
             particles=len(filled.model),
             fill_accuracy=filled.accuracy,
             fill_accuracy_released=filled.accuracy_released,
@@ -101,7 +108,7 @@ def demo(out="runs/demo", radius=1.0e-3, size=10.0e-3, layers=2, method="growth"
             final_mesh={"volume_m3": mesh.volume, "area_m2": mesh.area, "watertight": mesh.watertight},
             stage_seconds=times,
         )
-        keys = ("particles", "skin_particles", "final_mesh", "drop", "drop_plastic", "compress", "stage_seconds")
+        keys = ("plan_verified", "particles", "skin_particles", "final_mesh", "drop", "drop_plastic", "compress", "stage_seconds")
         atomic_write_json(rd.path / "summary.json", {k: record[k] for k in keys})
         _report(rd.path / "report.html", obj, filled, record, Path(__file__).resolve().parents[2] / "benchmarks"
                 / "results")
@@ -121,7 +128,24 @@ def _report(path, obj, filled, record, charts):
                ("cutoff tolerance eta_c", mat.eta_c, ""), ("time step", mat.dt, "s")], header=("", "value", "unit"))
     rep.table([(f"{i}-{j}", p.epsilon, p.r0, p.n, p.m, p.rc) for i, j, p in mat.pairs],
               header=("pair", "epsilon (J)", "r0 (m)", "n", "m", "rc (m)"))
-    rep.heading("Plan")
+    rep.heading("Plan (ljw plan): the cheapest layers meeting the surface tolerance")
+    pl, v = record["plan"], record["plan_verified"]
+    rep.text(f"surface tolerance {pl['surface_tolerance']:.4g} m (released coverage p99; skin radius = tolerance / "
+             f"{pl['chosen']['surface_error'] / pl['chosen']['radii'][0]:.3g}); chosen: {pl['chosen']['layers']} "
+             f"layer(s), {pl['particles_vs_single_layer']:.2f}x fewer particles than one layer (estimated)")
+    rep.table([(f"{m['layers']} layer(s)" + ("" if m["thickness"] is None else f", {m['thickness']:g} d thick"),
+                ", ".join(f"{x:.3g}" for x in m["radii"]), ", ".join(f"{x:.3g}" for x in m["depths"]) or "-",
+                m["particles"], m["dt"], m["cost_per_simulated_second"],
+                "chosen" if m == pl["chosen"] else ("one layer" if m == pl["single_layer"] else ""))
+               for m in pl["considered"]],
+              header=("plan", "radii (m)", "separations (m)", "particles (est.)", "dt (s)", "CPU s / simulated s", ""))
+    for n in pl["notes"]:
+        rep.text(f"note: {n}")
+    rep.table([("particles", v["estimated"], v["particles"]),
+               ("released surface error (m)", pl["chosen"]["surface_error"], v["surface_error"])],
+              header=("verified", "planned", "filled"))
+    rep.text(f"tolerance {'met' if v['tolerance_met'] else 'missed'}: released surface error {v['surface_error']:.4g} m "
+             f"against {v['surface_tolerance']:.4g} m", "met" if v["tolerance_met"] else "miss")
     rep.table([(k + 1, r, m) for k, (r, m) in enumerate(zip(plan.radii, mat.masses))],
               header=("layer (type)", "radius (m)", "mass (kg)"))
     rep.text(f"object volume {obj.volume:.4g} m^3; {record['particles']} particles "
@@ -161,8 +185,8 @@ def _report(path, obj, filled, record, charts):
 
 
 def run(args) -> int:
-    m = demo(out=args.out, radius=args.radius, size=args.size, layers=args.layers, method=args.method, ranks=args.np,
-             overwrite=args.overwrite, shape=args.shape)
+    m = demo(out=args.out, surface_tolerance=args.surface_tolerance, size=args.size, layers_max=args.layers_max,
+             ranks=args.np, overwrite=args.overwrite, shape=args.shape)
     print(json.dumps({k: m.get(k) for k in ("status", "particles", "skin_particles", "final_mesh", "drop",
                                             "stage_seconds")}, indent=2, default=str))
     print(f"demo: {m['status']}; outputs in {args.out}/ (report.html, figure5.png, drop.gif, final_mesh.ply, fill/, "
