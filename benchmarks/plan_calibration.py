@@ -54,10 +54,12 @@ def rows():
             vols = band_volumes(shape, LayerPlan(lp.radii, widened))
             a = res.accuracy_released
             est = P.particle_estimate(shape, lp, area)
-            row = dict(shape=name, skin_radius=r, diameters_across=round(float(np.ptp(shape.bounds[:, 0])) / (2 * r), 1),
+            across = float(np.ptp(shape.bounds[:, 0])) / (2 * r)
+            row = dict(shape=name, skin_radius=r, diameters_across=round(across, 1),
                        layers=lp.layers, thickness=thickness or "", particles=len(res.model),
                        per_layer=" ".join(str(res.accuracy["per_layer"].get(i + 1, 0)) for i in range(lp.layers)),
-                       band_cells=" ".join(f"{v / cell_volume(2 * rk * 0.978, 3):.1f}" for v, rk in zip(vols, lp.radii)),
+                       band_cells=" ".join(f"{v / cell_volume(2 * rk * 0.978, 3):.1f}"
+                                           for v, rk in zip(vols, lp.radii)),
                        area_over_r2=round(area / r**2, 1), estimate=sum(est),
                        estimate_error=round(sum(est) / len(res.model) - 1, 4),
                        released_coverage_p99=round(a["coverage"]["p99"], 3),

@@ -262,9 +262,12 @@ def plan(shape: G.Shape, surface_tolerance: float, *, layers_max: int = 4, mater
     material_ = derive(chosen.layers.radii, dimension=dim, **targets)
     # where layers gain little: thin parts hold the skin's band almost everywhere
     skin_share = chosen.per_layer[0] / max(chosen.particles, 1)
-    if chosen.layers.layers == 1 and layers_max > 1:
-        notes.append(f"no layered plan fits or pays: the shape is at most {2 * max_depth:.3g} m thick, so its "
+    if len(considered) == 1 and layers_max > 1:
+        notes.append(f"no layered plan fits: the shape is at most {2 * max_depth:.3g} m thick, so its "
                      f"thin parts force the skin radius everywhere ({single.particles} particles)")
+    elif chosen is single and layers_max > 1:
+        notes.append("one layer is the cheapest: the layered plans' shorter time step (the skin-kernel pairs are "
+                     "stiffer) costs more than their particles save")
     elif single.particles < 1.5 * chosen.particles:
         notes.append(f"layers save little ({single.particles / chosen.particles:.2f}x): the skin holds "
                      f"{100 * skin_share:.0f} % of the particles (thin parts force the skin radius almost everywhere)")

@@ -11,6 +11,7 @@ import argparse
 from pathlib import Path
 
 from ljworkflow import planning, render, shapes
+from ljworkflow.fill import load_fill
 
 SHAPE = Path(__file__).resolve().parents[1] / "shapes" / "plate_with_holes.json"
 
@@ -19,14 +20,13 @@ def main(out="runs/figure1", tolerance=1.2e-3, layers_max=3) -> dict:
     shape = shapes.read_shape(SHAPE)
     planned = planning.plan(shape, tolerance, layers_max=layers_max)
     verified = planning.verify(shape, planned, Path(out) / "fill", overwrite=True, progress=False)
-    from ljworkflow.fill import load_fill
-
     filled = load_fill(Path(out) / "fill")
     render.render(Path(out) / "figure1.png", model=filled.released, style="spheres", size=(900, 760), elev=90.0,
                   azim=-90.0)
-    print(f"plan: {planned.chosen.layers.layers} layers, radii {[round(1e3 * r, 3) for r in planned.chosen.layers.radii]}"
-          f" mm, {verified['particles']} particles {verified['per_layer']} (one layer: ~{planned.single_layer.particles});"
-          f" released surface error {1e3 * verified['surface_error']:.3f} mm (tolerance {1e3 * tolerance:.3f} mm)")
+    radii = [round(1e3 * r, 3) for r in planned.chosen.layers.radii]
+    print(f"plan: {planned.chosen.layers.layers} layers, radii {radii} mm, {verified['particles']} particles "
+          f"{verified['per_layer']} (one layer: ~{planned.single_layer.particles}); "
+          f"released surface error {1e3 * verified['surface_error']:.3f} mm (tolerance {1e3 * tolerance:.3f} mm)")
     return verified
 
 

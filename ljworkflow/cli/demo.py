@@ -52,7 +52,7 @@ def demo(out="runs/demo", surface_tolerance=1.5e-3, size=10.0e-3, layers_max=3, 
 
     from .. import fill as fill_mod
     from .. import planning, render, scenes, shapes, skin, surface
-    from ..errors import InvalidInput
+    from ..errors import InvalidInput, MeasurementFailed
     from ..rundir import RunDirectory, atomic_write_json, atomic_write_text
     from ..trajectory import Trajectory, frame_model
 
@@ -80,8 +80,11 @@ def demo(out="runs/demo", surface_tolerance=1.5e-3, size=10.0e-3, layers_max=3, 
             times[f"drop_{kind}"] = time.perf_counter() - t
         t = time.perf_counter()
         squeeze = scenes.BUILTIN["compress"]
-        compress = scenes.run(replace(squeeze, object=replace(squeeze.object, fill=str(rd.path / "fill"))),
-                              rd.path / "compress", ranks=ranks, overwrite=True)
+        try:
+            compress = scenes.run(replace(squeeze, object=replace(squeeze.object, fill=str(rd.path / "fill"))),
+                                  rd.path / "compress", ranks=ranks, overwrite=True)
+        except MeasurementFailed as exc:  # the report says why; the drops, meshes and renders still stand
+            compress = {"figures": {"error": str(exc)}}
         times["compress"] = time.perf_counter() - t
         t = time.perf_counter()
         mesh_released = surface.dilated_mesh(filled.released)
@@ -108,7 +111,8 @@ def demo(out="runs/demo", surface_tolerance=1.5e-3, size=10.0e-3, layers_max=3, 
             final_mesh={"volume_m3": mesh.volume, "area_m2": mesh.area, "watertight": mesh.watertight},
             stage_seconds=times,
         )
-        keys = ("plan_verified", "particles", "skin_particles", "final_mesh", "drop", "drop_plastic", "compress", "stage_seconds")
+        keys = ("plan_verified", "particles", "skin_particles", "final_mesh", "drop", "drop_plastic", "compress",
+                "stage_seconds")
         atomic_write_json(rd.path / "summary.json", {k: record[k] for k in keys})
         _report(rd.path / "report.html", obj, filled, record, Path(__file__).resolve().parents[2] / "benchmarks"
                 / "results")
@@ -144,7 +148,8 @@ def _report(path, obj, filled, record, charts):
     rep.table([("particles", v["estimated"], v["particles"]),
                ("released surface error (m)", pl["chosen"]["surface_error"], v["surface_error"])],
               header=("verified", "planned", "filled"))
-    rep.text(f"tolerance {'met' if v['tolerance_met'] else 'missed'}: released surface error {v['surface_error']:.4g} m "
+    met = "met" if v["tolerance_met"] else "missed"
+    rep.text(f"tolerance {met}: released surface error {v['surface_error']:.4g} m "
              f"against {v['surface_tolerance']:.4g} m", "met" if v["tolerance_met"] else "miss")
     rep.table([(k + 1, r, m) for k, (r, m) in enumerate(zip(plan.radii, mat.masses))],
               header=("layer (type)", "radius (m)", "mass (kg)"))
@@ -171,6 +176,8 @@ def _report(path, obj, filled, record, charts):
     rep.image(d / "drop_plastic.gif", "the plastic drop")
     rep.heading("Measured stiffness (static compression of the filled object)")
     c = record["compress"]
+    if "error" in c:
+        rep.text(f"not measured: {c['error']}", "miss")
     rep.table([("Young modulus from the plates (Pa)", c.get("young_modulus_plates")),
                ("Young modulus from the interior (Pa)", c.get("young_modulus_interior")),
                ("target (Pa)", mat.young), ("Poisson ratio", c.get("poisson")),
