@@ -2,7 +2,7 @@
 
 Orthographic camera of matplotlib's ``elev`` / ``azim`` (degrees), the object framed to fill the
 image; each sphere is cast exactly (depth and normal per pixel), lit by a Lambert and a
-Blinn-Phong term, on a 2x2 supersampled grid averaged down (antialiasing).
+Blinn-Phong term, darkened with depth, on a 2x2 supersampled grid averaged down (antialiasing).
 """
 
 from __future__ import annotations
@@ -124,7 +124,10 @@ def spheres(positions, radii, colors, size=(800, 800), elev: float = 25.0, azim:
         half = (L + [0, 0, 1]) / np.linalg.norm(L + [0, 0, 1])
         diffuse = np.clip(n @ L, 0, 1)[:, None]
         spec = np.clip(n @ half, 0, 1)[:, None] ** 40
-        img[pix] = np.clip(c[ii] * (0.3 + 0.7 * diffuse) + 0.35 * spec, 0, 1)
+        # depth cue: farther spheres darker, so a bore or a pocket reads as one
+        zc = cam[:, 2]
+        near = ((zc[ii] - zc.min()) / max(float(np.ptp(zc)), 1e-300))[:, None]
+        img[pix] = np.clip(c[ii] * (0.3 + 0.7 * diffuse) * (0.45 + 0.55 * near) + 0.35 * spec, 0, 1)
     img = img.reshape(h, S, w, S, 3).mean(axis=(1, 3))
     return img, scale
 

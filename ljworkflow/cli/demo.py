@@ -20,6 +20,8 @@ SHAPES = ("cube-with-holes", "ball")
 #: the plastic drop's step against the recommended one (the builtin's 0.5 lets the thin walls of a
 #: small cube with holes fly apart at impact: "Too many neighbor bins")
 PLASTIC_DT_FACTOR = 0.25
+#: most frames of a drop rendered (PNG and GIF)
+FRAMES = 16
 #: the benchmarks' speed-vs-accuracy charts the report shows, where the source tree has them
 CHARTS = (("plan_pareto.png", "the plans considered: CPU time per simulated second against released surface error"),
           ("fill_targets.png", "fill accuracy and time against size"),
@@ -96,7 +98,11 @@ def demo(out="runs/demo", surface_tolerance=1.5e-3, size=10.0e-3, layers_max=3, 
         atomic_write_text(rd.path / "skin_ids.txt", "\n".join(map(str, ids)) + "\n")
         render.figure5(rd.path / "figure5.png", final, mesh)
         for sub, gif in (("drop", "drop.gif"), ("drop-plastic", "drop_plastic.gif")):
-            render.render_frames(Trajectory(rd.path / sub), rd.path / f"frames_{sub}", gif=rd.path / gif)
+            traj = Trajectory(rd.path / sub)
+            # at most FRAMES frames (each meshed and rendered: 2-3 s), always the last
+            every = -(-len(traj) // FRAMES)
+            render.render_frames(traj, rd.path / f"frames_{sub}", gif=rd.path / gif, size=(480, 480),
+                                 frames=sorted({*range(0, len(traj), every), len(traj) - 1}))
         times["skin_mesh_render"] = time.perf_counter() - t
         record.update(
             plan=planned.to_dict(),
