@@ -5,7 +5,9 @@ At each size (the ball's diameter in one-layer skin diameters: the tolerance is
 ``c x R / size``), every plan considered is filled and released; its surface error is the
 released coverage p99 x its skin radius, its cost the filled count / dt x the measured cost of a
 particle step (ljworkflow.planning).  The issue's targets are judged on the cheapest plan whose
-released error met the tolerance, against the one-layer fill at the same tolerance (``--big``
+released error met the tolerance, against the one-layer fill at the same tolerance (and, where
+that fill missed it, against the count a one-layer model meeting it would need: scaled by the
+cube of error over tolerance, an estimate) (``--big``
 adds 60 diameters, the chosen plan filled only: the others there, the one-layer model included,
 are estimated).
 Writes benchmarks/results/plan_pareto.csv (+ .meta.json) and plan_pareto.png.
@@ -71,9 +73,15 @@ def verdicts(rows_):
                and r["surface_error"] <= r["tolerance"]]
         n1 = one["particles"] or one["estimated"]
         best = min(met, key=lambda r: r["cost_per_simulated_second"]) if met else None
+        # a one-layer fill that missed the tolerance would need its radius smaller by tolerance / error:
+        # its count scaled by the cube of that (an estimate, not a fill)
+        err1 = one["surface_error"]
+        n1_met = n1 * (err1 / one["tolerance"]) ** 3 if err1 and err1 > one["tolerance"] else n1
         out[size] = dict(one_layer=n1, one_layer_from="fill" if one["particles"] else "estimate",
+                         one_layer_error=err1, one_layer_meeting_tolerance=round(n1_met),
                          best=best and dict(layers=best["layers"], thickness=best["thickness"],
-                                            particles=best["particles"], ratio=n1 / best["particles"]))
+                                            particles=best["particles"], error=best["surface_error"],
+                                            ratio=n1 / best["particles"], ratio_met=n1_met / best["particles"]))
     return out
 
 
