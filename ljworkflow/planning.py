@@ -49,6 +49,11 @@ SURFACE_ERROR_PER_RADIUS_2D = {None: 1.95, 1.0: 1.95, 2.0: 1.95}
 THICKNESSES = (1.0, 2.0)
 #: Radius ratio of neighbouring layers.
 RATIO = 2.0
+#: Most layers planned.  A 4-layer fill (skin to kernel radius 1:8) of a ball 35 skin diameters
+#: across stopped in its final relaxation with "Neighbor list overflow, boost neigh_modify one"
+#: (the skin-kernel cutoff, 2.16 x 9 r, holds thousands of skin particles); at 20 diameters its
+#: kernel got no particle.  Beyond 3 layers the plans gained < 1 % particles on every object measured.
+MOST_LAYERS = 3
 #: Particle count model (:func:`particle_estimate`), fitted on the calibration fills (least squares
 #: of the relative error): packing density of a layer relative to close packing, and skin particles
 #: per r_skin^2 of surface of the sheet packed against it.  On those fills the estimate is within
@@ -237,6 +242,10 @@ def plan(shape: G.Shape, surface_tolerance: float, *, layers_max: int = 4, mater
     dim = shape.dimension
     area = surface_measure(shape, dim)
     considered, notes = [], []
+    if layers_max > MOST_LAYERS:
+        notes.append(f"at most {MOST_LAYERS} layers planned (asked {layers_max}): a 4-layer fill overflowed "
+                     "LAMMPS's neighbour list (skin-kernel cutoff 9 skin radii x 2.16)")
+        layers_max = MOST_LAYERS
     per_radius = SURFACE_ERROR_PER_RADIUS if dim == 3 else SURFACE_ERROR_PER_RADIUS_2D
     for thickness in (None, *THICKNESSES):
         rskin = surface_tolerance / per_radius[thickness]

@@ -31,6 +31,10 @@ def test_tolerance_fixes_the_skin_radius_and_inner_radii_double():
     assert p.chosen.cost_per_simulated_second == min(m.cost_per_simulated_second for m in p.considered)
     assert p.chosen.layers.layers > 1 and p.savings > 1.5
     assert p.single_layer.layers.layers == 1
+    # more than MOST_LAYERS is refused with a note (a 4-layer fill overflowed LAMMPS's neighbour list)
+    six = P.plan(shape, 1e-3, layers_max=6)
+    assert max(m.layers.layers for m in six.considered) == P.MOST_LAYERS == 3
+    assert any("at most 3 layers planned" in n for n in six.notes)
 
 
 def test_the_skin_sets_the_time_step_and_eta_c_the_pair_cost():
