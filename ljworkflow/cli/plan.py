@@ -23,7 +23,8 @@ def add_arguments(p):
     p.add_argument("--surface-tolerance", type=float, required=True,
                    help="largest released surface error, m: 99th percentile of the distance from the input surface "
                         "to the nearest particle sphere")
-    p.add_argument("--layers-max", type=int, default=3, help="most layers, kernel included (default 3, at most planning.MOST_LAYERS)")
+    p.add_argument("--layers-max", type=int, default=3,
+                   help="most layers, kernel included (default 3, the most planned)")
     p.add_argument("--mesh-scale", type=float, default=1.0, help="metres per mesh file unit (0.001 for mm)")
     g = p.add_argument_group("material targets (as `ljw targets`; default: E = 3e5 Pa, 12-6, eta_c = 0.02)")
     g.add_argument("--young", type=float, default=None, help="Young modulus, Pa (N/m in 2D; default 3e5)")
