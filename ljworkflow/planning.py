@@ -199,13 +199,8 @@ def particle_estimate(shape: G.Shape, layers: LayerPlan, area: float | None = No
 
 
 def layer_plan(skin_radius: float, layers: int, thickness: float | None, dimension: int = 3) -> LayerPlan:
-    """Radii doubling inwards (RATIO), each layer ``thickness`` of its own diameters deep.
-
-    A hair (1e-9) over: separation depths summed in floating point would otherwise fall a
-    rounding short of LayerPlan's one-diameter least thickness.
-    """
-    return LayerPlan.default(skin_radius, layers, ratio=RATIO, thickness=(thickness or 2.0) * (1 + 1e-9),
-                             dimension=dimension)
+    """Radii doubling inwards (RATIO), each layer ``thickness`` of its own diameters deep."""
+    return LayerPlan.default(skin_radius, layers, ratio=RATIO, thickness=thickness or 2.0, dimension=dimension)
 
 
 def plan(shape: G.Shape, surface_tolerance: float, *, layers_max: int = 4, material: dict | None = None,

@@ -68,7 +68,7 @@ def _shapes(args, S) -> list:
     if S.image_suffix(path):
         labels = args.label or [None]
         if len(labels) == 1:
-            shapes = [(S.image_shape(path, labels[0], args.spacing, scale=args.mesh_scale), args.out)]
+            shapes = [(S.read_shape(path, label=labels[0], spacing=args.spacing, mesh_scale=args.mesh_scale), args.out)]
         else:
             shapes = [(s, Path(args.out) / f"label_{k}")
                       for k, s in S.image_shapes(path, labels, args.spacing, scale=args.mesh_scale).items()]
@@ -84,9 +84,7 @@ def _shapes(args, S) -> list:
     if args.label is not None or args.spacing is not None:
         raise InvalidInput("--label / --spacing", path.name, "for label volumes only (.npy, .nii, .nii.gz, .tif, "
                            ".tiff, .vti)")
-    if path.suffix.lower() in (".toml", ".json"):
-        return [(S.read_shape(path), args.out)]
-    return [(S.load_mesh(path, args.mesh_scale), args.out)]
+    return [(S.read_shape(path, mesh_scale=args.mesh_scale), args.out)]
 
 
 def _fill(args, shape, out) -> int:

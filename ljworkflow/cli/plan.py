@@ -7,15 +7,14 @@ import sys
 from pathlib import Path
 
 from ..errors import InvalidInput
+from .fill import MISSED_EXIT as FILL_MISSED_EXIT  # a verified plan whose fill missed its own figures
+from .targets import add_material_arguments, check_material_arguments
 
 NAME = "plan"
 HELP = ("the cheapest layered model of SHAPE whose released surface stays within a tolerance: layer radii and "
         "depths, eta_c, time step, estimated particles, memory and cost, against one layer; --verify fills it")
 #: Exit code of a verified plan whose released object missed the surface tolerance.
 TOLERANCE_MISSED_EXIT = 4
-#: Exit code of a verified plan that met the tolerance but whose fill missed its own figures
-#: (``ljw fill``'s MISSED_EXIT; ``--accept-missed``: 0).
-FILL_MISSED_EXIT = 3
 
 
 def add_arguments(p):
@@ -26,14 +25,8 @@ def add_arguments(p):
     p.add_argument("--layers-max", type=int, default=3,
                    help="most layers, kernel included (default 3, the most planned)")
     p.add_argument("--mesh-scale", type=float, default=1.0, help="metres per mesh file unit (0.001 for mm)")
-    g = p.add_argument_group("material targets (as `ljw targets`; default: E = 3e5 Pa, 12-6, eta_c = 0.02)")
-    g.add_argument("--young", type=float, default=None, help="Young modulus, Pa (N/m in 2D; default 3e5)")
-    g.add_argument("--eta-c", type=float, default=None, help="cutoff tolerance F(rc)/F_min (default 0.02)")
-    g.add_argument("--n", type=float, help="repulsive exponent (with --m; default 12)")
-    g.add_argument("--m", type=float, help="attractive exponent (with --n; default 6)")
-    g.add_argument("--binding-energy", type=float, help="energy to extract a skin particle, J")
-    g.add_argument("--binding", choices=["surface", "bulk"], default="surface")
-    g.add_argument("--density", type=float, default=1000.0, help="kg/m^3 (kg/m^2 in 2D), default 1000")
+    add_material_arguments(p.add_argument_group("material targets (as `ljw targets`; default: E = 3e5 Pa, 12-6, "
+                                                 "eta_c = 0.02)"))
     p.add_argument("--max-particles", type=int, default=1_000_000, help="plans above this count are infeasible")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--verify", action="store_true", help="fill the chosen plan (into --out) and judge the released "
@@ -49,11 +42,7 @@ def add_arguments(p):
 
 def material_targets(args) -> dict:
     """The ``derive`` keywords of the targets given (12-6 and E = 3e5 Pa where none are)."""
-    if (args.n is None) != (args.m is None):
-        raise InvalidInput("--n/--m", (args.n, args.m), "give both exponents or neither")
-    if args.binding_energy is not None and args.young is not None and args.n is not None:
-        raise InvalidInput("--binding-energy", args.binding_energy,
-                           "use either --n/--m or --binding-energy together with --young")
+    check_material_arguments(args)
     young = 3e5 if args.young is None and args.binding_energy is None else args.young
     # both a modulus and a binding energy with free exponents: derive solves n and m
     solve = args.n is None and young is not None and args.binding_energy is not None
@@ -78,7 +67,7 @@ def run(args) -> int:
     if args.verify and not args.out:
         raise InvalidInput("--out", None, "--verify fills the plan: give the fill's run directory with --out DIR")
     path = Path(args.shape)
-    shape = S.read_shape(path) if path.suffix.lower() in (".toml", ".json") else S.load_mesh(path, args.mesh_scale)
+    shape = S.read_shape(path, mesh_scale=args.mesh_scale)
     planned = planning.plan(shape, args.surface_tolerance, layers_max=args.layers_max,
                             material=material_targets(args), max_particles=args.max_particles)
     out = planned.to_dict()

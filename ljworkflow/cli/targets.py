@@ -11,10 +11,9 @@ NAME = "targets"
 HELP = "map radius, Young modulus, cutoff tolerance, binding energy, density to LJ n-m parameters (SI)"
 
 
-def add_arguments(p):
-    p.add_argument("--potential", default="lj-nm", choices=["lj-nm"], help="pair potential family (default lj-nm)")
-    p.add_argument("--radius", type=float, nargs="+", required=True, metavar="R",
-                   help="particle radius in m (several: one per type, skin first); r0 = 2R for one type")
+def add_material_arguments(p):
+    """The material targets, as every command that derives a material takes them (``ljw targets``,
+    ``ljw plan``)."""
     p.add_argument("--young", type=float, help="Young modulus of the packed solid, Pa (N/m in 2D)")
     p.add_argument("--eta-c", type=float, default=None, help="cutoff tolerance F(rc)/F_min in (0, 1) (default 0.02)")
     p.add_argument("--n", type=float, help="repulsive exponent (with --m)")
@@ -22,8 +21,24 @@ def add_arguments(p):
     p.add_argument("--binding-energy", type=float, help="energy to extract a skin particle, J")
     p.add_argument("--binding", choices=["surface", "bulk"], default="surface",
                    help="where --binding-energy extracts the particle from (default: a close-packed surface)")
-    p.add_argument("--rc", type=float, help="cutoff range of the skin pair, m (with fixed n/m it replaces --eta-c)")
     p.add_argument("--density", type=float, default=1000.0, help="kg/m^3 (kg/m^2 in 2D), default 1000")
+
+
+def check_material_arguments(args):
+    """The combinations of :func:`add_material_arguments`'s options ``derive`` cannot take."""
+    if (args.n is None) != (args.m is None):
+        raise InvalidInput("--n/--m", (args.n, args.m), "give both exponents or neither")
+    if args.n is not None and args.binding_energy is not None and args.young is not None:
+        raise InvalidInput("--binding-energy", args.binding_energy,
+                           "use either --n/--m or --binding-energy together with --young")
+
+
+def add_arguments(p):
+    p.add_argument("--potential", default="lj-nm", choices=["lj-nm"], help="pair potential family (default lj-nm)")
+    p.add_argument("--radius", type=float, nargs="+", required=True, metavar="R",
+                   help="particle radius in m (several: one per type, skin first); r0 = 2R for one type")
+    add_material_arguments(p)
+    p.add_argument("--rc", type=float, help="cutoff range of the skin pair, m (with fixed n/m it replaces --eta-c)")
     p.add_argument("--dimension", type=int, choices=[2, 3], default=3)
     p.add_argument("--force-tolerance", type=float, default=1e-5, help="table force error / |F_min| (default 1e-5)")
     p.add_argument("--table", metavar="PATH", help="also write the LAMMPS pair table file (reduced units)")
@@ -33,11 +48,7 @@ def add_arguments(p):
 def run(args) -> int:
     from ..targets import DEFAULT_ETA_C, derive
 
-    if (args.n is None) != (args.m is None):
-        raise InvalidInput("--n/--m", (args.n, args.m), "give both exponents or neither")
-    if args.n is not None and args.binding_energy is not None and args.young is not None:
-        raise InvalidInput("--binding-energy", args.binding_energy,
-                           "use either --n/--m or --binding-energy together with --young")
+    check_material_arguments(args)
     if args.rc is not None and args.eta_c is not None and args.binding_energy is None:
         raise InvalidInput("--rc", args.rc, "with fixed exponents --rc defines eta_c: give --rc or --eta-c, not both")
     if args.young is None and args.binding_energy is None:

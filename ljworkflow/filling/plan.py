@@ -57,7 +57,7 @@ class LayerPlan:
             raise InvalidInput("depths", d, f"{len(r) - 1} separation depths for {len(r)} layers")
         b = (0.0, *d)
         for k in range(len(d)):
-            if b[k + 1] - b[k] < 2 * r[k]:
+            if b[k + 1] - b[k] < 2 * r[k] * (1 - 1e-9):  # depths summed in floating point: a rounding short
                 raise InvalidInput(f"layer {k} thickness", b[k + 1] - b[k],
                                    f"at least one particle diameter ({2 * r[k]:.4g} m)")
         object.__setattr__(self, "radii", r)

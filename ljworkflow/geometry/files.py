@@ -82,7 +82,7 @@ def _node(d, base_dir: Path, unit: float):
                        "intersect, out, polygon, mesh")
 
 
-def read_shape(path: str | os.PathLike, *, label: int | None = None, spacing=None) -> Shape:
+def read_shape(path: str | os.PathLike, *, label: int | None = None, spacing=None, mesh_scale: float = 1.0) -> Shape:
     """A shape from a mesh file (STL, PLY, OBJ, OFF, ...), a description file (.toml, .json) or a
     label volume (.npy, .nii, .nii.gz, .tif, .tiff, .vti: one label's surface).
 
@@ -93,6 +93,8 @@ def read_shape(path: str | os.PathLike, *, label: int | None = None, spacing=Non
         A label volume's label (default: its one label other than 0).
     spacing : (3,) float, optional
         A label volume's voxel edges, m (required for .npy; see :func:`~ljworkflow.geometry.image.image_shape`).
+    mesh_scale : float
+        Metres per file unit of a mesh (0.001 for mm) or of a .vti (which names no unit).
 
     Returns
     -------
@@ -110,12 +112,12 @@ def read_shape(path: str | os.PathLike, *, label: int | None = None, spacing=Non
     if not path.exists():
         raise InvalidInput("shape file", str(path), "does not exist")
     if image_suffix(path):
-        return image_shape(path, label, spacing)
+        return image_shape(path, label, spacing, scale=mesh_scale)
     if label is not None or spacing is not None:
         raise InvalidInput("label / spacing", (label, spacing), f"for label volumes only ({path.name} is not one)")
     suffix = path.suffix.lower()
     if suffix not in (".toml", ".json"):
-        return load_mesh(path)
+        return load_mesh(path, mesh_scale)
     try:
         if suffix == ".toml":
             doc = tomllib.loads(path.read_text())
