@@ -1,6 +1,6 @@
 """A fill stopped by Ctrl-C says so and loses nothing it claimed: status ``interrupted`` (not
-``failed``), exit 130, a message saying how to go on (a fill keeps no restart files: it is run
-again, into the same directory, without --overwrite)."""
+``failed``), exit 130, a message saying how to go on (a fill keeps no restart files: ``--resume``
+runs it again from its first round in the same directory)."""
 
 from __future__ import annotations
 
@@ -34,13 +34,19 @@ def test_sigint_during_the_growth_leaves_an_interrupted_fill_that_fills_again(tm
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
-    assert "interrupted" in err and "fill again" in err and "restart file" not in err, err
+    assert "interrupted" in err and "--resume" in err and "restart file" not in err, err
     man = read_manifest(out)
-    assert man["status"] == "interrupted" and "fill again" in man["error"], man
+    assert man["status"] == "interrupted" and "--resume" in man["error"], man
     assert read_status(out)["status"] == "interrupted"
     assert not (out / "object.data").exists()  # nothing looks complete
-    # the same directory takes the fill again, no --overwrite needed (a coarser one: quick)
-    again = subprocess.run(_ljw("fill", str(shape), "--radius", "0.003", "--out", str(out), "--quiet",
+    # --resume fills it again into the same directory, saying why from the start (a coarser one: quick)
+    again = subprocess.run(_ljw("fill", str(shape), "--radius", "0.003", "--out", str(out), "--resume",
                                 "--accept-missed"), capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
-    assert read_manifest(out)["status"] == "complete"
+    assert "keeps no restart files" in again.stderr and read_manifest(out)["status"] == "complete"
+    done = subprocess.run(_ljw("fill", str(shape), "--radius", "0.003", "--out", str(out), "--resume",
+                               "--accept-missed"), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0 and "complete already" in done.stdout, done.stderr
+    none = subprocess.run(_ljw("fill", str(shape), "--radius", "0.003", "--out", str(tmp_path / "none"),
+                               "--resume"), capture_output=True, text=True, timeout=300)
+    assert none.returncode == 2 and "holds no fill to resume" in none.stderr

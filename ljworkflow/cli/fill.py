@@ -36,6 +36,9 @@ def add_arguments(p):
     p.add_argument("--max-particles", type=int, default=None, help="refuse fills estimated above this count")
     p.add_argument("--force", action="store_true", help="fill even above --max-particles")
     p.add_argument("--overwrite", action="store_true", help="replace a complete run directory")
+    p.add_argument("--resume", action="store_true", help="continue the interrupted or failed fill in --out: a fill "
+                   "keeps no restart files, so it starts again from its first round there (a complete one is left "
+                   "as it is)")
     p.add_argument("--np", type=int, default=None,
                    help="MPI ranks of the final relaxation and of the sweeps of layers of 20k particles or more "
                         "(default: every core from 20k particles, else 1)")
@@ -90,7 +93,21 @@ def _shapes(args, S) -> list:
 def _fill(args, shape, out) -> int:
     """Fill one shape into ``out``, report it; the exit code."""
     from .. import fill as F
-    from ..rundir import missed_figures
+    from ..rundir import acceptance_of, missed_figures, read_manifest, read_status
+
+    if args.resume:
+        status = read_status(out).get("status") if (Path(out) / "manifest.json").exists() else None
+        if status is None or read_manifest(out).get("kind") != "fill":
+            raise InvalidInput("--resume", str(out), "holds no fill to resume: run without --resume")
+        if status == "complete":
+            missed = acceptance_of(read_manifest(out)).get("missed", [])
+            print(f"ljw fill: {out} is complete already ({'accepted' if not missed else 'not accepted'}); "
+                  "nothing to resume")
+            return 0 if not missed or args.accept_missed else MISSED_EXIT
+        if status == "running":
+            raise InvalidInput("--resume", str(out), "its fill is still running (`ljw status` says which process)")
+        print(f"ljw fill: the fill in {out} was {status}; a fill keeps no restart files (its growth lives in one "
+              "LAMMPS instance), so it starts again from its first round", file=sys.stderr)
 
     res = F.fill(shape, args.radius, args.layers, args.method, out=out, seed=args.seed,
                  max_particles=args.max_particles or F.MAX_PARTICLES, force=args.force, overwrite=args.overwrite,

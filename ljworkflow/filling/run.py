@@ -299,7 +299,7 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
                       accepted=not missed, missed=missed)
     except (KeyboardInterrupt, RunInterrupted) as exc:
         # a fill keeps no restart files: what it grew is in grown.data at best, and it starts again
-        again = f"fill again into {rd.path} (an interrupted directory is reused without --overwrite)"
+        again = f"`ljw fill ... --out {rd.path} --resume` fills it again from its first round"
         rd.set_status("interrupted", error=f"interrupted by a signal ({exc or type(exc).__name__}); {again}")
         raise RunInterrupted(f"fill in {rd.path} interrupted ({exc or type(exc).__name__}); {again}") from exc
     except BaseException as exc:
