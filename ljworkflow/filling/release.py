@@ -66,7 +66,8 @@ def release(rd: RunDirectory, held: ParticleModel, material) -> ParticleModel:
     r0_min = min(q.r0 for _, _, q in material.reduced_pairs)
     deck = render("fill_release.lmp.j2", title="ljworkflow fill: the object released from its walls",
                   scales=material.scales, dimension=dimension, boundary="m m m" if dimension == 3 else "m m p",
-                  tables=tab, neighbor_skin=0.3 * r0_min, source=RELEASE_SOURCE, output=RELEASED, thermo_every=200)
+                  tables=tab, neighbor_skin=0.3 * r0_min, source=RELEASE_SOURCE, output=RELEASED, thermo_every=200,
+                  dt=material.dt / material.scales.time)  # a default scene's step
     atomic_write_text(rd.file(RELEASE_DECK), deck)
     with Simulation(rd.path, log="log.release.lammps") as sim:
         sim.file(RELEASE_DECK)
