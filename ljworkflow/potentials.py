@@ -32,15 +32,23 @@ from .errors import InvalidInput
 MIN_EXPONENT_GAP = 1e-6
 
 
+def _number(name: str, value) -> float:
+    """``value`` as a float, else :class:`InvalidInput` naming ``name`` (not a bare TypeError)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise InvalidInput(name, value, "must be a number") from None
+
+
 def _positive(name: str, value: float) -> float:
-    value = float(value)
+    value = _number(name, value)
     if not (math.isfinite(value) and value > 0):
         raise InvalidInput(name, value, "must be a finite number > 0")
     return value
 
 
 def _eta(eta_c: float) -> float:
-    eta_c = float(eta_c)
+    eta_c = _number("eta_c", eta_c)
     if not (0.0 < eta_c < 1.0):
         raise InvalidInput("eta_c", eta_c, "the cutoff tolerance F(rc)/F_min must lie in (0, 1): "
                            "eta_c -> 1 puts rc on the force minimum, eta_c -> 0 moves it to infinity")
@@ -220,8 +228,8 @@ class Morse(_Pair):
 class Murrell(_Pair):
     """Murrell (eq. 7): ``Phi = -D (1 + a1 s + a2 s^2 + a3 s^3) exp(-mu s)``, ``s = r - r0``.
 
-    ``r0`` is a minimum only if ``a1 = mu`` (``Phi'(r0) = D (mu - a1)``); the default does
-    that.  Other coefficients may give several extrema (the paper's "unstable equilibrium
+    ``r0`` is a minimum only if ``a1 = mu`` (``Phi'(r0) = D (mu - a1)``; the default does
+    that) and ``a2 < mu^2 / 2`` (then ``Phi''(r0) = D (mu^2 - 2 a2) > 0``).  Other coefficients may give several extrema (the paper's "unstable equilibrium
     states"): :attr:`r_fmin` is then the first force minimum beyond the energy minimum.
     """
 
@@ -235,10 +243,17 @@ class Murrell(_Pair):
     def __post_init__(self):
         for k in ("D", "r0", "mu"):
             object.__setattr__(self, k, _positive(k, getattr(self, k)))
-        if self.a1 is None:
-            object.__setattr__(self, "a1", self.mu)
+        object.__setattr__(self, "a1", self.mu if self.a1 is None else _number("Murrell.a1", self.a1))
+        for k in ("a2", "a3"):
+            v = _number(f"Murrell.{k}", getattr(self, k))
+            if not math.isfinite(v):
+                raise InvalidInput(f"Murrell.{k}", v, "must be a finite number")
+            object.__setattr__(self, k, v)
         if not math.isclose(self.a1, self.mu, rel_tol=1e-12):
             raise InvalidInput("Murrell.a1", self.a1, f"must equal mu = {self.mu} so that r0 is the energy minimum")
+        if not self.a2 < self.mu**2 / 2:  # found by tests/test_properties_potentials.py
+            raise InvalidInput("Murrell.a2", self.a2, f"must be below mu^2/2 = {self.mu**2 / 2:.6g}: the curvature "
+                               "Phi''(r0) = D (mu^2 - 2 a2) must be > 0 for r0 to be the energy minimum")
 
     def _parts(self, r):
         s = np.asarray(r, dtype=float) - self.r0
