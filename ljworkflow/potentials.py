@@ -32,7 +32,7 @@ from .errors import InvalidInput
 MIN_EXPONENT_GAP = 1e-6
 
 
-def _number(name: str, value) -> float:
+def as_float(name: str, value) -> float:
     """``value`` as a float, else :class:`InvalidInput` naming ``name`` (not a bare TypeError)."""
     try:
         return float(value)
@@ -41,14 +41,14 @@ def _number(name: str, value) -> float:
 
 
 def _positive(name: str, value: float) -> float:
-    value = _number(name, value)
+    value = as_float(name, value)
     if not (math.isfinite(value) and value > 0):
         raise InvalidInput(name, value, "must be a finite number > 0")
     return value
 
 
 def _eta(eta_c: float) -> float:
-    eta_c = _number("eta_c", eta_c)
+    eta_c = as_float("eta_c", eta_c)
     if not (0.0 < eta_c < 1.0):
         raise InvalidInput("eta_c", eta_c, "the cutoff tolerance F(rc)/F_min must lie in (0, 1): "
                            "eta_c -> 1 puts rc on the force minimum, eta_c -> 0 moves it to infinity")
@@ -243,9 +243,9 @@ class Murrell(_Pair):
     def __post_init__(self):
         for k in ("D", "r0", "mu"):
             object.__setattr__(self, k, _positive(k, getattr(self, k)))
-        object.__setattr__(self, "a1", self.mu if self.a1 is None else _number("Murrell.a1", self.a1))
+        object.__setattr__(self, "a1", self.mu if self.a1 is None else as_float("Murrell.a1", self.a1))
         for k in ("a2", "a3"):
-            v = _number(f"Murrell.{k}", getattr(self, k))
+            v = as_float(f"Murrell.{k}", getattr(self, k))
             if not math.isfinite(v):
                 raise InvalidInput(f"Murrell.{k}", v, "must be a finite number")
             object.__setattr__(self, k, v)

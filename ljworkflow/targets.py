@@ -31,7 +31,7 @@ from scipy.optimize import brentq
 
 from . import lattice
 from .errors import InfeasibleTargets, InvalidInput
-from .potentials import LJnm
+from .potentials import LJnm, as_float
 from .units import Scales
 
 #: Default tolerance F(rc)/F_min: 12-6 cut at 2.35 sigma (2.09 r0), first four fcc shells.
@@ -252,6 +252,15 @@ def time_step(pairs, masses, factor: float = TIME_STEP_FACTOR) -> float:
     return factor / stiffest_pair(pairs, masses)[0]
 
 
+def _refuse_eta_c(eta_c: float, n: float, m: float):
+    """Raise :class:`InfeasibleTargets` for an ``eta_c`` above :data:`MAX_ETA_C`, with the cutoffs of LJ n-m."""
+    u = LJnm(1.0, 1.0, n, m)
+    raise InfeasibleTargets(f"eta_c = {eta_c:.3g} cuts the force at {100 * eta_c:.0f}% of its strongest "
+                            f"attraction (rc = {u.cutoff(eta_c):.3f} r0, force minimum at {u.r_fmin:.3f} r0): "
+                            f"bonds snap with a force jump; lower eta_c to at most {MAX_ETA_C} "
+                            f"(rc = {u.cutoff(MAX_ETA_C):.3f} r0)")
+
+
 def derive(radii, *, young: float | None = None, eta_c: float = DEFAULT_ETA_C, n: float | None = None,
            m: float | None = None, binding_energy: float | None = None, binding: str = "surface",
            rc: float | None = None, density: float = 1000.0, dimension: int = 3,
@@ -271,24 +280,35 @@ def derive(radii, *, young: float | None = None, eta_c: float = DEFAULT_ETA_C, n
         of an fcc (3D) or hexagonal (2D) packing at its zero-pressure spacing ``a_ii``, so a filled
         object weighs density x volume (``Material.masses``, kg)
     """
-    r = np.atleast_1d(np.asarray(radii, dtype=float))
+    try:
+        r = np.atleast_1d(np.asarray(radii, dtype=float))
+    except (TypeError, ValueError):
+        r = np.array([np.nan])
     if r.ndim != 1 or not len(r) or not np.all(np.isfinite(r)) or np.any(r <= 0):
         raise InvalidInput("radii", radii, "one or more finite radii > 0 in metres")
     if np.any(np.diff(r) <= 0):
         raise InvalidInput("radii", tuple(r), "strictly increasing: type 1 is the skin (smallest), the last the kernel")
-    if dimension not in (2, 3):
+    if dimension not in (2, 3) or isinstance(dimension, bool):
         raise InvalidInput("dimension", dimension, "must be 2 or 3")
+    density = as_float("density", density)
     if not (math.isfinite(density) and density > 0):
         raise InvalidInput("density", density, "kg/m^3 (kg/m^2 in 2D), > 0")
     if binding not in ("surface", "bulk"):
         raise InvalidInput("binding", binding, "surface or bulk")
     if modulus not in ("vrh", "100"):
         raise InvalidInput("modulus", modulus, "vrh or 100")
+    young, binding_energy, rc = (None if v is None else as_float(name, v) for name, v in
+                                 (("young", young), ("binding_energy", binding_energy), ("rc", rc)))
     for name, v in (("young", young), ("binding_energy", binding_energy), ("rc", rc)):
         if v is not None and not (math.isfinite(v) and v > 0):
             raise InvalidInput(name, v, "must be a finite SI value > 0")
     if (n is None) != (m is None):
         raise InvalidInput("n, m", (n, m), "give both exponents or neither")
+    eta_c = as_float("eta_c", eta_c)
+    if not 0 < eta_c < 1:
+        raise InvalidInput("eta_c", eta_c, "the cutoff tolerance F(rc)/F_min must lie in (0, 1)")
+    if eta_c > MAX_ETA_C and (rc is None or n is None):  # refused before the exponent search (~1 s)
+        _refuse_eta_c(eta_c, 12.0 if n is None else n, 6.0 if m is None else m)
     r0_11 = 2.0 * float(r[0])
     rc_red = None if rc is None else rc / r0_11
     if rc_red is not None and rc_red <= 1.0:
@@ -312,14 +332,8 @@ def derive(radii, *, young: float | None = None, eta_c: float = DEFAULT_ETA_C, n
                                     f"{u.r_fmin * r0_11:.4g} m of LJ {n:g}-{m:g}: raise rc by "
                                     f"{(u.r_fmin * r0_11 - rc) * 1.01:.3g} m at least")
         eta_c = float(u.force(rc_red) / u.f_min)
-    if not 0 < eta_c < 1:
-        raise InvalidInput("eta_c", eta_c, "the cutoff tolerance F(rc)/F_min must lie in (0, 1)")
-    if eta_c > MAX_ETA_C:
-        u = LJnm(1.0, 1.0, n, m)
-        raise InfeasibleTargets(f"eta_c = {eta_c:.3g} cuts the force at {100 * eta_c:.0f}% of its strongest "
-                                f"attraction (rc = {u.cutoff(eta_c):.3f} r0, force minimum at {u.r_fmin:.3f} r0): "
-                                f"bonds snap with a force jump; lower eta_c to at most {MAX_ETA_C} "
-                                f"(rc = {u.cutoff(MAX_ETA_C):.3f} r0)")
+    if eta_c > MAX_ETA_C * (1 + 1e-9):  # an rc made at MAX_ETA_C reads back 1e-10 above it
+        _refuse_eta_c(eta_c, n, m)
     props = reduced_properties(n, m, eta_c, dimension, binding)
     if props["neighbours"] > MAX_NEIGHBOURS:
         base = reduced_properties(12.0, 6.0, DEFAULT_ETA_C, dimension)["neighbours"]
