@@ -43,7 +43,7 @@ from scipy.optimize import brentq
 from .errors import InvalidInput
 from .engine import render
 from .native import build
-from .potentials import LJnm, PairwiseFriction, sigma_at_minimum
+from .potentials import LJnm, PairwiseFriction, as_float, sigma_at_minimum
 from .rundir import atomic_write_text
 from .units import fmt
 
@@ -148,11 +148,26 @@ def _smallest_n(potential, inner, rc, style, tol):
     return max(hi, N_MIN)
 
 
-def choose_table(sections, tol: float = DEFAULT_FORCE_TOLERANCE) -> tuple[str, int, float]:
-    """Cheapest (style, N, error) with force error <= tol for every (potential, inner, rc) section."""
-    tol = float(tol)
+def _tolerance(tol) -> float:
+    """``tol`` as a float in (0, 1), else :class:`InvalidInput` naming ``force_tolerance``."""
+    tol = as_float("force_tolerance", tol)
     if not (0 < tol < 1):
         raise InvalidInput("force_tolerance", tol, "relative force error in (0, 1), e.g. 1e-5")
+    return tol
+
+
+def _barrier(barrier) -> float:
+    """``barrier`` as a finite float > 0, else :class:`InvalidInput` naming it."""
+    barrier = as_float("barrier", barrier)
+    if not (math.isfinite(barrier) and barrier > 0):
+        raise InvalidInput("barrier", barrier, f"binding energies above the minimum at the inner limit, finite "
+                           f"and > 0 (default {INNER_BARRIER:g})")
+    return barrier
+
+
+def choose_table(sections, tol: float = DEFAULT_FORCE_TOLERANCE) -> tuple[str, int, float]:
+    """Cheapest (style, N, error) with force error <= tol for every (potential, inner, rc) section."""
+    tol = _tolerance(tol)
     best = None
     for style in ("spline", "linear"):
         if best is not None:  # skip a style whose predicted N (error ~ N^-2 or N^-4) already costs more
@@ -283,6 +298,7 @@ def write_table_file(path, pots, tol: float = DEFAULT_FORCE_TOLERANCE, native: b
     plugin, not a table, beside ``path``; ``barrier`` sets the inner limit (:func:`inner_limit`).
     """
     path = Path(path)
+    tol, barrier = _tolerance(tol), _barrier(barrier)
     if style == "plugin":
         plugin = _plugin_tables(path, pots, tol, native, length_scale, energy_scale, barrier, n)
         if plugin is not None:
@@ -294,8 +310,8 @@ def write_table_file(path, pots, tol: float = DEFAULT_FORCE_TOLERANCE, native: b
     if style is None:
         style, n, err = choose_table([(p, s.inner, s.rc) for p, s in zip(plist, secs)], tol)
     else:
-        if style not in ("linear", "spline") or int(n) < 2:
-            raise InvalidInput("style, n", (style, n), "linear or spline, N >= 2")
+        if style not in ("linear", "spline") or not isinstance(n, (int, np.integer)) or n < 2:
+            raise InvalidInput("style, n", (style, n), "linear or spline, and an integer N >= 2")
         n = int(n)
         err = max(force_error(p, s.inner, s.rc, n, style) for p, s in zip(plist, secs))
     lines = [f"# ljworkflow pair table: {len(secs)} section(s), RSQ spacing, N = {n}, {style} interpolation",
