@@ -24,20 +24,13 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from .checks import as_float
 from .errors import InvalidInput
 
 #: Smallest relative exponent gap (n - m) / m accepted: below it eq. 5's 1/(n - m) prefactor
 #: cancels catastrophically in double precision (the potential tends to a finite limit, but
 #: the formula loses ~ -log10(gap) digits).
 MIN_EXPONENT_GAP = 1e-6
-
-
-def as_float(name: str, value) -> float:
-    """``value`` as a float, else :class:`InvalidInput` naming ``name`` (not a bare TypeError)."""
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise InvalidInput(name, value, "must be a number") from None
 
 
 def _positive(name: str, value: float) -> float:

@@ -23,6 +23,7 @@ import math
 import numpy as np
 from scipy import ndimage
 
+from .checks import as_float
 from .errors import InvalidInput
 from .particles import ParticleModel, ball_measure, particle_arrays
 
@@ -93,10 +94,14 @@ def default_voxel(radii: np.ndarray) -> float:
 def boundary_voxels(particles, radii=None, voxel: float | None = None, max_cavity: float | None = None,
                     dimension: int | None = None):
     """Both passes of §5.1; returns (grid, marked, boundary) with boolean voxel arrays of ``grid.shape``."""
+    if dimension not in (None, 2, 3):
+        raise InvalidInput("dimension", dimension, "2 or 3 (default: the model's, or the positions' width)")
     pos, rad, _, dim = particle_arrays(particles, radii, dimension)
-    voxel = default_voxel(rad) if voxel is None else float(voxel)
+    voxel = default_voxel(rad) if voxel is None else as_float("voxel", voxel)
     if not (math.isfinite(voxel) and voxel > 0):
         raise InvalidInput("voxel", voxel, "must be a finite length > 0 (default: the smallest radius)")
+    if max_cavity is not None and not as_float("max_cavity", max_cavity) >= 0:  # NaN too
+        raise InvalidInput("max_cavity", max_cavity, "a volume (length^D) >= 0; inf: every enclosed pocket is a void")
     grid = _Grid(pos, rad, voxel)
     marked = np.zeros(math.prod(grid.shape), dtype=bool)
     for _, vox, _ in grid.touches():
@@ -132,7 +137,7 @@ def skin_mask(particles, radii=None, voxel: float | None = None, max_cavity: flo
         the paper's literal wording)
     Returns (n,) bool, True for skin particles.
     """
-    if not (share >= 0.0):
+    if not (as_float("share", share) >= 0.0):
         raise InvalidInput("share", share, "must be >= 0 voxel sides (inf: any contact)")
     grid, _, boundary = boundary_voxels(particles, radii, voxel, max_cavity, dimension)
     flat = boundary.ravel()

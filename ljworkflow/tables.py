@@ -40,10 +40,11 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
+from .checks import as_float
 from .errors import InvalidInput
 from .engine import render
 from .native import build
-from .potentials import LJnm, PairwiseFriction, as_float, sigma_at_minimum
+from .potentials import LJnm, PairwiseFriction, sigma_at_minimum
 from .rundir import atomic_write_text
 from .units import fmt
 

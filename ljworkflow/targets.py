@@ -30,8 +30,9 @@ import numpy as np
 from scipy.optimize import brentq
 
 from . import lattice
+from .checks import as_float
 from .errors import InfeasibleTargets, InvalidInput
-from .potentials import LJnm, as_float
+from .potentials import LJnm
 from .units import Scales
 
 #: Default tolerance F(rc)/F_min: 12-6 cut at 2.35 sigma (2.09 r0), first four fcc shells.
