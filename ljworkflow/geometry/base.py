@@ -86,7 +86,7 @@ class Shape:
         """
         q = as_points(points)
         d = self.dimension
-        e = eps * (float(np.linalg.norm(np.subtract(*self.bounds)[:d])) or 1.0)
+        e = eps * extent(self)
         g = np.zeros_like(q)
         for k in range(d):
             dp = np.zeros(3)
@@ -181,6 +181,24 @@ class Shape:
         once (a depth field of 4e5 nodes)."""
         g = DepthField(self, grid_spacing(self))
         return float(g.values.max())
+
+
+def extent(shape: Shape) -> float:
+    """The shape's length scale: the diagonal of its bounds over the axes where they are finite
+    (1 where none is), so a half space or an infinite cylinder gets finite steps and tolerances
+    (an infinite diagonal made every central-difference gradient NaN and project a no-op).
+
+    Parameters
+    ----------
+    shape : Shape
+
+    Returns
+    -------
+    float
+        > 0.
+    """
+    diagonal = np.subtract(*shape.bounds)[:shape.dimension]
+    return float(np.linalg.norm(diagonal[np.isfinite(diagonal)])) or 1.0
 
 
 def _qmc_volume(shape: Shape, m: int = 17) -> float:
@@ -561,8 +579,7 @@ def project(shape: Shape, points: np.ndarray, level: float = 0.0, steps: int = 3
         The moved points (a copy), finite where ``points`` are.
     """
     p = as_points(points).copy()
-    d = shape.dimension
-    scale = float(np.linalg.norm(np.subtract(*shape.bounds)[:d])) or 1.0
+    scale = extent(shape)
     act = np.arange(len(p))
     res, g = shape.depth_and_gradient(p, eps) if depths is None else (np.asarray(depths, dtype=float), None)
     res = res - level

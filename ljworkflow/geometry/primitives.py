@@ -450,6 +450,10 @@ class Prism(CSG):
 class Plane(CSG):
     """Half space on the side the normal points to (LAMMPS ``plane``).
 
+    ``normal`` is the plane's vector (LAMMPS's and the shape files' word), so the
+    :meth:`Shape.normal` query is not a method here: the exact :meth:`gradient` (that vector
+    everywhere) stands for it, and :func:`project` never needs the fallback.
+
     Parameters
     ----------
     point : (3,) float
@@ -472,6 +476,9 @@ class Plane(CSG):
 
     def depth(self, points):
         return (as_points(points) - self.point) @ np.array(self.normal)
+
+    def gradient(self, points, eps=1e-6):
+        return np.broadcast_to(np.array(self.normal), as_points(points).shape).copy()
 
     @property
     def bounds(self):
