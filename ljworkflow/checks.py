@@ -3,6 +3,10 @@
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
+
 from .errors import InvalidInput
 
 
@@ -24,3 +28,29 @@ def as_float(name: str, value) -> float:
         return float(value)
     except (TypeError, ValueError):
         raise InvalidInput(name, value, "must be a number") from None
+
+
+def finite(name: str, value, allowed: str = "must be a finite number") -> float:
+    """``value`` as a finite float, else :class:`InvalidInput` naming ``name`` with ``allowed``."""
+    v = as_float(name, value)
+    if not math.isfinite(v):
+        raise InvalidInput(name, value, allowed)
+    return v
+
+
+def positive(name: str, value, allowed: str = "must be a finite number > 0") -> float:
+    """``value`` as a finite float > 0, else :class:`InvalidInput` naming ``name`` with ``allowed``."""
+    v = as_float(name, value)
+    if not (math.isfinite(v) and v > 0):
+        raise InvalidInput(name, value, allowed)
+    return v
+
+
+def integer(name: str, value, minimum: int, allowed: str | None = None) -> int:
+    """``value`` as an int >= ``minimum`` (an integral float is taken), else :class:`InvalidInput`."""
+    ok = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+    if not ok and isinstance(value, (float, np.floating)) and float(value).is_integer():
+        value, ok = int(value), True
+    if not ok or value < minimum:
+        raise InvalidInput(name, value, allowed or f"an integer >= {minimum}")
+    return int(value)

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from . import engine, lattice
+from .checks import as_float, finite, integer, positive
 from .errors import InvalidInput, LammpsError, UnderResolved, UnstableSimulation
 from .particles import ParticleModel, ball_measure, write_data
 from . import tables
@@ -99,10 +100,14 @@ def measure_moduli(material: Material, directory, *, cells: int = 5, strain: flo
     any sample that is not a Bravais lattice).  The pair style is the material's
     (``write_tables``; ``native=False`` forces the table even for 12-6).
     """
+    if not (0 < as_float("strain", strain) < 0.05):
+        raise InvalidInput("strain", strain, "a small strain in (0, 0.05), e.g. 1e-5")
+    cells = integer("cells", cells, 1, "unit cells per axis, an integer >= 1 (default 5)")
+    perturb = finite("perturb", perturb, "a random displacement >= 0 in reduced lengths")
+    if perturb < 0:
+        raise InvalidInput("perturb", perturb, "a random displacement >= 0 in reduced lengths")
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    if not (0 < strain < 0.05):
-        raise InvalidInput("strain", strain, "a small strain in (0, 0.05), e.g. 1e-5")
     dim = material.dimension
     mat1 = material if data_file else _single_type(material)
     tb = write_tables(mat1, directory, force_tolerance=force_tolerance, native=native)
@@ -213,10 +218,16 @@ def interior_sample(model: ParticleModel, material: Material, directory, *, edge
     material's Young modulus and no pair is below the table's inner limit; otherwise
     :class:`~ljworkflow.errors.UnstableSimulation` says which.
     """
+    for name, v in (("edge", edge), ("margin", margin)):
+        if v is not None:
+            positive(name, v, "a finite length > 0 in metres (default: see the docstring)")
+    positive("stress_tolerance", stress_tolerance, "a fraction of the Young modulus > 0, e.g. 1e-4")
+    relax_iterations = integer("relax_iterations", relax_iterations, 1)
+    relax_rounds = integer("relax_rounds", relax_rounds, 1)
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     dim, sc = material.dimension, material.scales
-    k = int(model.types.max()) if type is None else int(type)
+    k = int(model.types.max()) if type is None else integer("type", type, 1)
     p = material.pair(k, k).reduced(sc)  # reduced units from here
     pot, rc = p.potential, p.rc
     a = material.extras["spacing_over_r0"] * pot.r0
@@ -311,8 +322,7 @@ def interior_sample(model: ParticleModel, material: Material, directory, *, edge
 
 def scale_epsilon(material: Material, factor: float) -> Material:
     """``material`` with every epsilon times ``factor`` (geometry, masses unchanged; dt follows)."""
-    if not (math.isfinite(factor) and factor > 0):
-        raise InvalidInput("factor", factor, "a finite epsilon scale factor > 0")
+    factor = positive("factor", factor, "a finite epsilon scale factor > 0")
     pairs = tuple((i, j, PairParams(p.epsilon * factor, p.r0, p.n, p.m, p.rc)) for i, j, p in material.pairs)
     sc = replace(material.scales, energy=material.scales.energy * factor)
     young = None if material.young is None else material.young * factor
@@ -328,9 +338,8 @@ def calibrate(material: Material, directory, target: float | None = None, modulu
     Forces are linear in epsilon at fixed geometry, so one measurement fixes the factor;
     returns the calibrated material and the measurement it came from.
     """
-    target = material.young if target is None else float(target)
-    if target is None or not target > 0:
-        raise InvalidInput("target", target, "a Young modulus > 0 (Pa, N/m in 2D)")
+    target = positive("target", material.young if target is None else target,
+                      "a finite Young modulus > 0 (Pa, N/m in 2D); the material has none: give one")
     meas = measure_moduli(material, directory, **measure)
     got = meas.moduli()["young" if modulus == "vrh" else "young_100"]
     cal = scale_epsilon(material, target / got)
@@ -351,6 +360,9 @@ def measure_time_step(material: Material, directory, factors=(0.05, 0.1, 0.2, 0.
     = std(E) per particle, both in units of kT; unstable runs are those the energy guard or
     LAMMPS stops (non-finite energy, lost atoms) or whose energy grows by more than 10 kT.
     """
+    factors = [positive("factors", c, "time-step factors C > 0 of dt = C / omega_max") for c in factors]
+    temperature = positive("temperature", temperature, "kT > 0 in units of the (1,1) binding energy, e.g. 0.1")
+    steps, cells = integer("steps", steps, 1), integer("cells", cells, 1)
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     mat1 = material if data_file else _single_type(material)

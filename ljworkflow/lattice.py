@@ -28,6 +28,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.optimize import brentq
 
+from .checks import integer, positive
 from .errors import InfeasibleTargets, InvalidInput
 
 PACKINGS = {"fcc": 3, "hex": 2}
@@ -62,6 +63,8 @@ def points(packing: str, spacing: float, cells: int) -> np.ndarray:
         for hex (i-major).
     """
     _check(packing)
+    spacing = _spacing(spacing)
+    cells = integer("cells", cells, 0)
     if packing == "fcc":
         a = spacing * math.sqrt(2)
         basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]]) * a
@@ -72,6 +75,16 @@ def points(packing: str, spacing: float, cells: int) -> np.ndarray:
     i, j = np.meshgrid(k, k, indexing="ij")
     return np.column_stack([(i + 0.5 * j).ravel() * spacing, (j * math.sqrt(3) / 2).ravel() * spacing,
                             np.zeros(i.size)])
+
+
+def _cutoff(rc) -> float:
+    """``rc`` as a finite float > 0, else :class:`InvalidInput`."""
+    return positive("rc", rc, "the cutoff, a finite distance > 0 in the potential's length unit")
+
+
+def _spacing(spacing) -> float:
+    """``spacing`` as a finite float > 0, else :class:`InvalidInput`."""
+    return positive("spacing", spacing, "the nearest-neighbour distance, finite and > 0")
 
 
 def _check(packing: str) -> int:
@@ -108,6 +121,7 @@ def neighbour_vectors(packing: str, rmax: float) -> np.ndarray:
 def volume_per_particle(packing: str, spacing: float) -> float:
     """Volume (3D) or area (2D) per particle at nearest-neighbour distance ``spacing``."""
     _check(packing)
+    spacing = _spacing(spacing)
     return spacing**3 / math.sqrt(2.0) if packing == "fcc" else math.sqrt(3.0) / 2.0 * spacing**2
 
 
@@ -124,7 +138,7 @@ def equilibrium_spacing(potential, rc: float, packing: str = "fcc") -> float:
     defined: move ``eta_c`` a little).
     """
     _check(packing)
-    r0 = potential.r0
+    r0, rc = potential.r0, _cutoff(rc)
     if rc <= r0:
         raise InfeasibleTargets(f"cutoff rc = {rc:.6g} is not beyond r0 = {r0:.6g}: no bonds; raise rc "
                                 "(lower eta_c)")
@@ -245,8 +259,8 @@ _VOIGT2 = [(0, 0), (1, 1), (0, 1)]
 
 def elastic_constants(potential, rc: float, packing: str = "fcc", spacing: float | None = None) -> Elastic:
     """Born elastic constants at the zero-pressure spacing (or at ``spacing``, then not stress-free)."""
-    dim = _check(packing)
-    a = equilibrium_spacing(potential, rc, packing) if spacing is None else float(spacing)
+    dim, rc = _check(packing), _cutoff(rc)
+    a = equilibrium_spacing(potential, rc, packing) if spacing is None else _spacing(spacing)
     vec = neighbour_vectors(packing, rc / a + 1e-9) * a
     d = np.linalg.norm(vec, axis=1)
     keep = d < rc
@@ -275,7 +289,8 @@ def extraction_energy(potential, rc: float, packing: str = "fcc", site: str = "b
     zero-pressure spacing unless ``spacing`` is given.  Units of the potential.
     """
     _check(packing)
-    a = equilibrium_spacing(potential, rc, packing) if spacing is None else float(spacing)
+    rc = _cutoff(rc)
+    a = equilibrium_spacing(potential, rc, packing) if spacing is None else _spacing(spacing)
     vec = neighbour_vectors(packing, rc / a + 1e-9) * a
     d = np.linalg.norm(vec, axis=1)
     if site == "bulk":

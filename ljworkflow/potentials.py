@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-from .checks import as_float
+from .checks import as_float, finite, positive
 from .errors import InvalidInput
 
 #: Smallest relative exponent gap (n - m) / m accepted: below it eq. 5's 1/(n - m) prefactor
@@ -33,11 +33,6 @@ from .errors import InvalidInput
 MIN_EXPONENT_GAP = 1e-6
 
 
-def _positive(name: str, value: float) -> float:
-    value = as_float(name, value)
-    if not (math.isfinite(value) and value > 0):
-        raise InvalidInput(name, value, "must be a finite number > 0")
-    return value
 
 
 def _eta(eta_c: float) -> float:
@@ -100,6 +95,8 @@ RMIN_OVER_SIGMA = {"lj93": (2 / 5) ** (1 / 6), "lj126": 2 ** (1 / 6), "lj1043": 
 
 def sigma_at_minimum(r_min: float, style: str = "lj126") -> float:
     """sigma of a ``style`` wall or pair whose minimum (the contact) lies at ``r_min``, same units."""
+    if style not in RMIN_OVER_SIGMA:
+        raise InvalidInput("style", style, f"one of {', '.join(RMIN_OVER_SIGMA)}")
     return r_min / RMIN_OVER_SIGMA[style]
 
 
@@ -118,8 +115,8 @@ class LJnm(_Pair):
     m: float = 6.0
 
     def __post_init__(self):
-        eps, r0 = _positive("epsilon", self.epsilon), _positive("r0", self.r0)
-        n, m = _positive("n", self.n), _positive("m", self.m)
+        eps, r0 = positive("epsilon", self.epsilon), positive("r0", self.r0)
+        n, m = positive("n", self.n), positive("m", self.m)
         if not n > m:
             raise InvalidInput("n, m", (n, m), "the repulsive exponent n must exceed the attractive m")
         if (n - m) / m < MIN_EXPONENT_GAP:
@@ -174,10 +171,13 @@ class LJnm(_Pair):
 
         A two-particle estimate only; the bulk modulus of a packing is in :mod:`ljworkflow.lattice`.
         """
+        if dimension not in (1, 2, 3):
+            raise InvalidInput("dimension", dimension, "1, 2 or 3")
         return self.stiffness * self.r0 ** (2 - int(dimension))
 
     def scaled(self, length: float = 1.0, energy: float = 1.0) -> "LJnm":
         """The same potential in units where one length is ``length`` and one energy ``energy``."""
+        length, energy = positive("length", length), positive("energy", energy)
         return LJnm(self.epsilon / energy, self.r0 / length, self.n, self.m)
 
     @property
@@ -195,7 +195,7 @@ class Morse(_Pair):
 
     def __post_init__(self):
         for k in ("D", "r0", "mu"):
-            object.__setattr__(self, k, _positive(k, getattr(self, k)))
+            object.__setattr__(self, k, positive(k, getattr(self, k)))
 
     def energy(self, r):
         e = np.exp(-self.mu * (np.asarray(r, dtype=float) - self.r0))
@@ -214,6 +214,7 @@ class Morse(_Pair):
         return self.r0 + math.log(2.0) / self.mu
 
     def scaled(self, length: float = 1.0, energy: float = 1.0) -> "Morse":
+        length, energy = positive("length", length), positive("energy", energy)
         return Morse(self.D / energy, self.r0 / length, self.mu * length)
 
 
@@ -235,13 +236,10 @@ class Murrell(_Pair):
 
     def __post_init__(self):
         for k in ("D", "r0", "mu"):
-            object.__setattr__(self, k, _positive(k, getattr(self, k)))
+            object.__setattr__(self, k, positive(k, getattr(self, k)))
         object.__setattr__(self, "a1", self.mu if self.a1 is None else as_float("Murrell.a1", self.a1))
         for k in ("a2", "a3"):
-            v = as_float(f"Murrell.{k}", getattr(self, k))
-            if not math.isfinite(v):
-                raise InvalidInput(f"Murrell.{k}", v, "must be a finite number")
-            object.__setattr__(self, k, v)
+            object.__setattr__(self, k, finite(f"Murrell.{k}", getattr(self, k)))
         if not math.isclose(self.a1, self.mu, rel_tol=1e-12):
             raise InvalidInput("Murrell.a1", self.a1, f"must equal mu = {self.mu} so that r0 is the energy minimum")
         if not self.a2 < self.mu**2 / 2:  # found by tests/test_properties_potentials.py
@@ -279,6 +277,7 @@ class Murrell(_Pair):
         return brentq(self.dforce, r[i], r[i + 1], xtol=1e-15 * self.r0)
 
     def scaled(self, length: float = 1.0, energy: float = 1.0) -> "Murrell":
+        length, energy = positive("length", length), positive("energy", energy)
         return Murrell(self.D / energy, self.r0 / length, self.mu * length, self.a1 * length,
                        self.a2 * length**2, self.a3 * length**3)
 
@@ -297,7 +296,7 @@ class Spring:
 
     def __post_init__(self):
         for name in ("k", "r0"):
-            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+            object.__setattr__(self, name, positive(name, getattr(self, name)))
 
     def energy(self, r):
         return 0.5 * self.k * (np.asarray(r, dtype=float) - self.r0) ** 2
@@ -319,7 +318,7 @@ class Spring:
     @classmethod
     def from_modulus(cls, young: float, r0: float, dimension: int = 3) -> "Spring":
         """Corrected eq. 12: ``k = E r0^(D-2)``."""
-        return cls(_positive("young", young) * r0 ** (int(dimension) - 2), r0)
+        return cls(positive("young", young) * r0 ** (int(dimension) - 2), r0)
 
 
 @dataclass(frozen=True)
@@ -335,7 +334,7 @@ class PairwiseFriction:
     k_d: float
 
     def __post_init__(self):
-        object.__setattr__(self, "k_d", _positive("k_d", self.k_d))
+        object.__setattr__(self, "k_d", positive("k_d", self.k_d))
 
     def force(self, rvec, vvec):
         """rvec, vvec : (n, 3) float -> (n, 3) float friction force on particle i."""

@@ -40,7 +40,7 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.optimize import brentq
 
-from .checks import as_float
+from .checks import as_float, integer
 from .errors import InvalidInput
 from .engine import render
 from .native import build
@@ -311,9 +311,9 @@ def write_table_file(path, pots, tol: float = DEFAULT_FORCE_TOLERANCE, native: b
     if style is None:
         style, n, err = choose_table([(p, s.inner, s.rc) for p, s in zip(plist, secs)], tol)
     else:
-        if style not in ("linear", "spline") or not isinstance(n, (int, np.integer)) or n < 2:
+        if style not in ("linear", "spline"):
             raise InvalidInput("style, n", (style, n), "linear or spline, and an integer N >= 2")
-        n = int(n)
+        n = integer("style, n", n, 2, "linear or spline, and an integer N >= 2")
         err = max(force_error(p, s.inner, s.rc, n, style) for p, s in zip(plist, secs))
     lines = [f"# ljworkflow pair table: {len(secs)} section(s), RSQ spacing, N = {n}, {style} interpolation",
              f"# force error <= {err:.3g} |F_min| over [{ERROR_FROM} r0, rc); energy shifted to 0 at rc",

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from . import lattice
-from .checks import as_float
+from .checks import as_float, positive
 from .errors import InfeasibleTargets, InvalidInput
 from .potentials import LJnm
 from .units import Scales
@@ -232,6 +232,8 @@ def pair_frequency(stiffness: float, m_i: float, m_j: float) -> float:
     ``mu = m_i m_j / (m_i + m_j)`` on a spring ``k``, so ``omega = sqrt(k / mu)``; for equal masses
     ``sqrt(2 k / m)``, sqrt(2) above a spring holding one particle to a fixed point.
     """
+    stiffness = positive("stiffness", stiffness, "a pair curvature k > 0 (the minimum of a bound pair)")
+    m_i, m_j = positive("mass", m_i, "a particle mass > 0 (kg)"), positive("mass", m_j, "a particle mass > 0 (kg)")
     return math.sqrt(stiffness * (m_i + m_j) / (m_i * m_j))
 
 
@@ -250,6 +252,8 @@ def stiffest_pair(pairs, masses, stiffness: float = 1.0) -> tuple[float, float]:
 def time_step(pairs, masses, factor: float = TIME_STEP_FACTOR) -> float:
     """``dt = factor / omega_max``, SI seconds; ``omega_max`` of :func:`stiffest_pair`, whose pair
     curvature at the minimum is ``k_ij = n m eps / r0^2``."""
+    factor = positive("factor", factor, f"the time-step factor C of dt = C / omega_max, > 0 (default "
+                      f"{TIME_STEP_FACTOR:.4g})")
     return factor / stiffest_pair(pairs, masses)[0]
 
 

@@ -19,6 +19,8 @@ import numpy as np
 from scipy import ndimage
 from skimage import measure
 
+from ..checks import finite, integer, positive
+from ..errors import InvalidInput
 from .points import as_points, in_threads, quasi_random
 
 
@@ -225,6 +227,11 @@ class Offset(Shape):
     base: Shape
     d: float
 
+    def __post_init__(self):
+        if not isinstance(self.base, Shape):
+            raise InvalidInput("offset base", type(self.base).__name__, "a Shape")
+        object.__setattr__(self, "d", finite("offset d", self.d, "a finite depth (negative: a dilation)"))
+
     @property
     def dimension(self):
         """The base's."""
@@ -371,7 +378,13 @@ class DepthField(Shape):
     pad: float = 0.0
 
     def __post_init__(self):
+        self.spacing = positive("spacing", self.spacing, "a finite node spacing > 0, the shape's length unit")
+        self.pad = finite("pad", self.pad, "a finite length >= 0")
+        if self.pad < 0:
+            raise InvalidInput("pad", self.pad, "a finite length >= 0")
         lo, hi = self.shape.bounds
+        if not np.all(np.isfinite(lo)) or not np.all(np.isfinite(hi)):
+            raise InvalidInput("shape", type(self.shape).__name__, "a bounded shape (a depth field is a finite grid)")
         d = self.shape.dimension
         h = self.spacing
         pad = max(self.pad, 2 * h)
@@ -579,6 +592,7 @@ def project(shape: Shape, points: np.ndarray, level: float = 0.0, steps: int = 3
         The moved points (a copy), finite where ``points`` are.
     """
     p = as_points(points).copy()
+    level, steps = finite("level", level, "a finite depth"), integer("steps", steps, 0)
     scale = extent(shape)
     act = np.arange(len(p))
     res, g = shape.depth_and_gradient(p, eps) if depths is None else (np.asarray(depths, dtype=float), None)

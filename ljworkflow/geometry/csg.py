@@ -140,6 +140,10 @@ class Complement(CSG):
 
     shape: CSG
 
+    def __post_init__(self):
+        if not isinstance(self.shape, CSG):
+            raise InvalidInput("complement", type(self.shape).__name__, "a CSG shape (LAMMPS region)")
+
     def depth(self, points):
         return -self.shape.depth(points)
 
@@ -188,7 +192,11 @@ class Union(CSG):
     def __post_init__(self):
         object.__setattr__(self, "shapes", tuple(self.shapes))
         if len(self.shapes) < 1:
-            raise InvalidInput("union", self.shapes, "at least one shape")
+            raise InvalidInput(self._style, self.shapes, "at least one shape")
+        for s in self.shapes:
+            if not isinstance(s, CSG):
+                raise InvalidInput(self._style, type(s).__name__, "CSG shapes only (LAMMPS regions: primitives, "
+                                   "union, intersect, complement); a mesh or polygon cannot be a region")
 
     def depth(self, points):
         return np.max([s.depth(points) for s in self.shapes], axis=0)

@@ -11,7 +11,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from .._runtime import cores
-from ..errors import NonFinitePoints
+from ..errors import InvalidInput, NonFinitePoints
 from ..particles import ball_measure  # noqa: F401 - one definition, re-exported with the geometry
 
 
@@ -28,6 +28,8 @@ def as_points(points) -> np.ndarray:
     (n, 3) float
     """
     p = np.asarray(points, dtype=float)
+    if p.size % 3 or (p.size and p.shape[-1] != 3):
+        raise InvalidInput("points", f"shape {p.shape}", "(n, 3) float: x, y, z per row (z = 0 in 2D)")
     return p.reshape(-1, 3)
 
 

@@ -94,6 +94,10 @@ class Polygon(Shape):
                 x = segs[i[0], 0]
                 raise InvalidInput("polygon", f"segments {i[0]} and {j[0]} cross near {x.tolist()}",
                                    "rings must not cross themselves or each other")
+        for what, ring in zip(("polygon outer ring", *(f"polygon hole {k}" for k in range(len(self.holes)))),
+                              self.rings):
+            if _shoelace(ring) == 0:
+                raise InvalidInput(what, ring.tolist(), "a ring enclosing an area: not all its points on one line")
         from matplotlib.path import Path as MPath  # heavy: see the module docstring
 
         for k, h in enumerate(self.holes):

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..checks import as_float, finite, positive
 from ..errors import InvalidInput
 from .csg import CSG, Complement, Empty, Intersect
 from .points import as_points, ball_measure, row_norm
@@ -35,7 +36,10 @@ _AX = {"x": 0, "y": 1, "z": 2}
 
 def _check_vec(name, v, n=3):
     """``v`` as a tuple of ``n`` finite floats, else :class:`InvalidInput` naming ``name``."""
-    a = np.asarray(v, dtype=float).reshape(-1)
+    try:
+        a = np.asarray(v, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        a = np.full(n + 1, np.nan)
     if a.shape != (n,) or not np.all(np.isfinite(a)):
         raise InvalidInput(name, v, f"{n} finite numbers")
     return tuple(float(x) for x in a)
@@ -51,9 +55,19 @@ def _check_box(what, lo, hi):
 
 def _check_pos(name, v):
     """``v`` as a finite positive float, else :class:`InvalidInput` naming ``name``."""
-    if not (math.isfinite(v) and v > 0):
-        raise InvalidInput(name, v, "a finite positive length")
-    return float(v)
+    return positive(name, v, "a finite positive length")
+
+
+def _check_axis(what, axis):
+    """``axis`` one of x, y, z, else :class:`InvalidInput` naming ``what``."""
+    if not (isinstance(axis, str) and axis in _AX):
+        raise InvalidInput(f"{what} axis", axis, "one of x, y, z")
+    return axis
+
+
+def _offset(d):
+    """An offset depth as a finite float (a NaN made an Empty shape silently)."""
+    return finite("offset d", d, "a finite depth (negative: a dilation)")
 
 
 @dataclass(frozen=True)
@@ -92,6 +106,7 @@ class Sphere(CSG):
         return ball_measure(self.radius, 3)
 
     def offset(self, d):
+        d = _offset(d)
         return Sphere(self.center, self.radius - d) if self.radius - d > 0 else Empty()
 
     def scaled(self, f):
@@ -140,6 +155,7 @@ class Block(CSG):
         return True  # inward; dilation (d < 0) is a box instead of a rounded box
 
     def offset(self, d):
+        d = _offset(d)
         lo, hi = np.add(self.lo, d), np.subtract(self.hi, d)
         return Block(tuple(lo), tuple(hi)) if np.all(hi > lo) else Empty()
 
@@ -180,12 +196,14 @@ class Cylinder(CSG):
     _style = "cylinder"
 
     def __post_init__(self):
-        if self.axis not in _AX:
-            raise InvalidInput("cylinder axis", self.axis, "one of x, y, z")
+        _check_axis("cylinder", self.axis)
         object.__setattr__(self, "center", _check_vec("cylinder center", self.center, 2))
         object.__setattr__(self, "radius", _check_pos("cylinder radius", self.radius))
-        if not self.hi > self.lo:
-            raise InvalidInput("cylinder lo/hi", (self.lo, self.hi), "hi must exceed lo")
+        lo, hi = as_float("cylinder lo", self.lo), as_float("cylinder hi", self.hi)
+        if not hi > lo:
+            raise InvalidInput("cylinder lo/hi", (self.lo, self.hi), "hi must exceed lo (either may be infinite)")
+        object.__setattr__(self, "lo", lo)
+        object.__setattr__(self, "hi", hi)
 
     def depth(self, points):
         rho, a = _axial(as_points(points), self.axis, self.center)
@@ -222,6 +240,7 @@ class Cylinder(CSG):
         return math.isinf(self.lo) and math.isinf(self.hi)
 
     def offset(self, d):
+        d = _offset(d)
         r = self.radius - d
         lo, hi = self.lo + d, self.hi - d
         return Cylinder(self.axis, self.center, r, lo, hi) if r > 0 and hi > lo else Empty()
@@ -258,12 +277,15 @@ class Cone(CSG):
     _style = "cone"
 
     def __post_init__(self):
-        if self.axis not in _AX:
-            raise InvalidInput("cone axis", self.axis, "one of x, y, z")
+        _check_axis("cone", self.axis)
         object.__setattr__(self, "center", _check_vec("cone center", self.center, 2))
-        if min(self.radlo, self.radhi) < 0 or max(self.radlo, self.radhi) <= 0 or not self.hi > self.lo:
+        vals = [finite(f"cone {k}", getattr(self, k), "a finite number") for k in ("radlo", "radhi", "lo", "hi")]
+        rl, rh, lo, hi = vals
+        if min(rl, rh) < 0 or max(rl, rh) <= 0 or not hi > lo:
             raise InvalidInput("cone", (self.radlo, self.radhi, self.lo, self.hi),
                                "radii >= 0 (not both 0) and hi > lo, finite")
+        for k, v in zip(("radlo", "radhi", "lo", "hi"), vals):
+            object.__setattr__(self, k, v)
 
     def depth(self, points):
         # exact capped-cone distance (Quilez), in the (radial, axial) half plane
@@ -291,6 +313,7 @@ class Cone(CSG):
 
     def offset(self, d):
         # the lateral line moves inward by d along its normal: radius drops by d / cos(phi)
+        d = _offset(d)
         length = self.hi - self.lo
         slope = (self.radhi - self.radlo) / length
         shift = d * math.sqrt(1 + slope**2)
@@ -360,6 +383,7 @@ class Ellipsoid(CSG):
         return False
 
     def offset(self, d):
+        d = _offset(d)
         a = np.subtract(self.axes, d)
         return Ellipsoid(self.center, tuple(a)) if np.all(a > 0) else Empty()
 
@@ -429,6 +453,7 @@ class Prism(CSG):
         return float(abs(np.linalg.det(self.edges)))
 
     def offset(self, d):
+        d = _offset(d)
         e = self.edges
         vol = abs(np.linalg.det(e))
         h = np.array([vol / np.linalg.norm(np.cross(e[(i + 1) % 3], e[(i + 2) % 3])) for i in range(3)])
@@ -485,6 +510,7 @@ class Plane(CSG):
         return np.array([[-np.inf] * 3, [np.inf] * 3])
 
     def offset(self, d):
+        d = _offset(d)
         return Plane(tuple(np.add(self.point, np.multiply(self.normal, d))), self.normal)
 
     def scaled(self, f):
