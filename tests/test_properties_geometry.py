@@ -213,6 +213,12 @@ def test_project_onto_a_depth_field_never_makes_a_non_finite_point(fields, name,
         assert np.all(np.isfinite(g))
         d = field.depth(out)
         assert not np.isnan(d).any()  # -inf beyond the grid is the documented outside; NaN never
+    # the interpolation keeps its stated bound sqrt(D) x the shape's, inside the grid
+    q = p + data.draw(st.sampled_from([1e-6, 1e-3, 0.3])) * field.spacing * np.array([0.6, -0.48, 0.64])
+    dp, dq = field.depth(p), field.depth(q)
+    both = np.isfinite(dp) & np.isfinite(dq)
+    moved = np.linalg.norm(q - p, axis=1)
+    assert np.all(np.abs(dq[both] - dp[both]) <= field.lipschitz * moved[both] * (1 + 1e-9) + 1e-12 * _size(field))
 
 
 @examples(60)
