@@ -5,8 +5,8 @@ position and vacancies, cut to a random ball or box.  The voxel method's grid is
 packing's bounding box, so the skin is exactly invariant under any permutation of the particles,
 any translation and any rotation mapping the grid onto itself (a cyclic exchange of the axes);
 under a general rotation it is invariant up to the grid: the particles whose skin label flips
-are all within two spacings of particles that are skin both ways, and at most a quarter
-of the skin.  A particle whose lattice neighbourhood out to
+are all within two spacings of particles that are skin both ways (on a crystal: the outer layer
+stays skin, the layer below may join it).  A particle whose lattice neighbourhood out to
 ENCLOSED radii is complete is never skin.
 """
 
@@ -93,7 +93,24 @@ def test_skin_under_a_general_rotation_changes_only_next_to_the_surface_layer(pa
     # every particle whose label the grid changes is within two spacings of one that is skin both ways
     d, _ = skin.query(pos[flipped])
     assert np.all(d <= 4.0 * r), (len(flipped), d.max() / r if len(d) else 0)
-    assert len(flipped) <= 0.25 * mask.sum()
+
+
+def test_a_rotated_crystal_keeps_its_whole_outer_layer_as_skin():
+    """Found exploring the rotation property (1500 examples): a perfect fcc cube turned off the
+    grid gains up to 26 % more skin, all of it the layer just below the faces (one spacing from the
+    skin: voxels reach it through the (100) hollows).  The outer layer itself is never lost:
+    recall 1 at every rotation, precision 0.85-0.99 (aligned: 588 of 592)."""
+    sites = _lattice(3, 9)
+    pos = sites[np.all(np.abs(sites) <= 10, axis=1)]
+    outer = np.abs(pos).max(axis=1) > 9.89
+    aligned = skin_mask(pos, 1.0)
+    assert (aligned & outer).sum() == outer.sum() == 588 and aligned.sum() == 592
+    for seed in range(8):
+        turned = skin_mask(Rotation.random(random_state=seed).apply(pos), 1.0)
+        assert (turned & outer).sum() == outer.sum()  # recall 1
+        assert (turned & outer).sum() / turned.sum() >= 0.85
+        extra = turned & ~outer
+        assert np.all(cKDTree(pos[outer]).query(pos[extra])[0] <= 2.0 + 1e-9)  # the layer just below
 
 
 @examples(15)
