@@ -70,6 +70,22 @@ CASES = [
     ("points", lambda: G.project(SPHERE, np.ones((2, 6)))),
     ("level", lambda: G.project(SPHERE, np.ones((2, 3)), level=nan)),
     ("steps", lambda: G.project(SPHERE, np.ones((2, 3)), steps=-1)),
+    # sampling, resolution, meshes (a zero spacing looped without end in boundary_points; a
+    # negative n a numpy ValueError; a zero mesh scale a TypeError, a negative one mirrored the mesh)
+    ("spacing", lambda: G.boundary_points(SPHERE, 0.0)),
+    ("spacing", lambda: G.boundary_points(SPHERE, nan)),
+    ("spacing", lambda: G.surface_samples(SPHERE, 10, spacing=0.0)),
+    ("n", lambda: G.surface_samples(SPHERE, -1)),
+    ("n", lambda: G.surface_samples(SPHERE, "a")),
+    ("spacing", lambda: G.polyline_points([np.array([[0, 0], [1, 0.0]])], 0.0)),
+    ("min_distance", lambda: G.thin(np.zeros((3, 3)), nan)),
+    ("min_distance", lambda: G.thin(np.zeros((3, 3)), -1.0)),
+    ("radius", lambda: G.under_resolved(SPHERE, 0.0)),
+    ("radius", lambda: G.probe_spacing(SPHERE, -1.0)),
+    ("scale", lambda: G.load_mesh("never-read.stl", scale=0.0)),
+    ("scale", lambda: G.load_mesh("never-read.stl", scale=-1e-3)),
+    ("scale", lambda: G.load_mesh("never-read.stl", scale="mm")),
+    ("gap_tolerance", lambda: G.check_mesh(None, gap_tolerance=nan)),
     # lattice (zero, NaN, negative spacings returned degenerate or NaN lattices)
     ("spacing", lambda: lattice.points("fcc", 0.0, 2)),
     ("spacing", lambda: lattice.points("fcc", nan, 2)),

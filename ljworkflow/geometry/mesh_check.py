@@ -15,6 +15,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from ..checks import finite, positive
 from ..errors import InvalidInput, MeshDefect
 from .mesh import Mesh
 from .points import quasi_random
@@ -47,6 +48,9 @@ def check_mesh(mesh, gap_tolerance: float | None = None, name: str = "mesh") -> 
     """
     import trimesh  # heavy: see the module docstring
 
+    gap_rule = "a finite length >= 0 (default 1e-6 of the bounding diagonal)"
+    if gap_tolerance is not None and not finite("gap_tolerance", gap_tolerance, gap_rule) >= 0:
+        raise InvalidInput("gap_tolerance", gap_tolerance, gap_rule)
     if mesh is None or len(getattr(mesh, "faces", [])) == 0:
         raise MeshDefect(f"{name}: empty (no triangles). Fix: export the closed surface as STL/PLY/OBJ/OFF")
     v = np.asarray(mesh.vertices)
@@ -398,6 +402,7 @@ def load_mesh(path: str | os.PathLike, scale: float = 1.0, gap_tolerance: float 
     """
     import trimesh  # heavy: see the module docstring
 
+    positive("scale", scale, "metres per file unit, finite and > 0 (e.g. 0.001 for a file in mm)")
     path = Path(path)
     if not path.exists():
         raise InvalidInput("mesh file", str(path), "does not exist")

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
+from ..checks import positive
 from .base import DepthField, Shape, grid_spacing
 from .mesh import Mesh
 
@@ -24,6 +25,7 @@ def probe_spacing(shape: Shape, radius: float) -> float:
     -------
     float
     """
+    positive("radius", radius, "a finite particle radius > 0, the shape's unit")
     cap = grid_spacing(shape, max_points=5e5 if isinstance(shape, Mesh) else 1e6)
     return max(min(radius / 2, max(radius / 4, grid_spacing(shape))), cap)
 
@@ -87,6 +89,9 @@ def under_resolved(shape: Shape, radius: float, spacing: float | None = None,
     -------
     list of UnderResolvedRegion
     """
+    positive("radius", radius, "a finite particle radius > 0, the shape's unit")
+    if spacing is not None:
+        positive("spacing", spacing, "a finite grid spacing > 0, the shape's unit")
     f = field_ or DepthField(shape, spacing or probe_spacing(shape, radius), pad=3 * radius)
     h = f.spacing
     out = []

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..checks import finite, integer, positive
+from ..errors import InvalidInput
 from .base import DepthField, Shape, base_and_level, grid_spacing, project
 from .mesh import Mesh
 from .points import kd_tree
@@ -30,6 +32,10 @@ def polyline_points(lines, spacing, rng=None, count=None):
     (k, 3) float
         z = 0.
     """
+    if count is None:
+        positive("spacing", spacing, "a finite arc length > 0 (or give count)")
+    else:
+        integer("count", count, 0)
     segs = np.concatenate([np.stack([l[:-1], l[1:]], 1) if np.allclose(l[0], l[-1]) else
                            np.stack([l, np.roll(l, -1, 0)], 1)[:-1] for l in lines])
     return _segment_points(segs, spacing, rng, count)
@@ -68,6 +74,9 @@ def surface_samples(shape: Shape, n: int, seed: int = 0, spacing: float | None =
     (n, 3) float
         Fewer (none) only where the depth field finds no surface.
     """
+    integer("n", n, 0, "a number of samples >= 0")
+    if spacing is not None:
+        positive("spacing", spacing, "a finite grid spacing > 0, the shape's unit")
     rng = np.random.default_rng(seed)
     base, level = base_and_level(shape)
     if level == 0 and isinstance(base, Mesh):
@@ -107,6 +116,7 @@ def boundary_points(shape: Shape, spacing: float, seed: int = 0) -> np.ndarray:
     -------
     (n, 3) float
     """
+    positive("spacing", spacing, "a finite wall-particle spacing > 0, the shape's unit")
     base, level = base_and_level(shape)
     if base.dimension == 2:
         if level == 0 and isinstance(base, Polygon):
@@ -141,6 +151,7 @@ def subdivided_vertices(surface, spacing: float, seed: int = 0) -> np.ndarray:
     """
     import trimesh  # heavy: see the module docstring
 
+    positive("spacing", spacing, "a finite edge length > 0, the surface's unit")
     v, _ = trimesh.remesh.subdivide_to_size(surface.vertices, surface.faces, max_edge=spacing, max_iter=30)
     return v[thin(v, 0.6 * spacing, seed)]
 
@@ -165,6 +176,8 @@ def thin(points: np.ndarray, min_distance: float, seed: int = 0, priority: np.nd
     (k,) int64
         Sorted.
     """
+    if not finite("min_distance", min_distance, "a finite distance >= 0") >= 0:
+        raise InvalidInput("min_distance", min_distance, "a finite distance >= 0")
     n = len(points)
     if n == 0:
         return np.zeros(0, dtype=np.int64)
