@@ -19,6 +19,8 @@ import numpy as np
 from scipy import ndimage
 from skimage import measure
 
+from ..checks import finite, integer, positive
+from ..errors import InvalidInput
 from .points import as_points, in_threads, quasi_random
 
 
@@ -86,7 +88,7 @@ class Shape:
         """
         q = as_points(points)
         d = self.dimension
-        e = eps * (float(np.linalg.norm(np.subtract(*self.bounds)[:d])) or 1.0)
+        e = eps * extent(self)
         g = np.zeros_like(q)
         for k in range(d):
             dp = np.zeros(3)
@@ -183,6 +185,24 @@ class Shape:
         return float(g.values.max())
 
 
+def extent(shape: Shape) -> float:
+    """The shape's length scale: the diagonal of its bounds over the axes where they are finite
+    (1 where none is), so a half space or an infinite cylinder gets finite steps and tolerances
+    (an infinite diagonal made every central-difference gradient NaN and project a no-op).
+
+    Parameters
+    ----------
+    shape : Shape
+
+    Returns
+    -------
+    float
+        > 0.
+    """
+    diagonal = np.subtract(*shape.bounds)[:shape.dimension]
+    return float(np.linalg.norm(diagonal[np.isfinite(diagonal)])) or 1.0
+
+
 def _qmc_volume(shape: Shape, m: int = 17) -> float:
     """Volume (area in 2D) of ``shape``: the fraction of 2**m quasi-random points of its bounds inside."""
     lo, hi = shape.bounds
@@ -206,6 +226,11 @@ class Offset(Shape):
 
     base: Shape
     d: float
+
+    def __post_init__(self):
+        if not isinstance(self.base, Shape):
+            raise InvalidInput("offset base", type(self.base).__name__, "a Shape")
+        object.__setattr__(self, "d", finite("offset d", self.d, "a finite depth (negative: a dilation)"))
 
     @property
     def dimension(self):
@@ -353,7 +378,13 @@ class DepthField(Shape):
     pad: float = 0.0
 
     def __post_init__(self):
+        self.spacing = positive("spacing", self.spacing, "a finite node spacing > 0, the shape's length unit")
+        self.pad = finite("pad", self.pad, "a finite length >= 0")
+        if self.pad < 0:
+            raise InvalidInput("pad", self.pad, "a finite length >= 0")
         lo, hi = self.shape.bounds
+        if not np.all(np.isfinite(lo)) or not np.all(np.isfinite(hi)):
+            raise InvalidInput("shape", type(self.shape).__name__, "a bounded shape (a depth field is a finite grid)")
         d = self.shape.dimension
         h = self.spacing
         pad = max(self.pad, 2 * h)
@@ -561,8 +592,8 @@ def project(shape: Shape, points: np.ndarray, level: float = 0.0, steps: int = 3
         The moved points (a copy), finite where ``points`` are.
     """
     p = as_points(points).copy()
-    d = shape.dimension
-    scale = float(np.linalg.norm(np.subtract(*shape.bounds)[:d])) or 1.0
+    level, steps = finite("level", level, "a finite depth"), integer("steps", steps, 0)
+    scale = extent(shape)
     act = np.arange(len(p))
     res, g = shape.depth_and_gradient(p, eps) if depths is None else (np.asarray(depths, dtype=float), None)
     res = res - level
