@@ -138,11 +138,12 @@ class RunDirectory:
     def manifest(self) -> dict:
         return read_manifest(self.path) if (self.path / MANIFEST).exists() else {}
 
-    def update(self, drop=(), **fields) -> dict:
+    def update(self, removed=(), /, **fields) -> dict:
         """Merge ``fields`` into the manifest (nested dicts merged one level), remove the keys in
-        ``drop``, and write it atomically."""
+        ``removed`` (positional only: a field may be named anything, a demo's ``drop`` too), and
+        write it atomically."""
         m = self.manifest
-        for k in drop:
+        for k in removed:
             m.pop(k, None)
         for k, v in fields.items():
             if isinstance(v, dict) and isinstance(m.get(k), dict):
@@ -165,13 +166,13 @@ class RunDirectory:
         if status not in STATUSES:
             raise ValueError(f"status must be one of {STATUSES}")
         extra = {"pid": os.getpid(), "host": socket.gethostname()} if status == "running" else {}
-        drop = ()
+        removed = ()
         if status in ("running", "complete") and "error" not in fields:
             # a resumed job that ends well is not shown with the error it was resumed from
             last = self.manifest.get("error")
             if last:
-                extra["previous_error"], drop = last, ("error",)
-        m = self.update(drop, status=status, **extra, **fields)
+                extra["previous_error"], removed = last, ("error",)
+        m = self.update(removed, status=status, **extra, **fields)
         if status == "running":
             self._reserve()
         elif status != "prepared":

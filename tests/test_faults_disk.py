@@ -72,3 +72,13 @@ def test_the_reserve_lives_while_the_job_runs(tmp_path, monkeypatch):
     monkeypatch.setattr(rundir, "atomic_write_json", real)
     rd.set_status("complete")
     assert not (rd.path / RESERVE).exists() and read_manifest(rd.path)["step"] == 5
+
+
+def test_a_field_may_have_any_name_even_drop(tmp_path):
+    """The demo records its drop scene as ``drop``: the manifest's merge must not take it for its
+    own argument (it did: a TypeError at the end of ``ljw demo``)."""
+    rd = RunDirectory.create(tmp_path / "d")
+    rd.set_status("failed", error="disk full")
+    m = rd.set_status("complete", drop={"elastic": 1}, removed=[2])
+    assert m["drop"] == {"elastic": 1} and m["removed"] == [2] and "error" not in m
+    assert read_manifest(tmp_path / "d")["previous_error"] == "disk full"

@@ -17,8 +17,8 @@ from ljworkflow import shapes as S
 from ljworkflow.errors import InvalidInput
 from ljworkflow import geometry as G
 from ljworkflow import lattice
-from ljworkflow.filling.release import (RELEASE_TARGETS, RELEASE_VOLUME_TOLERANCE, SHAPE_TARGETS, release_figures,
-                                        released_shape, released_volume, rigid_alignment, sharp_edged)
+from ljworkflow.filling.release import (RELEASE_TARGETS, RELEASE_VOLUME_TOLERANCE, SHAPE_TARGETS, best_fill, next_offset,
+                                        release_figures, released_shape, released_volume, rigid_alignment, sharp_edged)
 from ljworkflow.particles import ParticleModel, read_data
 
 R = 1e-3
@@ -139,3 +139,21 @@ def test_the_correction_says_where_it_does_not_go(tmp_path):
         F.fill(square, R, out=tmp_path / "p", progress=False, release_corrections=1)
     with pytest.raises(InvalidInput, match="whole number"):
         F.fill(_blob(5 * R), R, out=tmp_path / "b", progress=False, release_corrections=-1)
+
+
+def test_the_correction_brackets_a_step_in_the_volume_and_keeps_the_nearest():
+    """The released volume moves in steps with the offset (a lattice fill gains sites a shell at a
+    time): once one fill fell short and one overshot, the next offset lies between them; before
+    that the missing volume over the area; the fill kept is the one nearest the input's volume."""
+    scale = 1e-3  # volume over area, m
+    tried = [dict(offset=0.0, volume_ratio=0.94)]
+    assert next_offset(tried, scale) == pytest.approx(0.06e-3, rel=1e-12)
+    tried.append(dict(offset=0.06e-3, volume_ratio=0.96))
+    assert next_offset(tried, scale) == pytest.approx(0.10e-3, rel=1e-12)
+    tried.append(dict(offset=0.10e-3, volume_ratio=1.03))
+    # regula falsi between 0.96 (at 0.06 mm) and 1.03 (at 0.10 mm): 4/7 of the way
+    assert next_offset(tried, scale) == pytest.approx(0.06e-3 + 0.04e-3 * 4 / 7, rel=1e-12)
+    tried.append(dict(offset=0.083e-3, volume_ratio=0.985))
+    assert 0.083e-3 < next_offset(tried, scale) < 0.10e-3  # the bracket narrowed from below
+    assert best_fill(tried) is tried[-1]
+    assert best_fill(tried[:3]) is tried[2] and best_fill(tried[:2]) is tried[1]  # 1.03 is nearer 1 than 0.96

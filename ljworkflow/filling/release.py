@@ -77,6 +77,43 @@ def release(rd: RunDirectory, held: ParticleModel, material) -> ParticleModel:
     return read_data(rd.file(RELEASED), velocities=False, dimension=dimension)
 
 
+def next_offset(tried: list[dict], scale: float) -> float:
+    """The outward offset of the input surface to fill against next, from the fills tried so far.
+
+    The released volume grows with the offset in steps (a lattice fill gains a shell of sites at a
+    time: on a 540-particle ellipsoid, offsets of 0, 0.17 r and 0.29 r gave 0.939, 0.959 and 1.028
+    of the input's volume), so a fixed-point step can jump over the target.  Once one fill fell
+    short and one overshot, the next offset interpolates between the two nearest the target
+    (regula falsi); before that, the offset grows by the missing volume over the input's area.
+
+    Parameters
+    ----------
+    tried : list of dict
+        ``offset`` (m, outward) and ``volume_ratio`` (released over input) of each fill so far.
+    scale : float
+        The input's volume over its area, m.
+
+    Returns
+    -------
+    float
+        The next offset, m.
+    """
+    below = [t for t in tried if t["volume_ratio"] < 1.0]
+    above = [t for t in tried if t["volume_ratio"] >= 1.0]
+    if below and above:
+        lo = max(below, key=lambda t: t["volume_ratio"])
+        hi = min(above, key=lambda t: t["volume_ratio"])
+        w = (1.0 - lo["volume_ratio"]) / (hi["volume_ratio"] - lo["volume_ratio"])
+        return lo["offset"] + w * (hi["offset"] - lo["offset"])
+    last = tried[-1]
+    return last["offset"] + (1.0 - last["volume_ratio"]) * scale
+
+
+def best_fill(tried: list[dict]) -> dict:
+    """The fill of ``tried`` whose released volume is nearest the input's."""
+    return min(tried, key=lambda t: abs(t["volume_ratio"] - 1.0))
+
+
 def released_volume(model: ParticleModel) -> float:
     """Volume (area in 2D) of the object the particles make, SI: the implicit dilated mesh's in 3D
     (:func:`ljworkflow.analysis.volume`), the union of the discs with their pores filled in 2D.

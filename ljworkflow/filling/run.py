@@ -40,8 +40,8 @@ from .accuracy import acceptance, accuracy
 from .grow import SWEEP_ETOL, SWEEP_ITERATIONS, SWEEP_OUT, SWEEP_STATE, Grower
 from .plan import PARALLEL_FROM, Layer, LayerPlan, estimate, surface_measure
 from .polish import POLISH_MIN_SAMPLES, POLISH_SAMPLES, polish, polish_samples
-from .release import (RELEASE_VOLUME_TOLERANCE, RELEASED, release, release_figures, released_shape,
-                      released_volume)
+from .release import (RELEASE_VOLUME_TOLERANCE, RELEASED, best_fill, next_offset, release, release_figures,
+                      released_shape, released_volume)
 from .walls import WALL_SPACING, exclusions, iso_points, region_wall, wall_depth, wall_model, wall_pairs
 
 #: The fill methods: growth from seeds (paper §4), or an fcc / hexagonal lattice then gap filling.
@@ -193,7 +193,9 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
     release_corrections : int
         Fills again, at most this many times, against the input offset by what the released
         object lost (or gained) in volume beyond RELEASE_VOLUME_TOLERANCE (0, the default: never;
-        3D shapes only).
+        3D shapes only; offsets from :func:`~ljworkflow.filling.release.next_offset`).  If the
+        last fill is further from the input's volume than an earlier one, that one is filled once
+        more and kept.
 
     Returns
     -------
@@ -259,7 +261,7 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
              under_resolved=[w.to_dict() for w in weak],
              repairs=list(getattr(shape, "repairs", ())), source=getattr(shape, "source", None))
     try:
-        target, offset, corrections = shape, 0.0, []
+        target, offset, corrections, refill_of = shape, 0.0, [], None
         while True:
             # the fill held by ``target``, then released as a scene would; a released object that
             # shrank (or swelled) is filled again against the input offset by what it lost
@@ -277,10 +279,18 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
             volume_ratio = shape_figures["volume_ratio"] if dim == 3 else released_volume(released) / shape.volume
             corrections.append(dict(offset=offset, volume_ratio=volume_ratio, particles=len(model),
                                     fill_s=record["timings"]["lammps_s"] + record["timings"]["final_relax_s"],
-                                    release_s=t_release))
-            if len(corrections) > release_corrections or abs(volume_ratio - 1.0) <= RELEASE_VOLUME_TOLERANCE:
+                                    release_s=t_release, **({} if refill_of is None else dict(refill_of=refill_of))))
+            if abs(volume_ratio - 1.0) <= RELEASE_VOLUME_TOLERANCE:
                 break
-            offset += (1.0 - volume_ratio) * shape.volume / surface_measure(shape, dim)
+            if len(corrections) > release_corrections:
+                best = best_fill(corrections)
+                if best is corrections[-1] or refill_of is not None:
+                    break
+                # the last correction went further from the input than an earlier one: that one
+                # again (the same offset and seed fill nearly the same object), and no further
+                offset, refill_of = best["offset"], corrections.index(best)
+            else:
+                offset = next_offset(corrections, shape.volume / surface_measure(shape, dim))
             target = shape.offset(-offset)  # CSG: its own exact offset; a mesh: an Offset of it
         t_acc = time.perf_counter()
         acc = accuracy(target, model, plan, samples=samples)  # against the surface that held it
