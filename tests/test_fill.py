@@ -245,7 +245,7 @@ def test_polygon_fill_2d(tmp_path):
     assert (res.run_dir / "walls.data").exists()
 
 
-@pytest.mark.parametrize("method", F.METHODS)
+@pytest.mark.parametrize("method", ("growth", "lattice"))  # held by walls
 def test_sharp_corners_in_2d_are_reached(tmp_path, method):
     """A 90-degree convex corner in 2D, where a particle must touch both walls.  Grown from
     elsewhere, the corner's two neighbours can jam its site (both ~0.7 a from it) and leave
@@ -401,7 +401,7 @@ def test_cube_with_holes_fill(tmp_path):
     assert res.accuracy["misses"] == [], res.accuracy["misses"]
 
 
-@pytest.mark.parametrize("method", F.METHODS)
+@pytest.mark.parametrize("method", ("growth", "lattice"))  # held by walls
 def test_crowded_edges_hug_the_surface(tmp_path, method):
     """The cube with holes' edges and bore rims crowd the sheet.  With the input surface as deep
     as the bonds a surface particle misses (4.2 eps), every figure is met and the packing under

@@ -24,26 +24,25 @@ R = 0.5e-3
 def test_label_fill_holds_the_voxels_volume_turns_alike_and_is_recorded(tmp_path):
     """One test, so that the fill (~25 s) runs once under xdist too.
 
-    ``ljw fill ell.npy --label 2 --spacing 0.6e-3 0.6e-3 1.25e-3`` (growth, up to two release
-    corrections, ~540 particles): the released fill's dilated mesh within 1 % of voxel count x voxel
-    volume (measured 0.9525 -> 0.9876 -> 0.9966: one correction is not always enough), the image's
-    record in the manifest; the same image turned about i (voxels 0.6 x 1.25 x 0.6 mm) fills with
-    the first fill's particle count within 1 %.  Growth, not lattice: on this small, symmetric
-    object a lattice fill's released volume moves in steps with the offset (0.960 at 0.17 r,
-    1.031 at 0.24 r and 0.29 r), so no offset lands within 1 % (README, known misses)."""
+    ``ljw fill ell.npy --label 2 --spacing 0.6e-3 0.6e-3 1.25e-3`` (growth, ~520 particles): the
+    released fill's dilated mesh within 1 % of voxel count x voxel volume (measured: released
+    0.95, after the surface completion 0.9992; before the completion, two refills against offset
+    surfaces took it 0.9525 -> 0.9876 -> 0.9966), the image's record in the manifest; the same
+    image turned about i (voxels 0.6 x 1.25 x 0.6 mm) fills with the first fill's particle count
+    within 1 %."""
     lab = ellipsoid_labels(SPACING, label=2)
     lab[:3, :3, :3] = 5  # another label, in a corner, not filled
     np.save(tmp_path / "ell.npy", lab)
     rc = main(["fill", str(tmp_path / "ell.npy"), "--label", "2", "--spacing", *map(str, SPACING), "--radius", str(R),
-               "--method", "growth", "--release-corrections", "2", "--accept-missed", "--quiet",
+               "--method", "growth", "--accept-missed", "--quiet",
                "--out", str(tmp_path / "run")])
     assert rc == 0
     res = F.load_fill(tmp_path / "run")
     voxels = int((lab == 2).sum())
     target = voxels * np.prod(SPACING)
     assert dilated_mesh(res.released).volume == pytest.approx(target, rel=0.01)
-    corrections = res.accuracy_released["release"]["corrections"]
-    assert corrections[0]["volume_ratio"] < 0.97  # what the correction is for
+    completion = res.accuracy_released["release"]["completion"]
+    assert completion["start"] < 0.97 and completion["passes"][0]["deposited"] > 0  # what it is for
 
     src = json.loads((tmp_path / "run" / "manifest.json").read_text())["source"]
     assert src["image"] == str((tmp_path / "ell.npy").resolve()) and src["label"] == 2 and src["voxels"] == voxels
@@ -55,7 +54,7 @@ def test_label_fill_holds_the_voxels_volume_turns_alike_and_is_recorded(tmp_path
     shape = S.image_shape(tmp_path / "rot.npy", 2, (SPACING[0], SPACING[2], SPACING[1]))
     assert shape.volume == pytest.approx(target, rel=1e-3)
     turned = F.fill(shape, R, 1, "growth", progress=False, samples=2000, out=tmp_path / "turned")
-    assert len(turned.model) == pytest.approx(corrections[0]["particles"], rel=0.01)
+    assert len(turned.model) == pytest.approx(len(res.model), rel=0.01)
 
 
 def test_cli_refuses_an_npy_without_spacing_and_label_options_on_a_mesh(tmp_path, capsys):

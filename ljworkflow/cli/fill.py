@@ -1,4 +1,4 @@
-"""``ljw fill SHAPE --radius R [--layers K] [--method growth|lattice] --out DIR``; SHAPE may be a label
+"""``ljw fill SHAPE --radius R [--layers K] [--method growth|lattice|crystal] --out DIR``; SHAPE may be a label
 volume (``--label K [--spacing SX SY SZ]``)."""
 
 from __future__ import annotations
@@ -22,8 +22,10 @@ def add_arguments(p):
                    "(.npy, .nii, .nii.gz, TIFF stack, .vti)")
     p.add_argument("--radius", type=float, required=True, help="skin particle radius, m")
     p.add_argument("--layers", type=int, default=1, help="number of layers, kernel included (default 1)")
-    p.add_argument("--method", choices=("growth", "lattice"), default="growth",
-                   help="growth from seeds (paper §4, default) or fcc/hexagonal lattice then gap filling")
+    p.add_argument("--method", choices=("growth", "lattice", "crystal"), default="growth",
+                   help="growth from seeds (paper §4, default), fcc/hexagonal lattice then gap filling (both held by "
+                        "walls), or crystal: the material's fcc carved to the shape, its surface completed, relaxed "
+                        "free (one layer, 3D; released, it moves least)")
     p.add_argument("--out", required=True, help="run directory to write")
     p.add_argument("--mesh-scale", type=float, default=1.0,
                    help="metres per mesh file unit (0.001 for mm); of a .vti label volume too (VTK names no unit)")
@@ -42,6 +44,9 @@ def add_arguments(p):
     p.add_argument("--np", type=int, default=None,
                    help="MPI ranks of the final relaxation and of the sweeps of layers of 20k particles or more "
                         "(default: every core from 20k particles, else 1)")
+    p.add_argument("--no-surface-completion", action="store_true",
+                   help="keep the released object as the release leaves it (default: skin particles deposited into "
+                        "its surface's hollows by the volume it lacks, 3D)")
     p.add_argument("--release-corrections", type=int, default=0,
                    help="fill again (at most this many times) against the input offset by the volume the "
                         "released object lost, where it is off by more than 1 %% (3D; default 0)")
@@ -111,7 +116,8 @@ def _fill(args, shape, out) -> int:
 
     res = F.fill(shape, args.radius, args.layers, args.method, out=out, seed=args.seed,
                  max_particles=args.max_particles or F.MAX_PARTICLES, force=args.force, overwrite=args.overwrite,
-                 progress=not args.quiet, ranks=args.np, release_corrections=args.release_corrections)
+                 progress=not args.quiet, ranks=args.np, release_corrections=args.release_corrections,
+                 surface_completion=not args.no_surface_completion)
     if not args.quiet:
         print(f"{len(res.model)} particles {res.accuracy['per_layer']} in {res.run_dir}")
         for state, a in (("held by the surface", res.accuracy), ("released", res.accuracy_released)):

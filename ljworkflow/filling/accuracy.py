@@ -153,13 +153,19 @@ def _where(figure: dict) -> str:
     return f" ({figure['above_target']} above; worst at {[round(v, 6) for v in w[0]['at']]})" if w else ""
 
 
-def acceptance(acc: dict) -> list[str]:
+def acceptance(acc: dict, surface: bool = True) -> list[str]:
     """The issue's figures a fill misses.
 
     Parameters
     ----------
     acc : dict
         :func:`accuracy`'s figures.
+    surface : bool
+        Judge the surface figures too (centres outside, coverage, outer layer): those of an
+        object against the walls that held it.  A released 3D object's surface is judged by its
+        shape figures instead (:func:`~ljworkflow.filling.release.released_shape`): a free
+        surface is rough at the particle scale (a perfect crystal carved to a ball of ten radii
+        has coverage p99 1.2-1.6 r), and its deep holes are judged alike.
 
     Returns
     -------
@@ -167,10 +173,12 @@ def acceptance(acc: dict) -> list[str]:
         One sentence per figure beyond :data:`TARGETS`, with where the worst is; empty: all met.
     """
     bad = []
-    if acc["centres_outside"] > TARGETS["centres_outside"]:
+    if surface and acc["centres_outside"] > TARGETS["centres_outside"]:
         bad.append(f"{acc['centres_outside']} particle centres outside the surface")
     if acc["deep_hole"]["samples"] and acc["deep_hole"]["max"] > TARGETS["deep_hole"]:
         bad.append(f"deep hole {acc['deep_hole']['max']:.3f} r > {TARGETS['deep_hole']} r")
+    if not surface:
+        return bad
     if acc["coverage"]["p99"] > TARGETS["coverage_p99"]:
         bad.append(f"surface coverage p99 {acc['coverage']['p99']:.3f} r > {TARGETS['coverage_p99']} r"
                    + _where(acc["coverage"]))

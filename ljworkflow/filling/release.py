@@ -14,7 +14,7 @@ import numpy as np
 
 from .. import analysis, surface, tables
 from .. import geometry as G
-from ..engine import Simulation, render
+from ..engine import Simulation, render, run_mpirun
 from ..particles import ParticleModel, read_data, write_data
 from ..rundir import RunDirectory, atomic_write_text
 from .accuracy import worst_points
@@ -30,6 +30,11 @@ RELEASE_TARGETS = dict(rms_displacement=0.25, rg_change=0.005)
 #: a released object whose volume is off the input's by more than this is filled again against
 #: the input offset by the missing volume over its area (issue 24: within 2 %)
 RELEASE_VOLUME_TOLERANCE = 0.01
+#: The fill's release also stops once the energy changes by less than this per iteration
+#: (relative): the scenes' force criterion (two-norm 1e-8) is never reached on thousands of
+#: particles, and the last 1,500 of 2,000 iterations of a 22k-particle object moved it by nothing
+#: measurable (its energy by 2e-10 relative).
+RELEASE_ETOL = 1e-10
 #: issue 24's shape figures of the released object against the input (3D): its implicit dilated
 #: mesh's volume within ``volume`` of the input's, voxel IoU at least ``iou``, Hausdorff distance
 #: at most ``hausdorff`` skin diameters (``hausdorff_csg`` on CSG shapes, whose sharp edges round
@@ -39,7 +44,8 @@ SHAPE_TARGETS = dict(volume=0.02, iou=0.95, hausdorff=0.75, hausdorff_csg=1.0)
 SHARP_EDGE = 60.0
 
 
-def release(rd: RunDirectory, held: ParticleModel, material) -> ParticleModel:
+def release(rd: RunDirectory, held: ParticleModel, material, etol: float = 0.0, ranks: int = 1,
+            output: str = RELEASED, source: str = RELEASE_SOURCE, deck: str = RELEASE_DECK) -> ParticleModel:
     """Minimise ``held`` free of walls, as a scene does; write released.data in the run directory.
 
     Parameters
@@ -52,6 +58,14 @@ def release(rd: RunDirectory, held: ParticleModel, material) -> ParticleModel:
         pair coefficients).
     material : ljworkflow.targets.Material
         The material the scenes use by default: the fill's.
+    etol : float
+        Also stop once the energy changes by less than this, relative, per iteration (0: the
+        scenes' force criterion alone).
+    ranks : int
+        MPI ranks (through ``mpirun``; 1: in-process).
+    output, source, deck : str
+        The data file written, the object's data file and the deck, in the run directory (the
+        source is removed unless named: a named one is the deck's input, kept beside it).
 
     Returns
     -------
@@ -60,21 +74,27 @@ def release(rd: RunDirectory, held: ParticleModel, material) -> ParticleModel:
     """
     held.require("lj", "the release")
     dimension = held.dimension
-    write_data(held, rd.file(RELEASE_SOURCE), ntypes=material.ntypes, title="ljworkflow fill: the object to release",
-               scratch=True)
+    write_data(held, rd.file(source), ntypes=material.ntypes, title="ljworkflow fill: the object to release",
+               scratch=source == RELEASE_SOURCE)
     tab = tables.write_tables(material, rd.path, RELEASE_TABLE)
     r0_min = min(q.r0 for _, _, q in material.reduced_pairs)
-    deck = render("fill_release.lmp.j2", title="ljworkflow fill: the object released from its walls",
+    text = render("fill_release.lmp.j2", title="ljworkflow fill: the object released from its walls",
                   scales=material.scales, dimension=dimension, boundary="m m m" if dimension == 3 else "m m p",
-                  tables=tab, neighbor_skin=0.3 * r0_min, source=RELEASE_SOURCE, output=RELEASED, thermo_every=200,
+                  tables=tab, neighbor_skin=0.3 * r0_min, source=source,
+                  output=output, thermo_every=200, etol=etol,
                   dt=material.dt / material.scales.time)  # a default scene's step
-    atomic_write_text(rd.file(RELEASE_DECK), deck)
-    with Simulation(rd.path, log="log.release.lammps") as sim:
-        sim.file(RELEASE_DECK)
-    rd.file(RELEASE_SOURCE).unlink()
+    atomic_write_text(rd.file(deck), text)
+    log = "log.release.lammps" if deck == RELEASE_DECK else "log.lammps"
+    if ranks > 1:
+        run_mpirun(rd.path, ranks=ranks, deck=deck, log=log)
+    else:
+        with Simulation(rd.path, log=log) as sim:
+            sim.file(deck)
+    if source == RELEASE_SOURCE:
+        rd.file(source).unlink()
     if tab.style != "table":  # lj/cut/opt: the deck did not read it
         rd.file(RELEASE_TABLE).unlink()
-    return read_data(rd.file(RELEASED), velocities=False, dimension=dimension)
+    return read_data(rd.file(output), velocities=False, dimension=dimension)
 
 
 def next_offset(tried: list[dict], scale: float) -> float:

@@ -37,15 +37,17 @@ from ..rundir import RunDirectory, atomic_write_text, missed_figures, read_manif
 from ..targets import Material, default_material
 from ..units import Scales
 from .accuracy import acceptance, accuracy
+from .crystal import complete_surface, crystal_fill, first
 from .grow import SWEEP_ETOL, SWEEP_ITERATIONS, SWEEP_OUT, SWEEP_STATE, Grower
 from .plan import PARALLEL_FROM, Layer, LayerPlan, estimate, surface_measure
 from .polish import POLISH_MIN_SAMPLES, POLISH_SAMPLES, polish, polish_samples
-from .release import (RELEASE_VOLUME_TOLERANCE, RELEASED, best_fill, next_offset, release, release_figures,
-                      released_shape, released_volume)
+from .release import (RELEASE_ETOL, RELEASE_VOLUME_TOLERANCE, RELEASED, best_fill, next_offset, release,
+                      release_figures, released_shape, released_volume)
 from .walls import WALL_SPACING, exclusions, iso_points, region_wall, wall_depth, wall_model, wall_pairs
 
-#: The fill methods: growth from seeds (paper §4), or an fcc / hexagonal lattice then gap filling.
-METHODS = ("growth", "lattice")
+#: The fill methods: growth from seeds (paper §4), an fcc / hexagonal lattice then gap filling
+#: (both held by walls), or the material's crystal carved and completed free (one layer, 3D).
+METHODS = ("growth", "lattice", "crystal")
 #: Refuse fills estimated above this many particles unless ``force=True``.
 MAX_PARTICLES = 1_000_000
 #: The fill's pair table reaches down to this many binding energies above the minimum (scenes:
@@ -150,7 +152,7 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
          plan: LayerPlan | None = None, material=None, out: str | os.PathLike | None = None,
          max_particles: int = MAX_PARTICLES, force: bool = False, overwrite: bool = False, seed: int = 0,
          relax_steps: int = 60, final_steps: int = 1500, progress: bool = True, samples: int = 20000,
-         ranks: int | None = None, release_corrections: int = 0) -> Fill:
+         ranks: int | None = None, release_corrections: int = 0, surface_completion: bool = True) -> Fill:
     """Fill ``shape`` with particles; write and return the run directory's record.
 
     Prints the estimated particle count and memory first; refuses more than ``max_particles``
@@ -196,6 +198,10 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
         3D shapes only; offsets from :func:`~ljworkflow.filling.release.next_offset`).  If the
         last fill is further from the input's volume than an earlier one, that one is filled once
         more and kept.
+    surface_completion : bool
+        Deposit skin particles into the released surface's hollows by the volume it lacks
+        (:func:`~ljworkflow.filling.crystal.complete_surface`; 3D): released.data then holds
+        them after object.data's particles.
 
     Returns
     -------
@@ -228,6 +234,9 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
                             f"{max_depth:.3g} m, or check the mesh units (a mesh in mm read as m is 1000x too big, "
                             "scale = 0.001)")
     plan, notes = plan.fitted(max_depth)
+    if method == "crystal" and (plan.layers != 1 or dim != 3):
+        raise InvalidInput("method", method, f"a crystal fill is one layer of a 3D shape (this is {plan.layers} "
+                           f"layer(s) in {dim}D): use lattice or growth")
     material = _material_for(plan, material)
     est = estimate(shape, plan, float(material.extras.get("spacing_over_r0", 0.978)))
     msg = (f"ljw fill: estimated {est['total']} particles ({', '.join(map(str, est['per_layer']))} per layer), "
@@ -265,12 +274,22 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
         while True:
             # the fill held by ``target``, then released as a scene would; a released object that
             # shrank (or swelled) is filled again against the input offset by what it lost
-            record = _run_fill(FillJob(rd, target, plan, material, method, seed, relax_steps, final_steps,
-                                       progress, ranks, probe))
+            if method == "crystal":
+                record = crystal_fill(rd, target, plan, material, np.random.default_rng(seed), ranks,
+                                      _fast_depths(probe, target, 1.0), progress)
+            else:
+                record = _run_fill(FillJob(rd, target, plan, material, method, seed, relax_steps, final_steps,
+                                           progress, ranks, probe))
             held = record.pop("object")  # object.data, as the polish read it last (reduced)
             model = held.to_si(material.scales)
             t_release = time.perf_counter()
-            released = release(rd, held, material).to_si(material.scales)
+            released = release(rd, held, material, etol=RELEASE_ETOL, ranks=ranks).to_si(material.scales)
+            completion = None
+            if surface_completion and dim == 3:
+                # the released surface's hollows filled by the volume it lacks (a crystal's: done)
+                completed, completion = complete_surface(rd, released, _fast_depths(probe, shape, 1.0), shape.volume,
+                                                         material, ranks, progress)
+                released = completed.to_si(material.scales)
             t_release = time.perf_counter() - t_release
             t_shape = time.perf_counter()
             shape_figures = released_shape(shape, released, probe if isinstance(shape, G.Mesh) else None) \
@@ -296,10 +315,12 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
         acc = accuracy(target, model, plan, samples=samples)  # against the surface that held it
         acc["misses"] = acceptance(acc)
         acc_released = accuracy(shape, released, plan, samples=samples)
-        acc_released["release"] = dict(release_figures(model, released), corrections=corrections)
+        acc_released["release"] = dict(release_figures(model, first(released, len(model))), corrections=corrections,
+                                       completion=completion)
         if shape_figures is not None:
             acc_released["shape"] = shape_figures
-        acc_released["misses"] = (acceptance(acc_released) + acc_released["release"]["misses"]
+        acc_released["misses"] = (acceptance(acc_released, surface=shape_figures is None)
+                                  + acc_released["release"]["misses"]
                                   + acc_released.get("shape", {}).get("misses", []))
         timings = dict(record["timings"], accuracy_s=time.perf_counter() - t_acc + t_shape,
                        release_s=sum(c["release_s"] for c in corrections), total_s=time.perf_counter() - t_start)
