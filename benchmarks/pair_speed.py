@@ -22,7 +22,7 @@
    "not shown": on a shared machine a median alone can come from the noise.
 
     python -m benchmarks.pair_speed [--cells 13] [--steps 300] [--repeats 5] [--parts speed,eta,dt,process]
-                                    [--pairs 7] [--process-steps 100] [--core N] [--chart]
+                                    [--pairs 7] [--process-steps 100] [--core N] [--ranks N] [--chart]
 """
 
 from __future__ import annotations
@@ -191,12 +191,14 @@ def _two_types():
     return derive([1e-3, 1.1e-3], young=3e5, n=11.3, m=5.7, eta_c=0.01)
 
 
-def _run_pinned(d: Path, core: int) -> tuple[float, float]:
-    """(LAMMPS loop time, process wall time) of ``lmp -in in.lmp`` pinned to ``core``."""
+def _run_pinned(d: Path, core: int, ranks: int = 1) -> tuple[float, float]:
+    """(LAMMPS loop time, process wall time) of ``lmp -in in.lmp`` pinned to ``core``, or of
+    ``mpirun -np ranks lmp ...`` on every core for ``ranks`` > 1."""
     from ljworkflow import _runtime
+    from ljworkflow.engine import mpirun_command
 
-    cmd = ["taskset", "-c", str(core), str(_runtime.rank_executable()), "-nocite", "-in", "in.lmp", "-log",
-           "log.lammps", "-screen", "none"]
+    cmd = (["taskset", "-c", str(core), str(_runtime.rank_executable()), "-nocite", "-in", "in.lmp", "-log",
+            "log.lammps", "-screen", "none"] if ranks == 1 else mpirun_command(ranks) + ["-screen", "none"])
     t0 = time.perf_counter()
     subprocess.run(cmd, cwd=d, env=_runtime.subprocess_env(), check=True, capture_output=True)
     wall = time.perf_counter() - t0
@@ -204,7 +206,7 @@ def _run_pinned(d: Path, core: int) -> tuple[float, float]:
     return float(loop[-1]), wall
 
 
-def process_speed(work: Path, pairs: int, steps: int, core: int) -> list[dict]:
+def process_speed(work: Path, pairs: int, steps: int, core: int, ranks: int = 1) -> list[dict]:
     rows = _process_configs(work)
     if steps != 100:
         for r in rows:
@@ -212,7 +214,7 @@ def process_speed(work: Path, pairs: int, steps: int, core: int) -> list[dict]:
             deck.write_text(re.sub(r"^run\s+100$", f"run             {int(steps)}", deck.read_text(), flags=re.M))
     for rep in range(pairs):
         for r in rows if rep % 2 == 0 else rows[::-1]:  # alternate against drifts of the machine's load
-            loop, wall = _run_pinned(r["dir"], core)
+            loop, wall = _run_pinned(r["dir"], core, ranks)
             r["loop"].append(loop)
             r["wall"].append(wall)
         print(f"pair {rep + 1}/{pairs} done", flush=True)
@@ -223,7 +225,7 @@ def process_speed(work: Path, pairs: int, steps: int, core: int) -> list[dict]:
         wall = [a / b for a, b in zip(r["wall"], ref["wall"])]
         target = r["config"].endswith("nm/ljw")
         out.append(dict(system=r["system"], config=r["config"], pair_style=r["pair_style"], reference=r["reference"],
-                        natoms=32000, steps=steps, pairs=pairs, loop_s=statistics.median(r["loop"]),
+                        natoms=32000, steps=steps, pairs=pairs, ranks=ranks, loop_s=statistics.median(r["loop"]),
                         ratio=statistics.median(ratio), ratio_min=min(ratio), ratio_max=max(ratio),
                         wall_ratio=statistics.median(wall), wall_ratio_min=min(wall), wall_ratio_max=max(wall),
                         target=TARGET if target else "",
@@ -324,6 +326,8 @@ def main(argv=None):
                         ("--repeats", dict(type=int, default=5)), ("--pairs", dict(type=int, default=7)),
                         ("--process-steps", dict(type=int, default=100)),
                         ("--core", dict(type=int, default=max(os.sched_getaffinity(0)))),
+                        ("--ranks", dict(type=int, default=1, help="process part: mpirun -np N on every core "
+                                                                    "(results/pair_speed_process_npN.csv)")),
                         ("--parts", dict(default="speed,eta,dt", help="comma list of speed, eta, dt (others are read "
                                                                       "back from results/ for the chart)")))
     if args.chart:
@@ -342,9 +346,10 @@ def main(argv=None):
         write_csv(f"{NAME}_dt", dt_sweep(work))
     if "process" in parts:
         load = os.getloadavg()[1]  # how busy the machine was: the ranges' noise
-        rows = process_speed(work, args.pairs, args.process_steps, args.core)
-        write_csv(f"{NAME}_process", rows,
-                  dict(pairs=args.pairs, steps=args.process_steps, threads=1, pinned_core=args.core,
+        rows = process_speed(work, args.pairs, args.process_steps, args.core, args.ranks)
+        write_csv(f"{NAME}_process" + (f"_np{args.ranks}" if args.ranks > 1 else ""), rows,
+                  dict(pairs=args.pairs, steps=args.process_steps, threads=1, ranks=args.ranks,
+                       pinned_core=args.core if args.ranks == 1 else None,
                        load_average_5min=[load, os.getloadavg()[1]],
                        timer="LAMMPS loop time and process wall time of whole lmp processes"))
         if parts == {"process"}:

@@ -31,6 +31,12 @@ def test_a_hollow_is_one_spacing_from_its_three_particles():
     np.testing.assert_allclose(sites[:, :2], [[a / 2, a / (2 * np.sqrt(3))]] * 2, atol=1e-12)
     two = hollow_sites(tri[:2], a, 2)
     np.testing.assert_allclose(sorted(two[:, 1]), [-a * np.sqrt(3) / 2, a * np.sqrt(3) / 2], rtol=1e-12)
+    # a small particle in the hollow of three big ones, each at its own contact distance
+    big = np.array([[0, 0, 0], [2 * a, 0, 0], [a, 1.9 * a, 0.3 * a]])
+    d = np.array([1.5 * a, 1.45 * a, 1.55 * a])
+    mixed = hollow_sites(big, d, 3, np.array([0, 0, 1]), np.array([[2 * a, 2.1 * a], [2.1 * a, 2.2 * a]]))
+    assert len(mixed) == 2
+    np.testing.assert_allclose(np.linalg.norm(mixed[:, None] - big[None], axis=2), [d, d], rtol=1e-12)
     # collinear or too far apart: no hollow, and nothing non-finite
     line = np.array([[0, 0, 0], [a, 0, 0], [2 * a, 0, 0]])
     assert len(hollow_sites(line, a, 3)) == 0
@@ -48,7 +54,7 @@ def test_deposits_sit_in_registry_on_a_crystal_face():
     x = np.concatenate([layer, layer + shift])
     n = len(x)
     model = ParticleModel(x, np.full(n, a / 2), np.ones(n, int), np.ones(n), dimension=3, units="lj")
-    box = G.Block((-5 * a, -5 * a, -5 * a), (20 * a, 20 * a, 2.5 * a))  # room for one more layer
+    box = G.Block((0.5 * a, 0.5 * a, -0.3 * a), (10.5 * a, 8.5 * a, 2.5 * a))  # room for one more layer, on top
     out, k = deposit(model, box, a, 50)
     assert 0 < k <= 50 and len(out) == n + k
     new = out.positions[n:]
@@ -75,7 +81,7 @@ def test_deposit_takes_the_deepest_hollows_first():
     n = len(layer)
     model = ParticleModel(layer, np.full(n, a / 2), np.ones(n, int), np.ones(n), dimension=3, units="lj")
     below = G.Plane((0.0, 0.0, 1.5 * a), (-0.05, 0.0, -1.0))  # the inside: under it, deeper at small x
-    shape = G.Intersect((G.Block((-5 * a, -5 * a, -5 * a), (25 * a, 25 * a, 5 * a)), below))
+    shape = G.Intersect((G.Block((-5 * a, -5 * a, -0.3 * a), (25 * a, 25 * a, 5 * a)), below))
     out, k = deposit(model, shape, a, 10)
     assert k == 10
     new = out.positions[n:]

@@ -74,9 +74,15 @@ def carved_crystal(shape: G.Shape, plan: LayerPlan, material, rng, depth: G.Shap
                          box=np.array([sites.min(axis=0) - pad, sites.max(axis=0) + pad]), dimension=3, units="si")
 
 
-def lattice_spacing(material) -> float:
-    """The skin's nearest-neighbour spacing at zero pressure, SI."""
-    return float(material.extras.get("spacing_over_r0", 1.0)) * material.pair(1, 1).r0
+def lattice_spacing(material, i: int = 1, j: int | None = None) -> float:
+    """The nearest-neighbour spacing of types ``i`` and ``j`` (default ``i``) at zero pressure, SI."""
+    return float(material.extras.get("spacing_over_r0", 1.0)) * material.pair(i, i if j is None else j).r0
+
+
+def lattice_spacings(material) -> np.ndarray:
+    """(ntypes, ntypes) float: :func:`lattice_spacing` of every type pair, SI."""
+    n = material.ntypes
+    return np.array([[lattice_spacing(material, i + 1, j + 1) for j in range(n)] for i in range(n)])
 
 
 def crystal_fill(rd: RunDirectory, shape: G.Shape, plan: LayerPlan, material, rng, ranks: int = 1,
@@ -166,7 +172,7 @@ def complete_surface(rd: RunDirectory, model: ParticleModel, depth: G.Shape, vol
         ``lammps_s``, ``python_s``.
     """
     sc = material.scales
-    spacing = lattice_spacing(material)
+    spacings = lattice_spacings(material)
     passes, lammps_s, python_s = [], 0.0, 0.0
     volume_ratio = start = released_volume(model) / volume
     relaxed = model.to_reduced(sc)
@@ -174,8 +180,10 @@ def complete_surface(rd: RunDirectory, model: ParticleModel, depth: G.Shape, vol
         if abs(volume_ratio - 1.0) <= COMPLETION_TOLERANCE and not (relax_first and k == 0):
             break
         t1 = time.perf_counter()
+        # the missing volume over the object's volume per particle (one of the bulk's, a^3 / sqrt 2,
+        # overshot: a particle on the surface swells the dilated surface by more than its share)
         count = int(round((1.0 - volume_ratio) * len(model))) if volume_ratio < 1.0 - COMPLETION_TOLERANCE else 0
-        model, added = deposit(model, depth, spacing, count)
+        model, added = deposit(model, depth, spacings, count, radius=material.radii[0], mass=material.masses[0])
         python_s += time.perf_counter() - t1
         if added == 0 and not (relax_first and k == 0):
             break

@@ -1,14 +1,16 @@
-"""Skin particles deposited into the hollows of a free surface: the surface's completion.
+"""Particles deposited into the hollows of a free surface: the surface's completion, and the
+layers a crystal fill builds outward from its kernel.
 
-A site is a hollow: a point one lattice spacing from three mutually near skin particles (two
-in 2D), the place a particle of a close-packed crystal's next layer takes, so a deposited
-particle starts at its own minimum, in registry with the particles under it.  Sites are kept
-inside the input surface (centre depth >= 0), clear of every particle and of each other by
-:data:`CLEARANCE` spacings, and taken deepest first: the hollows furthest below the input
-surface are where the object lacks volume.  Measured on a carved crystal ball of ten radii
-(631 particles, volume 0.88 of the input's): 74 then 12 deposited particles brought its
-released volume to 0.9994 and its voxel IoU from 0.872 to 0.916, and the particles deposited
-moved 0.02 r when the object was minimised again (docs/design-notes.md, "The carved crystal").
+A site is a hollow: a point at contact with three mutually near surface particles (two in 2D)
+-- one lattice spacing of the pair (new type, neighbour's type) from each -- the place a
+close-packed crystal's next layer takes, so a deposited particle starts at its own minimum, in
+registry with the particles under it.  Sites are kept at the depth asked for (a skin centre at
+depth >= 0: inside the input surface), clear of every particle and of each other by
+:data:`CLEARANCE` contact spacings, and taken deepest first: the hollows furthest below the
+input surface are where the object lacks volume.  Measured on a carved crystal ball of ten radii
+(631 particles, volume 0.88 of the input's): 79 then 9 deposited particles brought its released
+volume to 0.998 and its voxel IoU from 0.872 to 0.915, the particles moving 0.02 r when the
+object was minimised again (docs/design-notes.md, "The carved crystal").
 """
 
 from __future__ import annotations
@@ -20,61 +22,92 @@ from scipy.spatial import cKDTree
 from .. import geometry as G
 from ..particles import ParticleModel
 
-#: A site is kept at least this many spacings from every particle and from the other sites
-#: taken: a hollow of a close-packed layer is one spacing from its three particles and 1.63
-#: spacings from the particle under it, a site over a particle a spacing or less from it.
+#: A site is kept at least this many contact spacings from every particle and from the other
+#: sites taken: a hollow of a close-packed layer is one spacing from its three particles and
+#: 1.63 spacings from the particle under it, a site over a particle a spacing or less from it.
 CLEARANCE = 0.93
-#: Skin particles this many skin radii deep or less are the surface the sites are built on.
-SURFACE_BAND = 4.0
-#: Two surface particles are neighbours of one hollow when they are within this many spacings.
+#: Two particles are neighbours of one hollow within this many of their own contact spacings.
 NEIGHBOUR_RANGE = 1.25
+#: A particle with fewer neighbours than this (within NEIGHBOUR_RANGE contact spacings; 12 in
+#: the bulk of fcc, 6 in the hexagonal plane) is on the surface the sites are built on.
+SURFACE_COORDINATION = {3: 11, 2: 6}
 
 
-def hollow_sites(points: np.ndarray, spacing: float, dimension: int) -> np.ndarray:
-    """The points one ``spacing`` from three mutually near ``points`` (two in 2D), both sides.
+def hollow_sites(points: np.ndarray, distances, dimension: int, types=None, spacings=None) -> np.ndarray:
+    """The points at ``distances[i]`` from each of three mutually near ``points`` (two in 2D).
 
     Parameters
     ----------
     points : (n, 3) float
         Surface particle centres (z = 0 in 2D).
-    spacing : float
-        The distance of a site from each of its particles: the lattice's nearest neighbour.
+    distances : (n,) float, or float
+        How far a site lies from each point: the new particle's contact spacing with it.
     dimension : int
         2 or 3.
+    types : (n,) int, optional
+        The points' types from 0, rows of ``spacings``.
+    spacings : (ntypes, ntypes) float, optional
+        The contact spacing of each type pair (default: ``distances``, one type): two points are
+        neighbours within NEIGHBOUR_RANGE of theirs.
 
     Returns
     -------
     (m, 3) float
-        Sites, finite (degenerate triples, collinear or too far apart, give none).
+        Sites on both sides, finite (collinear triples and those too far apart give none).
     """
     points = G.finite_points(np.asarray(points, dtype=float), "surface particles")
+    d = np.broadcast_to(np.asarray(distances, dtype=float), (len(points),))
     if len(points) < dimension:
         return np.zeros((0, 3))
-    pairs = cKDTree(points).query_pairs(NEIGHBOUR_RANGE * spacing, output_type="ndarray")
+    reach = float(d.max()) if spacings is None else float(np.max(spacings))
+    pairs = cKDTree(points).query_pairs(NEIGHBOUR_RANGE * reach, output_type="ndarray")
+    if len(pairs) and spacings is not None:
+        sep = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+        pairs = pairs[sep <= NEIGHBOUR_RANGE * spacings[types[pairs[:, 0]], types[pairs[:, 1]]]]
     if dimension == 2:
-        a, b = points[pairs[:, 0]], points[pairs[:, 1]]
-        mid, half = (a + b) / 2, np.linalg.norm(b - a, axis=1) / 2
-        h = np.sqrt(np.clip(spacing**2 - half**2, 0.0, None))
-        u = (b - a) / np.maximum(2 * half, 1e-300)[:, None]
-        perp = np.stack([-u[:, 1], u[:, 0], np.zeros(len(u))], axis=1)
-        return np.concatenate([mid + h[:, None] * perp, mid - h[:, None] * perp])
+        return _bilaterate(points, d, pairs)
     triples = _triangles(pairs, len(points))
-    if not len(triples):
+    return _trilaterate(points, d, triples) if len(triples) else np.zeros((0, 3))
+
+
+def _bilaterate(points, d, pairs):
+    """The two points in the plane at d_i and d_j from each pair (i, j)."""
+    if not len(pairs):
         return np.zeros((0, 3))
+    a, b = points[pairs[:, 0]], points[pairs[:, 1]]
+    da, db = d[pairs[:, 0]], d[pairs[:, 1]]
+    sep = np.linalg.norm(b - a, axis=1)
+    ex = (b - a) / sep[:, None]
+    along = (da**2 - db**2 + sep**2) / (2 * sep)
+    h2 = da**2 - along**2
+    ok = h2 > 0
+    h = np.sqrt(np.where(ok, h2, 0.0))
+    perp = np.stack([-ex[:, 1], ex[:, 0], np.zeros(len(ex))], axis=1)
+    foot = a + along[:, None] * ex
+    return np.concatenate([(foot + h[:, None] * perp)[ok], (foot - h[:, None] * perp)[ok]])
+
+
+def _trilaterate(points, d, triples):
+    """The two points at d_i, d_j, d_k from each triangle (i, j, k)."""
     p1, p2, p3 = (points[triples[:, k]] for k in range(3))
+    d1, d2, d3 = (d[triples[:, k]] for k in range(3))
     a, b = p2 - p1, p3 - p1
-    n = np.cross(a, b)
-    nn = np.einsum("ij,ij->i", n, n)
-    ok = nn > 1e-12 * np.einsum("ij,ij->i", a, a) * np.einsum("ij,ij->i", b, b)  # not collinear
-    nn = np.where(ok, nn, 1.0)
-    # the circumcentre of the triangle, from p1
-    c = (np.cross(n, a) * np.einsum("ij,ij->i", b, b)[:, None]
-         + np.cross(b, n) * np.einsum("ij,ij->i", a, a)[:, None]) / (2 * nn[:, None])
-    h2 = spacing**2 - np.einsum("ij,ij->i", c, c)
-    ok &= h2 > 0  # a triangle wider than a hollow has none
-    h = np.sqrt(np.where(ok, h2, 0.0))[:, None] * n / np.sqrt(nn)[:, None]
-    centre = p1 + c
-    return np.concatenate([(centre + h)[ok], (centre - h)[ok]])
+    sep = np.linalg.norm(a, axis=1)
+    ex = a / sep[:, None]
+    i = np.einsum("ij,ij->i", ex, b)
+    ey = b - i[:, None] * ex
+    j = np.linalg.norm(ey, axis=1)
+    ok = j > 1e-9 * sep  # not collinear
+    j = np.where(ok, j, 1.0)
+    ey = ey / j[:, None]
+    ez = np.cross(ex, ey)
+    x = (d1**2 - d2**2 + sep**2) / (2 * sep)
+    y = (d1**2 - d3**2 + i**2 + j**2) / (2 * j) - i / j * x
+    z2 = d1**2 - x**2 - y**2
+    ok &= z2 > 0  # a triangle wider than a hollow has none
+    z = np.sqrt(np.where(ok, z2, 0.0))
+    foot = p1 + x[:, None] * ex + y[:, None] * ey
+    return np.concatenate([(foot + z[:, None] * ez)[ok], (foot - z[:, None] * ez)[ok]])
 
 
 def _triangles(pairs: np.ndarray, n: int) -> np.ndarray:
@@ -87,9 +120,20 @@ def _triangles(pairs: np.ndarray, n: int) -> np.ndarray:
     return np.column_stack([pairs[e, 0], pairs[e, 1], k]).astype(np.int64)
 
 
-def deposit(model: ParticleModel, shape: G.Shape, spacing: float, count: int,
-            contact: np.ndarray | None = None) -> tuple[ParticleModel, int]:
-    """``model`` with up to ``count`` skin particles (type 1) deposited in its surface's hollows.
+def surface_particles(model: ParticleModel, spacings: np.ndarray) -> np.ndarray:
+    """Indices of the particles with fewer than SURFACE_COORDINATION neighbours (within
+    NEIGHBOUR_RANGE of each pair's contact spacing): the free surface, at any depth."""
+    x, t = model.positions, model.types - 1
+    pairs = cKDTree(x).query_pairs(NEIGHBOUR_RANGE * float(spacings.max()), output_type="ndarray")
+    sep = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1)
+    near = pairs[sep <= NEIGHBOUR_RANGE * spacings[t[pairs[:, 0]], t[pairs[:, 1]]]]
+    z = np.bincount(near.ravel(), minlength=len(x))
+    return np.flatnonzero(z < SURFACE_COORDINATION[model.dimension])
+
+
+def deposit(model: ParticleModel, shape: G.Shape, spacings, count: int | None, new_type: int = 1,
+            radius: float | None = None, mass: float | None = None, min_depth: float = 0.0) -> tuple[ParticleModel, int]:
+    """``model`` with up to ``count`` particles of ``new_type`` deposited in its surface's hollows.
 
     Parameters
     ----------
@@ -97,66 +141,66 @@ def deposit(model: ParticleModel, shape: G.Shape, spacing: float, count: int,
         The object, free of walls (released), in the units of ``shape``.
     shape : Shape
         The input surface (a mesh's sampled depth field is faster and as good).
-    spacing : float
-        The skin layer's nearest-neighbour spacing.
-    count : int
-        At most this many particles.
-    contact : (ntypes,) float, optional
-        The nearest-neighbour spacing of a skin particle with each type (default ``spacing``
-        scaled by the radii): a site is kept :data:`CLEARANCE` times it from every particle.
+    spacings : (ntypes, ntypes) float, or float
+        The nearest-neighbour spacing of each type pair at zero pressure (one value: one type).
+    count : int or None
+        At most this many particles (None: every site the clearance allows).
+    new_type : int
+        The type deposited (LAMMPS, from 1).
+    radius, mass : float, optional
+        Its particles' (default: those of a particle of that type in ``model``).
+    min_depth : float
+        The least depth of a deposited centre.
 
     Returns
     -------
     model : ParticleModel
         The particles of ``model`` first, in their order, then the deposited ones (ids after
-        the largest, radius, mass and type of the skin).
+        the largest).
     deposited : int
     """
     x, t = model.positions, model.types
-    skin = t == 1
-    r = float(model.radii[skin].min())
+    c = np.atleast_2d(np.asarray(spacings, dtype=float))
+    of_type = t == new_type
+    radius = float(model.radii[of_type][0]) if radius is None else radius
+    mass = float(model.masses[of_type][0]) if mass is None else mass
     dim = model.dimension
-    if count <= 0 or not skin.any():
+    if count is not None and count <= 0:
         return model, 0
-    if contact is None:
-        radius_of = np.zeros(int(t.max()))
-        for k in np.unique(t):
-            radius_of[k - 1] = model.radii[t == k][0]
-        contact = spacing * (radius_of + r) / (2 * r)
-    depth = shape.depth(x)
-    surface = np.flatnonzero(skin & (depth < SURFACE_BAND * r))
-    sites = hollow_sites(x[surface], spacing, dim)
+    source = surface_particles(model, c)
+    st = t[source] - 1
+    sites = hollow_sites(x[source], c[new_type - 1, st], dim, st, c)
     if not len(sites):
         return model, 0
     site_depth = shape.depth(sites)
-    inside = site_depth >= 0.0
-    sites, site_depth = sites[inside], site_depth[inside]
-    # clear of every particle by CLEARANCE times its contact spacing with a skin particle
-    d, j = cKDTree(x).query(sites, k=16, distance_upper_bound=CLEARANCE * float(np.max(contact)))
+    keep = site_depth >= min_depth
+    sites, site_depth = sites[keep], site_depth[keep]
+    # clear of every particle by CLEARANCE times its contact spacing with the new one
+    reach = CLEARANCE * float(c[new_type - 1].max())
+    dist, j = cKDTree(x).query(sites, k=16, distance_upper_bound=reach)
     found = j < len(x)
-    need = np.where(found, CLEARANCE * contact[t[np.where(found, j, 0)] - 1], 0.0)
-    clear = np.all(~found | (d >= need), axis=1)
+    need = np.where(found, CLEARANCE * c[new_type - 1, t[np.where(found, j, 0)] - 1], 0.0)
+    clear = np.all(~found | (dist >= need), axis=1)
     sites, site_depth = sites[clear], site_depth[clear]
-    order = np.argsort(-site_depth, kind="stable")  # deepest first
-    sites = sites[order]
+    sites = sites[np.argsort(-site_depth, kind="stable")]  # deepest first
     blocked = np.zeros(len(sites), bool)
     taken = []
-    for i, near in enumerate(cKDTree(sites).query_ball_point(sites, CLEARANCE * spacing)):
+    for i, near in enumerate(cKDTree(sites).query_ball_point(sites, CLEARANCE * c[new_type - 1, new_type - 1])):
         if blocked[i]:
             continue
         taken.append(i)
         blocked[near] = True
-        if len(taken) >= count:
+        if count is not None and len(taken) >= count:
             break
     new = sites[taken]
     k = len(new)
-    mass = float(model.masses[skin][0])
-    ids = np.arange(int(model.ids.max()) + 1, int(model.ids.max()) + 1 + k)
+    top = int(model.ids.max())
     vel = None if model.velocities is None else np.concatenate([model.velocities, np.zeros((k, 3))])
-    out = ParticleModel(np.concatenate([x, new]), np.concatenate([model.radii, np.full(k, r)]),
-                        np.concatenate([t, np.ones(k, t.dtype)]), np.concatenate([model.masses, np.full(k, mass)]),
-                        ids=np.concatenate([model.ids, ids]), velocities=vel, box=_box(model.box, new),
-                        dimension=dim, units=model.units)
+    out = ParticleModel(np.concatenate([x, new]), np.concatenate([model.radii, np.full(k, radius)]),
+                        np.concatenate([t, np.full(k, new_type, t.dtype)]), np.concatenate([model.masses,
+                                                                                            np.full(k, mass)]),
+                        ids=np.concatenate([model.ids, np.arange(top + 1, top + 1 + k)]), velocities=vel,
+                        box=_box(model.box, new), dimension=dim, units=model.units)
     return out, k
 
 
