@@ -30,7 +30,7 @@ CLEARANCE = 0.93
 NEIGHBOUR_RANGE = 1.25
 #: A particle with fewer neighbours than this (within NEIGHBOUR_RANGE contact spacings; 12 in
 #: the bulk of fcc, 6 in the hexagonal plane) is on the surface the sites are built on.
-SURFACE_COORDINATION = {3: 11, 2: 6}
+SURFACE_COORDINATION = {3: 12, 2: 6}
 
 
 def hollow_sites(points: np.ndarray, distances, dimension: int, types=None, spacings=None) -> np.ndarray:
