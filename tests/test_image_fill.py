@@ -24,7 +24,7 @@ R = 0.5e-3
 def test_label_fill_holds_the_voxels_volume_turns_alike_and_is_recorded(tmp_path):
     """One test, so that the fill (~25 s) runs once under xdist too.
 
-    ``ljw fill ell.npy --label 2 --spacing 0.6e-3 0.6e-3 1.25e-3`` (growth, ~520 particles): the
+    ``ljw fill ell.npy --label 2 --spacing 0.6e-3 0.6e-3 1.25e-3 --surface-completion`` (growth, ~520 particles): the
     released fill's dilated mesh within 1 % of voxel count x voxel volume (measured: released
     0.95, after the surface completion 0.9992; before the completion, two refills against offset
     surfaces took it 0.9525 -> 0.9876 -> 0.9966), the image's record in the manifest; the same
@@ -34,7 +34,7 @@ def test_label_fill_holds_the_voxels_volume_turns_alike_and_is_recorded(tmp_path
     lab[:3, :3, :3] = 5  # another label, in a corner, not filled
     np.save(tmp_path / "ell.npy", lab)
     rc = main(["fill", str(tmp_path / "ell.npy"), "--label", "2", "--spacing", *map(str, SPACING), "--radius", str(R),
-               "--method", "growth", "--accept-missed", "--quiet",
+               "--method", "growth", "--surface-completion", "--accept-missed", "--quiet",
                "--out", str(tmp_path / "run")])
     assert rc == 0
     res = F.load_fill(tmp_path / "run")

@@ -35,9 +35,8 @@ def _blob(radius: float) -> S.Mesh:
 @pytest.fixture(scope="module")
 def blob_fill(tmp_path_factory):
     shape = _blob(5 * R)
-    # the refill against an offset surface, alone (the surface completion would make it moot)
     return shape, F.fill(shape, R, 1, "lattice", out=tmp_path_factory.mktemp("f") / "blob", progress=False,
-                         samples=4000, release_corrections=1, surface_completion=False)
+                         samples=4000, release_corrections=1)
 
 
 def test_release_figures_see_deformation_and_not_rigid_motion():

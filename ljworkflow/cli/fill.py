@@ -44,9 +44,9 @@ def add_arguments(p):
     p.add_argument("--np", type=int, default=None,
                    help="MPI ranks of the final relaxation and of the sweeps of layers of 20k particles or more "
                         "(default: every core from 20k particles, else 1)")
-    p.add_argument("--no-surface-completion", action="store_true",
-                   help="keep the released object as the release leaves it (default: skin particles deposited into "
-                        "its surface's hollows by the volume it lacks, 3D)")
+    p.add_argument("--surface-completion", action="store_true",
+                   help="deposit skin particles into the released surface's hollows by the volume it lacks (3D; a "
+                        "crystal fill always does)")
     p.add_argument("--release-corrections", type=int, default=0,
                    help="fill again (at most this many times) against the input offset by the volume the "
                         "released object lost, where it is off by more than 1 %% (3D; default 0)")
@@ -117,7 +117,7 @@ def _fill(args, shape, out) -> int:
     res = F.fill(shape, args.radius, args.layers, args.method, out=out, seed=args.seed,
                  max_particles=args.max_particles or F.MAX_PARTICLES, force=args.force, overwrite=args.overwrite,
                  progress=not args.quiet, ranks=args.np, release_corrections=args.release_corrections,
-                 surface_completion=not args.no_surface_completion)
+                 surface_completion=args.surface_completion)
     if not args.quiet:
         print(f"{len(res.model)} particles {res.accuracy['per_layer']} in {res.run_dir}")
         for state, a in (("held by the surface", res.accuracy), ("released", res.accuracy_released)):

@@ -152,7 +152,7 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
          plan: LayerPlan | None = None, material=None, out: str | os.PathLike | None = None,
          max_particles: int = MAX_PARTICLES, force: bool = False, overwrite: bool = False, seed: int = 0,
          relax_steps: int = 60, final_steps: int = 1500, progress: bool = True, samples: int = 20000,
-         ranks: int | None = None, release_corrections: int = 0, surface_completion: bool = True) -> Fill:
+         ranks: int | None = None, release_corrections: int = 0, surface_completion: bool = False) -> Fill:
     """Fill ``shape`` with particles; write and return the run directory's record.
 
     Prints the estimated particle count and memory first; refuses more than ``max_particles``
@@ -200,8 +200,11 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
         more and kept.
     surface_completion : bool
         Deposit skin particles into the released surface's hollows by the volume it lacks
-        (:func:`~ljworkflow.filling.crystal.complete_surface`; 3D): released.data then holds
-        them after object.data's particles.
+        (:func:`~ljworkflow.filling.crystal.complete_surface`; 3D; a crystal fill does it
+        anyway): released.data then holds them after object.data's particles.  Not the default
+        for the walled methods: at ~20k particles it brings their released volume to 0.995-0.999
+        and their IoU up by 0.02-0.04, but costs 20-50 s and, on a fin three particles thick,
+        opened a 3.4 r hole.
 
     Returns
     -------
