@@ -120,13 +120,15 @@ def _fill(args, shape, out) -> int:
                  surface_completion=args.surface_completion)
     if not args.quiet:
         print(f"{len(res.model)} particles {res.accuracy['per_layer']} in {res.run_dir}")
-        for state, a in (("held by the surface", res.accuracy), ("released", res.accuracy_released)):
+        rel = res.accuracy_released["release"]
+        held = "built free (no walls)" if rel.get("start") == "carved lattice" else "held by the surface"
+        for state, a in ((held, res.accuracy), ("released", res.accuracy_released)):
             deep = a["deep_hole"]["max"]  # None: no point deeper than 2 r (a thin part)
             print(f"  {state}: packing {a['packing_fraction']:.3f}, centres outside {a['centres_outside']}, "
                   f"deep hole {'-' if deep is None else f'{deep:.2f}'} r, coverage p99 {a['coverage']['p99']:.2f} r, "
                   f"outer layer {a['outer_gap']['max']:.3f} d")
-        rel = res.accuracy_released["release"]
-        print(f"  release: {rel['rms_displacement']:.3f} r RMS, radius of gyration {100 * rel['rg_change']:+.2f} %")
+        print(f"  release (from the {rel.get('start', 'held object')}): {rel['rms_displacement']:.3f} r RMS, "
+              f"radius of gyration {100 * rel['rg_change']:+.2f} %")
         shp = res.accuracy_released.get("shape")
         if shp:
             print(f"  released shape: volume {shp['volume_ratio']:.3f} of the input's, voxel IoU {shp['iou']:.3f}, "

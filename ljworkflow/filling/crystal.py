@@ -113,8 +113,9 @@ def crystal_fill(rd: RunDirectory, shape: G.Shape, plan: LayerPlan, material, rn
     dict
         As :func:`~ljworkflow.filling.run._run_fill`'s: ``timings``, ``rounds`` (``construction``:
         the carved count, the deposited count and released volume per pass, and how far the
-        carved particles moved to their free state), ``boundary`` and ``object`` (object.data's
-        model, reduced units).
+        carved particles moved to their free state), ``boundary``, ``object`` (object.data's
+        model, reduced units) and ``carved`` (the carved lattice, SI: what the release is judged
+        from).
     """
     if plan.layers != 1 or shape.dimension != 3:
         raise InvalidInput("method", "crystal", "one layer of a 3D shape (for more layers or 2D use lattice or "
@@ -132,7 +133,7 @@ def crystal_fill(rd: RunDirectory, shape: G.Shape, plan: LayerPlan, material, rn
     timings = dict(setup_s=t_setup, lammps_s=done["lammps_s"], python_candidates_s=done["python_s"],
                    final_relax_s=0.0, final_ranks=ranks)
     return dict(timings=timings, rounds=dict(count=len(done["passes"]), construction=construction),
-                boundary=dict(kind="none: a carved crystal, relaxed free"), object=relaxed)
+                boundary=dict(kind="none: a carved crystal, relaxed free"), object=relaxed, carved=carved)
 
 
 def complete_surface(rd: RunDirectory, model: ParticleModel, depth: G.Shape, volume: float, material,

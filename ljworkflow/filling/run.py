@@ -284,6 +284,8 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
                 record = _run_fill(FillJob(rd, target, plan, material, method, seed, relax_steps, final_steps,
                                            progress, ranks, probe))
             held = record.pop("object")  # object.data, as the polish read it last (reduced)
+            # what the release is judged from: the held object, or a crystal's carved lattice
+            start = record.pop("carved", None)
             model = held.to_si(material.scales)
             t_release = time.perf_counter()
             released = release(rd, held, material, etol=RELEASE_ETOL, ranks=ranks).to_si(material.scales)
@@ -318,7 +320,9 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
         acc = accuracy(target, model, plan, samples=samples)  # against the surface that held it
         acc["misses"] = acceptance(acc)
         acc_released = accuracy(shape, released, plan, samples=samples)
-        acc_released["release"] = dict(release_figures(model, first(released, len(model))), corrections=corrections,
+        start = model if start is None else start
+        acc_released["release"] = dict(release_figures(start, first(released, len(start))), corrections=corrections,
+                                       start="held object" if start is model else "carved lattice",
                                        completion=completion)
         if shape_figures is not None:
             acc_released["shape"] = shape_figures
