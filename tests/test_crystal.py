@@ -139,12 +139,26 @@ def test_its_deck_alone_turns_grown_data_into_object_data(crystal_ball, tmp_path
 
 
 def test_the_crystal_refuses_what_it_cannot_build(tmp_path):
-    with pytest.raises(InvalidInput, match="one layer of a 3D shape"):
+    with pytest.raises(InvalidInput, match="a crystal fill is one layer"):
         F.fill(G.Sphere((0.0, 0.0, 0.0), 10 * R), R, 2, "crystal", out=tmp_path / "two", progress=False)
-    square = G.Polygon(np.array([[0, 0], [12, 0], [12, 12], [0, 12]]) * R)
-    with pytest.raises(InvalidInput, match="one layer of a 3D shape"):
-        F.fill(square, R, 1, "crystal", out=tmp_path / "flat", progress=False)
-    assert not (tmp_path / "two").exists() and not (tmp_path / "flat").exists()
+    assert not (tmp_path / "two").exists()
+
+
+def test_a_plate_with_a_hole_in_2d(tmp_path):
+    """The hexagonal crystal carved to a 40 x 24 r plate with an 8 x 8 r hole, completed in the
+    plane (sites at contact with two neighbours): released area within 1 % of the input's
+    (measured 0.998), 0.13 r and -0.08 % in radius of gyration from the carved lattice (the
+    lattice fill of the same plate: 0.68 r, -2.2 %, area 0.958), no deep hole."""
+    from ljworkflow.filling.release import released_volume
+
+    plate = G.Polygon(np.array([[0, 0], [40, 0], [40, 24], [0, 24]]) * R,
+                      holes=(np.array([[12, 8], [12, 16], [20, 16], [20, 8]]) * R,))
+    res = F.fill(plate, R, 1, "crystal", out=tmp_path / "plate", progress=False, samples=4000)
+    rel = res.accuracy_released["release"]
+    assert res.released.dimension == 2 and np.all(res.released.positions[:, 2] == 0)
+    assert rel["start"] == "carved lattice" and rel["rms_displacement"] < 0.25 and abs(rel["rg_change"]) < 0.005, rel
+    assert released_volume(res.released) / plate.volume == pytest.approx(1.0, abs=0.01)
+    assert res.accuracy_released["deep_hole"]["max"] is None or res.accuracy_released["deep_hole"]["max"] < 2.2
 
 
 def test_the_crystal_is_the_materials_zero_pressure_lattice(crystal_ball):

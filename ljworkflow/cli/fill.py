@@ -25,7 +25,7 @@ def add_arguments(p):
     p.add_argument("--method", choices=("growth", "lattice", "crystal"), default="growth",
                    help="growth from seeds (paper §4, default), fcc/hexagonal lattice then gap filling (both held by "
                         "walls), or crystal: the material's fcc carved to the shape, its surface completed, relaxed "
-                        "free (one layer, 3D; released, it moves least)")
+                        "free (one layer; released, it moves least)")
     p.add_argument("--out", required=True, help="run directory to write")
     p.add_argument("--mesh-scale", type=float, default=1.0,
                    help="metres per mesh file unit (0.001 for mm); of a .vti label volume too (VTK names no unit)")

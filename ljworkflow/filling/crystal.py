@@ -1,7 +1,7 @@
-"""The crystal fill (``method="crystal"``, one layer, 3D): the material's own crystal carved to
-the shape, its surface completed in registry, relaxed free of any wall.
+"""The crystal fill (``method="crystal"``, one layer): the material's own crystal carved to the
+shape, its surface completed in registry, relaxed free of any wall.
 
-An fcc lattice at the material's zero-pressure spacing (the lattice sums' ``spacing_over_r0``),
+An fcc lattice (hexagonal in 2D) at the material's zero-pressure spacing (the lattice sums' ``spacing_over_r0``),
 randomly oriented and shifted (:func:`~ljworkflow.filling.grow.oriented_lattice`), keeps the
 sites at depth >= :data:`CARVE_DEPTH` skin radii: a solid at its own equilibrium whose only
 unbalanced forces are its surface's.  Carving leaves steps (the released volume 0.88-0.91 of the
@@ -41,12 +41,12 @@ COMPLETION_TOLERANCE = 0.005
 
 
 def carved_crystal(shape: G.Shape, plan: LayerPlan, material, rng, depth: G.Shape | None = None) -> ParticleModel:
-    """The material's fcc crystal, randomly oriented and shifted, carved to ``shape`` (SI).
+    """The material's fcc crystal (hexagonal in 2D), randomly oriented and shifted, carved to ``shape`` (SI).
 
     Parameters
     ----------
     shape : Shape
-        The object, 3D, SI.
+        The object, SI.
     plan : LayerPlan
         One layer.
     material : ljworkflow.targets.Material
@@ -62,16 +62,20 @@ def carved_crystal(shape: G.Shape, plan: LayerPlan, material, rng, depth: G.Shap
         Sites at depth >= CARVE_DEPTH skin radii, type 1, SI.
     """
     r = plan.radii[0]
+    dim = shape.dimension
     spacing = lattice_spacing(material)
     lo, hi = shape.bounds
-    sites = oriented_lattice(np.asarray(lo, float), np.asarray(hi, float), spacing, 3, rng)
+    sites = oriented_lattice(np.asarray(lo, float), np.asarray(hi, float), spacing, dim, rng)
     sites = sites[(shape if depth is None else depth).depth(sites) >= CARVE_DEPTH * r]
     n = len(sites)
     if n == 0:
         raise InvalidInput("radius", r, f"no lattice site lies {CARVE_DEPTH} radii inside the shape: lower the radius")
-    pad = 2 * spacing
-    return ParticleModel(sites, np.full(n, r), np.ones(n, np.int64), np.full(n, material.masses[0]),
-                         box=np.array([sites.min(axis=0) - pad, sites.max(axis=0) + pad]), dimension=3, units="si")
+    pad = 2 * spacing * (np.arange(3) < dim)
+    box = np.array([sites.min(axis=0) - pad, sites.max(axis=0) + pad])
+    if dim == 2:
+        box[:, 2] = (-0.5 * spacing, 0.5 * spacing)
+    return ParticleModel(sites, np.full(n, r), np.ones(n, np.int64), np.full(n, material.masses[0]), box=box,
+                         dimension=dim, units="si")
 
 
 def lattice_spacing(material, i: int = 1, j: int | None = None) -> float:
@@ -94,7 +98,7 @@ def crystal_fill(rd: RunDirectory, shape: G.Shape, plan: LayerPlan, material, rn
     rd : RunDirectory
         The fill's, begun.
     shape : Shape
-        The object, 3D, SI.
+        The object, SI.
     plan : LayerPlan
         One layer, fitted.
     material : ljworkflow.targets.Material
@@ -117,9 +121,8 @@ def crystal_fill(rd: RunDirectory, shape: G.Shape, plan: LayerPlan, material, rn
         model, reduced units) and ``carved`` (the carved lattice, SI: what the release is judged
         from).
     """
-    if plan.layers != 1 or shape.dimension != 3:
-        raise InvalidInput("method", "crystal", "one layer of a 3D shape (for more layers or 2D use lattice or "
-                           "growth)")
+    if plan.layers != 1:
+        raise InvalidInput("method", "crystal", "one layer (for more layers use lattice or growth)")
     t0 = time.perf_counter()
     carved = carved_crystal(shape, plan, material, rng, depth)
     t_setup = time.perf_counter() - t0

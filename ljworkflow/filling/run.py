@@ -46,7 +46,7 @@ from .release import (RELEASE_ETOL, RELEASE_VOLUME_TOLERANCE, RELEASED, best_fil
 from .walls import WALL_SPACING, exclusions, iso_points, region_wall, wall_depth, wall_model, wall_pairs
 
 #: The fill methods: growth from seeds (paper §4), an fcc / hexagonal lattice then gap filling
-#: (both held by walls), or the material's crystal carved and completed free (one layer, 3D).
+#: (both held by walls), or the material's crystal carved and completed free (one layer).
 METHODS = ("growth", "lattice", "crystal")
 #: Refuse fills estimated above this many particles unless ``force=True``.
 MAX_PARTICLES = 1_000_000
@@ -237,9 +237,9 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
                             f"{max_depth:.3g} m, or check the mesh units (a mesh in mm read as m is 1000x too big, "
                             "scale = 0.001)")
     plan, notes = plan.fitted(max_depth)
-    if method == "crystal" and (plan.layers != 1 or dim != 3):
-        raise InvalidInput("method", method, f"a crystal fill is one layer of a 3D shape (this is {plan.layers} "
-                           f"layer(s) in {dim}D): use lattice or growth")
+    if method == "crystal" and plan.layers != 1:
+        raise InvalidInput("method", method, f"a crystal fill is one layer (this is {plan.layers}): use lattice or "
+                           "growth")
     material = _material_for(plan, material)
     est = estimate(shape, plan, float(material.extras.get("spacing_over_r0", 0.978)))
     msg = (f"ljw fill: estimated {est['total']} particles ({', '.join(map(str, est['per_layer']))} per layer), "
