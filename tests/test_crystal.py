@@ -190,3 +190,19 @@ def test_a_scene_starts_from_the_crystal_as_it_is(crystal_ball, tmp_path):
     first = read_data(tmp_path / "relax" / "initial.data", crystal_ball.material.scales)
     assert len(first) == len(crystal_ball.released)
     assert np.linalg.norm(start.positions - first.positions, axis=1).max() < 1e-3 * R
+
+
+def test_a_fin_too_thin_for_the_crystal_is_not_accepted_and_says_where(tmp_path):
+    """A fin three particle diameters thick on a slab: a randomly oriented crystal carved to it
+    rearranges when released (measured here: 1,690 particles, 0.91 r RMS from the carved lattice,
+    radius of gyration -2.8 %, most, 3.9 r, at the fin's top corner; the benchmark's 80 r slab:
+    0.59 r).  The fill is not accepted, and the release's miss names a place on the fin."""
+    slab = G.Block((0.0, 0.0, 0.0), (30 * R, 30 * R, 8 * R))
+    fin = G.Block((0.0, 12 * R, 8 * R), (30 * R, 18 * R, 24 * R))
+    res = F.fill(G.Union((slab, fin)), R, 1, "crystal", out=tmp_path / "fin", progress=False, samples=4000)
+    rel = res.accuracy_released["release"]
+    assert rel["rms_displacement"] > 0.25, rel  # what the target is for
+    missed = [m for m in res.accuracy_released["misses"] if m.startswith("the release moves the object")]
+    assert missed, res.accuracy_released["misses"]
+    worst = np.array(rel["worst"][0]["at"])
+    assert worst[2] > 6 * R, worst  # on the fin (or its root), not the slab's bulk
