@@ -393,3 +393,46 @@ def test_2d_drops_hexagonal_disc(tmp_path):
     ff = scenes.run(scenes.builtin("free-fall", object=scenes.ObjectSpec(size=3.0, dimension=2),
                                    gravity=(0.0, -9.81, 0.0), duration=0.01), tmp_path / "fall")
     assert abs(ff["figures"]["g_error"]) < 1e-6
+
+
+def test_sigkill_soak_resumes_to_the_uninterrupted_run(tmp_path):
+    """Issue 27 item 7: the same drop (2,150 steps) killed with SIGKILL three times (no handler runs: at a
+    random moment after each restart threshold, a restart file possibly half written), resumed
+    after each kill with ``ljw run --resume``.  Each kill reads back as ``interrupted``; the end
+    is the uninterrupted run's (positions to 1e-6 of a spacing, the same thermo rows and frames,
+    none repeated)."""
+    toml = tmp_path / "drop.toml"
+    toml.write_text('kind = "drop"\nimpact_ratio = 0.05\nduration = 0.05\nrelease = 0.0\n'
+                    '[object]\nsize = 4.0\nload_ratio = 0.002\n[outputs]\nrestart_every = 200\ndump_every = 100\n')
+    full = tmp_path / "full"
+    assert _ljw("run", str(toml), "--out", str(full)).wait() == 0
+    last_step = int(analysis.read_thermo(full)["step"][-1])
+    rng = np.random.default_rng(27)
+    part = tmp_path / "part"
+    p = _ljw("run", str(toml), "--out", str(part))
+    kills = 0
+    for threshold in (200, 600, 1000):
+        if threshold >= last_step:
+            break
+        deadline = time.time() + 120
+        while ((scenes.latest_restart(part) if part.exists() else None) or ("", 0))[1] < threshold \
+                and p.poll() is None and time.time() < deadline:
+            time.sleep(0.02)
+        if p.poll() is not None:
+            break  # it finished first: nothing left to kill
+        time.sleep(float(rng.uniform(0.0, 0.3)))
+        p.send_signal(signal.SIGKILL)
+        p.wait(60)
+        kills += 1
+        assert read_status(part)["status"] == "interrupted"
+        assert not (part / "final.data").exists()
+        p = _ljw("run", "--resume", "--out", str(part))
+    assert p.wait(300) == 0 and kills >= 2, (kills, last_step)
+    assert read_status(part)["status"] == "complete"
+    a, b = read_data(full / "final.data"), read_data(part / "final.data")
+    assert np.max(np.abs(a.positions - b.positions)) / (2 * a.radii[0]) < 1e-6
+    ta, tb = analysis.read_thermo(full), analysis.read_thermo(part)
+    assert np.array_equal(ta["step"], tb["step"])
+    assert [s for s, *_ in analysis.frames(full)] == [s for s, *_ in analysis.frames(part)]
+    rows = [ln.split(",")[0] for ln in (part / "thermo.csv").read_text().splitlines() if ln[:1].isdigit()]
+    assert len(rows) == len(set(rows)) == len(ta["step"])
