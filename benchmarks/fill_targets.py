@@ -81,12 +81,10 @@ def chart():
 #: below 1 is met
 RELEASED = (("coverage_p99", 0.75, "coverage p99 held", abs), ("released_coverage_p99", 0.75, "released", abs),
             ("outer_gap_max", 0.25, "outer layer held", abs), ("released_outer_gap_max", 0.25, "released", abs),
-            ("release_rms_r", 0.25, "release RMS (crystal: from carved)", abs),
+            ("release_rms_r", 0.25, "release RMS (crystal: from its carved lattice)", abs),
             ("release_rg_change", 0.005, "|Rg change|", abs),
             ("released_volume_ratio", 0.02, "|volume - 1|", lambda v: abs(v - 1)),
             ("released_iou", 0.05, "1 - IoU", lambda v: 1 - v), ("released_hausdorff_d", 0.75, "Hausdorff", abs))
-#: a crystal fill's release figures: from the carved lattice to the released object
-CARVED = dict(release_rms_r="carved_rms_r", release_rg_change="carved_rg_change")
 
 
 def chart_release():
@@ -97,9 +95,7 @@ def chart_release():
     fig, ax = subplots(1, 1, figsize=(13, 4.5))
     width = 0.8 / len(RELEASED)
     for k, (key, target, label, off) in enumerate(RELEASED):
-        # a crystal fill has no held state: its release is from the carved lattice
-        keys = [CARVED.get(key, key) if r.get("carved_rms_r") is not None else key for r in rows_]
-        vals = [off(r[q]) / target if r.get(q) is not None else 0.0 for r, q in zip(rows_, keys)]
+        vals = [off(r[key]) / target if r.get(key) is not None else 0.0 for r in rows_]
         ax.bar([i + (k - len(RELEASED) / 2 + 0.5) * width for i in range(len(rows_))], vals, width,
                label=f"{label} / {target:g}", color=f"C{k}", hatch="" if "held" in label or k > 3 else "//")
     ax.axhline(1.0, color="k", ls="--", lw=0.8)
