@@ -90,3 +90,22 @@ def test_fill_help_states_the_exit_code(capsys):
         main(["fill", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "--accept-missed" in text and f"exit {fill_cli.MISSED_EXIT}" in text
+
+
+def test_a_walled_one_layer_fill_whose_release_misses_points_to_the_crystal(monkeypatch, tmp_path, capsys):
+    """The release's own miss (it moved the object) on a one-layer growth fill: ljw fill says which
+    method would not move (before its last line, which stays the status); not for a crystal."""
+    from ljworkflow import fill as F
+
+    desc = tmp_path / "ball.toml"
+    desc.write_text("length_unit = 0.001\n[shape]\nsphere = {center = [0, 0, 0], radius = 7}\n")
+    moved = dict(misses=["the release moves the object by 0.90 r RMS"])
+    res = _fake_fill(tmp_path / "out", HELD, moved)
+    res.accuracy_released["release"]["misses"] = moved["misses"]
+    monkeypatch.setattr(F, "fill", lambda *a, **k: res)
+    monkeypatch.setattr(_runtime, "clean_mpich_segments", lambda: [])
+    for method, hint in (("growth", True), ("crystal", False)):
+        main(["fill", str(desc), "--radius", "0.001", "--method", method, "--out", str(tmp_path / "out")])
+        lines = capsys.readouterr().out.strip().splitlines()
+        assert any("--method crystal" in ln and ln.startswith("ljw fill: hint") for ln in lines) == hint
+        assert lines[-1].startswith("ljw fill: complete, not accepted")

@@ -135,6 +135,9 @@ def _fill(args, shape, out) -> int:
                   f"Hausdorff {shp['hausdorff']:.2f} d")
         for m in res.accuracy_released["misses"]:
             print(f"ljw fill: below target (released): {m}")
+        if args.method != "crystal" and args.layers == 1 and rel.get("misses"):
+            print("ljw fill: hint: a one-layer object built free of walls hardly moves when released: "
+                  "--method crystal (0.02-0.06 r at 20k particles; docs/design-notes.md, \"The carved crystal\")")
     missed = missed_figures(res.accuracy, res.accuracy_released)
     if not missed:
         if not args.quiet:
