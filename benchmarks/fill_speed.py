@@ -86,13 +86,11 @@ def rows(quick=False, big=False, only=None):
 def measure(name, size, shape, method, radius, np_=None) -> dict:
     """One fill of ``shape`` at skin ``radius``, timed, its figures as a CSV row."""
     from ljworkflow import fill as F
-    from ljworkflow.rundir import read_manifest
 
     with tempfile.TemporaryDirectory() as d:
         t = time.perf_counter()
         res = F.fill(shape, radius, 1, method, out=d + "/f", progress=False, samples=10000, ranks=np_)
         wall = time.perf_counter() - t
-        built = read_manifest(d + "/f").get("rounds", {}).get("construction")  # a crystal fill's
     a = res.accuracy
     row = dict(shape=name, size_over_r=size, method=method, particles=len(res.model), wall_s=round(wall, 2),
                final_relax_ranks=res.timings.get("final_ranks", 1),
@@ -114,9 +112,6 @@ def measure(name, size, shape, method, radius, np_=None) -> dict:
                    released_iou=round(shp["iou"], 4) if shp else None,
                    released_hausdorff_d=round(shp["hausdorff"], 3) if shp else None,
                    release_s=round(res.timings.get("release_s", 0.0), 2))
-    if built:  # how far the carved crystal's particles moved to the released object
-        row.update(carved_rms_r=round(built["carved_rms_displacement"], 3),
-                   carved_rg_change=round(built["carved_rg_change"], 4))
     print(row, flush=True)
     return row
 

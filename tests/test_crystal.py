@@ -106,14 +106,13 @@ def test_the_released_crystal_is_the_input_ball(crystal_ball):
     dilated mesh holds the input's volume to 1 %, Hausdorff 0.62 d (target 0.75 d).  The voxel
     IoU, 0.915, misses the issue's 0.95 at this size (docs/design-notes.md, "The carved
     crystal": IoU goes as 1 - c r / R)."""
-    from ljworkflow.filling.crystal import first
     from ljworkflow.filling.release import release_figures
 
     res = crystal_ball
     rel, shp = res.accuracy_released["release"], res.accuracy_released["shape"]
     # judged from the carved lattice (no held state); its own output barely moves
     assert rel["start"] == "carved lattice" and rel["rms_displacement"] < 0.1 and abs(rel["rg_change"]) < 0.005, rel
-    own = release_figures(res.model, first(res.released, len(res.model)))
+    own = release_figures(res.model, res.released.select(slice(len(res.model))))
     assert own["rms_displacement"] < 1e-3 and abs(own["rg_change"]) < 1e-5, own
     built = json.loads((res.run_dir / "manifest.json").read_text())["rounds"]["construction"]
     assert built["carved_rms_displacement"] < 0.1 and abs(built["carved_rg_change"]) < 0.005, built

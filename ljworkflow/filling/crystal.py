@@ -130,7 +130,7 @@ def crystal_fill(rd: RunDirectory, shape: G.Shape, plan: LayerPlan, material, rn
                                      progress, relax_first=True, output="object.data", source="grown.data",
                                      deck="in.lmp")
     n = len(carved)
-    moved = release_figures(carved, first(relaxed.to_si(material.scales), n))
+    moved = release_figures(carved, relaxed.to_si(material.scales).select(slice(n)))
     construction = dict(carved=n, passes=done["passes"], carved_rms_displacement=moved["rms_displacement"],
                         carved_rg_change=moved["rg_change"])
     timings = dict(setup_s=t_setup, lammps_s=done["lammps_s"], python_candidates_s=done["python_s"],
@@ -201,9 +201,3 @@ def complete_surface(rd: RunDirectory, model: ParticleModel, depth: G.Shape, vol
             print(f"ljw fill: completion pass {k + 1}: {added} deposited, {len(model)} particles, released volume "
                   f"{volume_ratio:.4f} of the input's", file=sys.stderr)
     return relaxed, dict(start=start, passes=passes, lammps_s=lammps_s, python_s=python_s)
-
-
-def first(model: ParticleModel, n: int) -> ParticleModel:
-    """The first ``n`` particles of ``model`` (the carved ones; deposits come after them)."""
-    return ParticleModel(model.positions[:n], model.radii[:n], model.types[:n], model.masses[:n], ids=model.ids[:n],
-                         box=model.box, dimension=model.dimension, units=model.units)

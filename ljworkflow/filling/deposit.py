@@ -195,11 +195,11 @@ def deposit(model: ParticleModel, shape: G.Shape, spacings, count: int | None, n
     new = sites[taken]
     k = len(new)
     top = int(model.ids.max())
-    vel = None if model.velocities is None else np.concatenate([model.velocities, np.zeros((k, 3))])
     out = ParticleModel(np.concatenate([x, new]), np.concatenate([model.radii, np.full(k, radius)]),
-                        np.concatenate([t, np.full(k, new_type, t.dtype)]), np.concatenate([model.masses,
-                                                                                            np.full(k, mass)]),
-                        ids=np.concatenate([model.ids, np.arange(top + 1, top + 1 + k)]), velocities=vel,
+                        np.concatenate([t, np.full(k, new_type, t.dtype)]),
+                        np.concatenate([model.masses, np.full(k, mass)]),
+                        ids=np.concatenate([model.ids, np.arange(top + 1, top + 1 + k)]),
+                        velocities=np.concatenate([model.velocities, np.zeros((k, 3))]),
                         box=_box(model.box, new), dimension=dim, units=model.units)
     return out, k
 

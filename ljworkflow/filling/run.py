@@ -37,7 +37,7 @@ from ..rundir import RunDirectory, atomic_write_text, missed_figures, read_manif
 from ..targets import Material, default_material
 from ..units import Scales
 from .accuracy import acceptance, accuracy
-from .crystal import complete_surface, crystal_fill, first
+from .crystal import complete_surface, crystal_fill
 from .grow import SWEEP_ETOL, SWEEP_ITERATIONS, SWEEP_OUT, SWEEP_STATE, Grower
 from .plan import PARALLEL_FROM, Layer, LayerPlan, estimate, surface_measure
 from .polish import POLISH_MIN_SAMPLES, POLISH_SAMPLES, polish, polish_samples
@@ -321,7 +321,7 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
         acc["misses"] = acceptance(acc)
         acc_released = accuracy(shape, released, plan, samples=samples)
         start = model if start is None else start
-        acc_released["release"] = dict(release_figures(start, first(released, len(start))), corrections=corrections,
+        acc_released["release"] = dict(release_figures(start, released.select(slice(len(start)))), corrections=corrections,
                                        start="held object" if start is model else "carved lattice",
                                        completion=completion)
         if shape_figures is not None:
