@@ -436,3 +436,14 @@ def test_sigkill_soak_resumes_to_the_uninterrupted_run(tmp_path):
     assert [s for s, *_ in analysis.frames(full)] == [s for s, *_ in analysis.frames(part)]
     rows = [ln.split(",")[0] for ln in (part / "thermo.csv").read_text().splitlines() if ln[:1].isdigit()]
     assert len(rows) == len(set(rows)) == len(ta["step"])
+
+
+def test_a_built_in_name_is_not_shadowed_by_a_run_directory_of_it(tmp_path, monkeypatch):
+    """`ljw run cut --out cut` then `ljw run cut --out cut2` in the same folder: the second once
+    read the directory ``cut`` as a scene file ("Is a directory").  A directory is never a scene
+    file; a file is."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "cut").mkdir()
+    assert scenes.resolve("cut").kind == "cut"
+    (tmp_path / "relax").write_text('kind = "drop"\n')
+    assert scenes.resolve("relax").kind == "drop"

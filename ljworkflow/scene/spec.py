@@ -437,7 +437,7 @@ def resolve(scene_or_name, **changes) -> Scene:
     if isinstance(scene_or_name, Scene):
         return replace(scene_or_name, **changes) if changes else scene_or_name
     p = Path(str(scene_or_name))
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix == ".toml" or p.is_file():  # a directory named like a built-in (a run of it) is not one
         sc = load_scene(p)
         return replace(sc, **changes) if changes else sc
     return builtin(str(scene_or_name), **changes)
