@@ -10,6 +10,7 @@ it reads only what LAMMPS wrote and the scales in ``manifest.json``.
   paper §5.2), the implicit mesh where the skin mesh is not closed;
 * :func:`free_fall` -- acceleration of the centre of mass fitted on ``z(t)``;
 * :func:`compression` -- Young modulus and Poisson ratio from two-plate compression;
+* :func:`indentation` -- Hertz's modulus and exponent from a spherical indentation;
 * :func:`measure` -- the scene's figures for the manifest (dispatch on the scene kind).
 """
 
@@ -257,6 +258,47 @@ def _series_csv(path: Path, header: str, rows) -> None:
     atomic_write_text(path, header + "\n" + "\n".join(",".join(repr(float(x)) for x in r) for r in rows) + "\n")
 
 
+def indentation(th: dict, radius: float, scales: Scales, poisson: float) -> dict:
+    """Hertz's figures of a spherical indentation (``thermo.csv`` of an indent scene).
+
+    Hertz: a rigid sphere of radius R pressed a depth d into an elastic half-space carries
+    F = 4/3 E* R^(1/2) d^(3/2), E* = E / (1 - nu^2).  E* by least squares over the relaxed
+    rows, the exponent from the log-log slope; both hold for d << R and a half-space, so an
+    object a few indenter radii across reads stiffer and a depth of a particle radius reads the
+    discrete surface (the figures say what the particle model gives, not what they should be).
+
+    Parameters
+    ----------
+    th : dict
+        ``depth`` (reduced), ``f_indenter_z`` and ``f_base_z`` (reduced, the indenter pushed up
+        positive), ``contacts``.
+    radius : float
+        The indenter's radius, m.
+    scales : Scales
+    poisson : float
+        The material's Poisson ratio (to turn E* into E).
+
+    Returns
+    -------
+    dict
+        ``depth_max`` (m), ``force_max`` (N), ``hertz_modulus`` (E*, Pa), ``young_modulus_hertz``
+        (Pa), ``hertz_exponent``, ``force_balance`` (largest |F + F_base| over the largest F:
+        the equilibrium's residual), ``contacts_max``.
+    """
+    d, force = th["depth"][1:] * scales.length, th["f_indenter_z"][1:] * scales.force
+    base = th["f_base_z"][1:] * scales.force
+    if not (len(d) >= 2 and np.all(force > 0)):
+        raise MeasurementFailed("indentation: the indenter carried no load at some depth (the object is not under "
+                                "it). Fix: a larger indenter_radius or depth_steps")
+    g = 4.0 / 3.0 * math.sqrt(radius) * d**1.5
+    e_star = float(np.dot(force, g) / np.dot(g, g))
+    return dict(depth_max=float(d[-1]), force_max=float(force[-1]), hertz_modulus=e_star,
+                young_modulus_hertz=e_star * (1.0 - poisson**2),
+                hertz_exponent=float(np.polyfit(np.log(d), np.log(force), 1)[0]),
+                force_balance=float(np.abs(force + base).max() / np.abs(force).max()),
+                contacts_max=int(th["contacts"].max()))
+
+
 def measure(run_dir: str | os.PathLike) -> dict:
     """The scene's measured figures (SI), also written as CSV series beside the dumps."""
     run_dir = Path(run_dir)
@@ -283,6 +325,10 @@ def measure(run_dir: str | os.PathLike) -> dict:
         out["young_error"] = out["young_modulus"] / out["reference"]["young_100"] - 1.0
         out["young_plates_error"] = out["young_modulus_plates"] / out["reference"]["young_100"] - 1.0
         out["poisson_error"] = out["poisson"] - out["reference"]["poisson_100"]
+        return out
+    if kind == "indent":
+        out.update(indentation(th, derived["indenter_radius"], S, man["material"]["extras"]["poisson"]))
+        out["young_hertz_error"] = out["young_modulus_hertz"] / derived["young_modulus"] - 1.0
         return out
     # volume series from the dumps (drop, volume, relax)
     dim = int(man["scales"].get("dimension", 3))

@@ -14,7 +14,8 @@ direction average of a lattice fill's anisotropy.
 
 :func:`calibrate_to_curve` (issue 30) fits the material to a measured force-displacement curve:
 the filled object compressed quasi-statically between gripped end layers at the curve's own
-displacements (``Scene.strain_steps``), then epsilon by least squares (the static forces scale
+displacements (``Scene.strain_steps``), or indented by a rigid sphere at its depths
+(``Scene.depth_steps``), then epsilon by least squares (the static forces scale
 with it, so the one run fits every epsilon).
 """
 
@@ -26,6 +27,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
+from scipy.interpolate import PchipInterpolator
 
 from .analysis import read_thermo
 from .elasticity import scale_epsilon
@@ -162,7 +164,7 @@ def calibrate_on_fill(fill, directory, material=None, target: float | None = Non
 
 # ---------------------------------------------------------------- a measured curve (issue 30)
 
-#: the fits ``ljw calibrate --fit`` names; only ``young`` is built
+#: the fits ``ljw calibrate --fit`` names (``young,damping`` is refused: a static test has no damping)
 FITS = ("young", "young,exponents", "young,damping")
 TESTS = ("compress", "indent")
 #: a measured curve needs this many points, and a compression may strain the object this much
@@ -259,41 +261,68 @@ def grip_distance(model: ParticleModel, material) -> float:
     return float(z[hi].mean() - z[lo].mean())
 
 
-def simulated_curve(model: ParticleModel, material, displacements, axis: str, directory) -> tuple:
-    """The compress scene of ``model`` along ``axis`` at the plate ``displacements`` (SI).
+def simulated_curve(model: ParticleModel, material, displacements, axis: str, directory, test: str = "compress",
+                    indenter_radius: float | None = None, name: str | None = None) -> tuple:
+    """The test of ``model`` along ``axis`` at the measured ``displacements`` (SI), one LAMMPS run.
+
+    ``compress``: the compress scene, the grips' distance change; ``indent``: the indent scene,
+    a rigid sphere of ``indenter_radius`` (m) pressed into the top (the side the axis points
+    to), its depth past the first contact.  The run directory is ``directory / name`` (default
+    ``f"{test}_{axis}"``).
 
     Returns
     -------
     displacement, force : (k,) float
-        The grips' distance change (m) and load (N, compression positive, the unloaded state's
-        preload taken off) of the relaxed increments.
+        The displacement (m) and load (N, compression positive, the unloaded state's preload
+        taken off) of the relaxed increments.
     run_dir : Path
     """
     if axis not in AXES:
         raise InvalidInput("axis", axis, f"one of {sorted(AXES)}")
+    if test not in TESTS:
+        raise InvalidInput("test", test, f"one of {TESTS}")
     turned = replace(model, positions=model.positions[:, list(AXES[axis])])
+    displacements = np.asarray(displacements, float)
+    out = Path(directory) / (name or f"{test}_{axis}")
+    sc = material.scales
+    if test == "indent":
+        if indenter_radius is None:
+            raise InvalidInput("indenter radius", None, "an indentation needs the indenter's radius: give "
+                               "--indenter-radius R (m)")
+        scene_run.run(builtin("indent", depth_steps=tuple(displacements), indenter_radius=float(indenter_radius)),
+                      out, model=turned, material=material, overwrite=True, measure_figures=False)
+        th = read_thermo(out)
+        load = th["f_indenter_z"]
+        return th["depth"][1:] * sc.length, (load[1:] - load[0]) * sc.force, out
     h0 = grip_distance(turned, material)
-    strains = np.asarray(displacements, float) / h0
+    strains = displacements / h0
     if strains[-1] > MAX_STRAIN:
         raise InvalidInput("curve", f"{displacements[-1]:.4g} m", f"beyond what a compression of this object can "
                            f"reach: {strains[-1]:.3g} of its gripped length along {axis} ({h0:.4g} m; at most "
                            f"{MAX_STRAIN})")
-    out = Path(directory) / f"compress_{axis}"
     scene_run.run(builtin("compress", strain_steps=tuple(strains)), out, model=turned, material=material,
                   overwrite=True, measure_figures=False)
-    th, sc = read_thermo(out), material.scales
+    th = read_thermo(out)
     load = 0.5 * (th["f_top_z"] - th["f_bottom_z"])
     return (th["h"][0] - th["h"][1:]) * sc.length, (load[1:] - load[0]) * sc.force, out
+
+
+#: ``young,exponents``: both exponents scaled together, (n, m) -> lam (n, m), lam searched in this
+#: range (0.75: 140 neighbours per particle at eta_c = 0.02, 2.6x 12-6's cost) to this tolerance
+#: (Brent's), from a first step of this size, in at most this many LAMMPS runs in all
+EXPONENT_SCALES, EXPONENT_TOL, EXPONENT_STEP, MAX_RUNS = (0.75, 3.0), 0.01, 0.25, 12
 
 
 @dataclass(frozen=True)
 class CurveFit:
     """A material fitted to a measured curve.
 
-    material : the fitted Material;  factor : epsilon's scale on the given material;  young : its
-    Young modulus target, Pa, scaled by the factor;  rms : RMS residual over the peak force;
-    displacement, measured, simulated : (n,) float the fit's table (m, N, N);  runs : the LAMMPS
-    run directories used;  notes : what the user should know about the fit (e.g. a softening curve).
+    material : the fitted Material;  factor : epsilon's scale on the given material (at the
+    fitted exponents);  young : its Young modulus target, Pa, scaled by the factor;  rms : RMS
+    residual over the peak force;  displacement, measured, simulated : (n,) float the fit's table
+    (m, N, N);  runs : the LAMMPS run directories used;  notes : what the user should know about
+    the fit (e.g. a softening curve);  exponent_scale : lam, the fitted (n, m) over the given ones
+    (1 unless ``young,exponents``).
     """
 
     material: object
@@ -305,36 +334,94 @@ class CurveFit:
     simulated: np.ndarray
     runs: tuple
     notes: tuple
+    exponent_scale: float = 1.0
+
+
+def with_exponents(material, scale: float):
+    """``material`` with both exponents times ``scale``, rebuilt from its targets.
+
+    :func:`ljworkflow.targets.derive` at the material's Young modulus, cutoff tolerance and
+    density with (scale n, scale m), then every epsilon in the proportion the given material
+    bears to its own targets' (a calibrated material keeps its calibration), so scale 1 gives
+    the material back.  One curve fixes one shape parameter: at r0 a pair's third derivative
+    over its second is -(n + m + 3) / r0, so a curve's stiffening reads n + m; the ratio n/m is kept.
+
+    Parameters
+    ----------
+    material : Material
+        Every pair with the same n and m.
+    scale : float
+
+    Returns
+    -------
+    Material
+    """
+    from .targets import derive
+
+    if scale == 1.0:
+        return material
+    ex = {(p.n, p.m) for _, _, p in material.pairs}
+    if len(ex) != 1 or material.young is None:
+        raise InvalidInput("material", f"exponents {sorted(ex)}", "fitting the exponents needs one (n, m) for every "
+                           "pair and a Young modulus target: use --fit young")
+    (n, m), = ex
+
+    def built(k):
+        return derive(material.radii, young=material.young, eta_c=material.eta_c, n=k * n, m=k * m,
+                      density=material.density, dimension=material.dimension, binding=material.binding,
+                      modulus=material.extras.get("modulus", "vrh"))
+
+    return scale_epsilon(built(scale), material.pair(1, 1).epsilon / built(1.0).pair(1, 1).epsilon)
+
+
+def _scale_fit(measured: np.ndarray, sim: np.ndarray) -> tuple[float, float]:
+    """Least-squares epsilon factor s of ``measured`` ~ s ``sim`` and the RMS residual over the peak."""
+    s = float(np.dot(measured, sim) / np.dot(sim, sim))
+    return s, float(np.sqrt(np.mean((measured - s * sim) ** 2)) / np.abs(measured).max())
+
+
+class _RunBudget(Exception):
+    """The exponent search has used its MAX_RUNS LAMMPS runs."""
 
 
 def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, test: str = "compress",
-                       axis: str = "z", fit: str = "young") -> CurveFit:
+                       axis: str = "z", fit: str = "young", indenter_radius: float | None = None) -> CurveFit:
     """Fit the material of a filled object to a measured force-displacement curve.
 
     Pseudocode::
 
         model = the fill's released object
-        sim = compress(model, material, curve.displacement)    # one LAMMPS run, static increments
+        sim = test(model, material, curve.displacement)        # one LAMMPS run, static increments
         s = argmin_s sum (F_measured - s F_sim)^2              # forces scale with epsilon
         material' = material with every epsilon times s        # young' = s young
+        if fit == "young,exponents":                           # (n, m) -> lam (n, m), n/m kept
+            lam = Brent's minimum of rms(lam), bracketed from 1 and 1 +- 0.25 (towards the
+                  measured stiffening); rms(lam) = the scale fit of one run at lam
+                                                           # to 0.005 in lam, <= 12 runs
+            material' = the best run's material, its epsilons times its s
 
-    Inertia stays out: each point is a minimised equilibrium (conjugate gradients, grips held),
-    so neither the loading rate nor damping enters.  Writes ``directory/fit.csv``, ``fit.png``,
+    Inertia stays out: each point is a minimised equilibrium (conjugate gradients, grips or base
+    held), so neither the loading rate nor damping enters.  Writes ``directory/fit.csv``, ``fit.png``,
     ``material.json`` (the fitted material, for ``ljw run --material``) and ``manifest.json``.
 
     Parameters
     ----------
     curve : MeasuredCurve
     fill : str or path-like
-        A fill run directory (its released object is compressed).
+        A fill run directory (its released object is tested).
     directory : path-like
         The calibration's run directory.
     material : Material, optional
         Default: the fill's.
     test : {"compress", "indent"}
+        Between gripped end layers, or a rigid sphere into the top, the base glued.
     axis : {"x", "y", "z"}
-        The compression's axis in the object's frame.
+        The test's axis in the object's frame (indent: the sphere comes down along it, onto
+        the side it points to).
     fit : {"young", "young,exponents", "young,damping"}
+        ``young``: epsilon only (one run); ``young,exponents``: also n and m, scaled together.
+    indenter_radius : float, optional
+        indent: the sphere's radius, m (required).
 
     Returns
     -------
@@ -342,37 +429,77 @@ def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, tes
     """
     if test not in TESTS:
         raise InvalidInput("test", test, f"one of {TESTS}")
-    if test == "indent":
-        raise InvalidInput("test", test, "the spherical indentation is not built yet: use --test compress")
+    if test == "indent" and (indenter_radius is None or not indenter_radius > 0):
+        raise InvalidInput("indenter radius", indenter_radius, "an indentation needs the indenter's radius > 0: "
+                           "give --indenter-radius R (m)")
     if fit not in FITS:
         raise InvalidInput("fit", fit, f"one of {FITS}")
     if fit == "young,damping":
         raise InvalidInput("fit", fit, "a static test has no damping to fit (no inertia enters it): use --fit young")
-    if fit == "young,exponents":
-        raise InvalidInput("fit", fit, "fitting n and m is not built yet: use --fit young")
     rec = load_fill(fill)
     material = material or rec.material
+    if fit == "young,exponents":
+        with_exponents(material, 1.0 + EXPONENT_STEP)  # refuses a material it cannot rebuild, before any run
     model = rec.released if rec.released is not None else rec.model
     rd = RunDirectory.create(directory, overwrite=True)
-    rd.begin("calibration", dict(curve=curve.path, fill=str(Path(fill).absolute()), test=test, axis=axis, fit=fit))
-    try:
-        d_sim, f_sim, run = simulated_curve(model, material, curve.displacement, axis, rd.path)
-        sim = np.interp(curve.displacement, np.r_[0.0, d_sim], np.r_[0.0, f_sim])
-        factor = float(np.dot(curve.force, sim) / np.dot(sim, sim))
+    rd.begin("calibration", dict(curve=curve.path, fill=str(Path(fill).absolute()), test=test, axis=axis, fit=fit,
+                                 indenter_radius=indenter_radius))
+    tried = {}  # lam -> (simulated force at the curve's displacements, rms, factor, run, stiffening)
+
+    def evaluate(k):
+        mat = with_exponents(material, k)
+        name = f"{test}_{axis}" if fit == "young" else f"{test}_{axis}_exponents_x{k:.4f}"
+        d_sim, f_sim, run = simulated_curve(model, mat, curve.displacement, axis, rd.path, test, indenter_radius, name)
+        # at the measured displacements: a material's relaxed object has its own size (its
+        # exponents' spacing), so its grips' displacements are not quite the requested ones
+        sim = PchipInterpolator(np.r_[0.0, d_sim], np.r_[0.0, f_sim], extrapolate=True)(curve.displacement)
+        factor, rms = _scale_fit(curve.force, sim)
         if not factor > 0:
-            raise InvalidInput("curve", curve.path, "the simulated object does not resist the compression")
-        fitted = scale_epsilon(material, factor)
-        rms = float(np.sqrt(np.mean((curve.force - factor * sim) ** 2)) / np.abs(curve.force).max())
+            raise InvalidInput("curve", curve.path, f"the simulated object does not resist the {test} test")
         start, end = tangent_stiffness(d_sim, f_sim)
-        sim_stiffening = end / start
+        tried[k] = (sim, rms, factor, run, end / start)
+
+    try:
+        evaluate(1.0)
         notes = []
+        if fit == "young,exponents":
+            from scipy.optimize import minimize_scalar
+
+            def residual(k):  # a scale outside the searched range costs no run
+                inside = float(np.clip(k, *EXPONENT_SCALES))
+                if k != inside:
+                    return 1.0 + abs(k - inside)
+                if k not in tried:
+                    if len(tried) >= MAX_RUNS:
+                        raise _RunBudget
+                    evaluate(k)
+                return tried[k][1]
+
+            toward = 1.0 if curve.stiffening > tried[1.0][4] else -1.0
+            try:
+                minimize_scalar(residual, bracket=(1.0, 1.0 + toward * EXPONENT_STEP), method="brent",
+                                tol=0.5 * EXPONENT_TOL, options=dict(maxiter=MAX_RUNS))
+            except _RunBudget:
+                notes.append(f"the exponent search stopped at {MAX_RUNS} runs before it settled")
+        lam = min(tried, key=lambda k: tried[k][1])
+        sim, rms, factor, _, sim_stiffening = tried[lam]
+        fitted = scale_epsilon(with_exponents(material, lam), factor)
+        if fit == "young,exponents" and min(abs(lam - b) for b in EXPONENT_SCALES) < EXPONENT_TOL:
+            notes.append(f"the exponents reached the searched range's end ({lam:g} x the given n, m; range "
+                         f"{EXPONENT_SCALES}): the curve's stiffening is beyond what the family gives here")
         if curve.stiffening < SOFTENING:
-            notes.append(f"softening curve (end stiffness {curve.stiffening:.2f} of the start's): a compressed n-m "
-                         f"solid stiffens ({sim_stiffening:.2f} here); the closest fit reaches RMS {100 * rms:.1f} %")
-        result = CurveFit(fitted, factor, fitted.young, rms, curve.displacement, curve.force, factor * sim,
-                          (str(run),), tuple(notes))
+            notes.append(f"softening curve (end stiffness {curve.stiffening:.2f} of the start's): an n-m "
+                         f"solid under this test stiffens ({sim_stiffening:.2f} here); the closest fit reaches RMS "
+                         f"{100 * rms:.1f} %")
+        runs = tuple(str(tried[k][3]) for k in tried)
+        result = CurveFit(fitted, factor, fitted.young, rms, curve.displacement, curve.force, factor * sim, runs,
+                          tuple(notes), lam)
         _write_fit(rd, result)
-        rd.set_status("complete", fitted=dict(factor=factor, young=fitted.young, rms=rms, runs=[str(run)],
+        p = fitted.pair(1, 1)
+        rd.set_status("complete", fitted=dict(factor=factor, young=fitted.young, rms=rms, runs=list(runs),
+                                              exponent_scale=lam, n=p.n, m=p.m,
+                                              trials=[dict(exponent_scale=k, rms=v[1], factor=v[2])
+                                                      for k, v in tried.items()],
                                               stiffening_measured=curve.stiffening, stiffening_simulated=sim_stiffening,
                                               notes=notes), material=fitted.to_dict())
     except BaseException as exc:

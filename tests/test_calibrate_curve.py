@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 import subprocess
+from dataclasses import replace
 import sys
 
 import numpy as np
@@ -14,7 +15,7 @@ import pytest
 
 from ljworkflow import fill as F
 from ljworkflow import shapes as S
-from ljworkflow.calibration import MeasuredCurve, calibrate_to_curve, read_curve, simulated_curve
+from ljworkflow.calibration import MeasuredCurve, calibrate_to_curve, read_curve, simulated_curve, with_exponents
 from ljworkflow.elasticity import scale_epsilon
 from ljworkflow.errors import InvalidInput
 from ljworkflow.targets import Material
@@ -88,9 +89,52 @@ def test_curves_no_solid_gives_are_refused_before_any_run(specimen, tmp_path):
         read_curve(bad)
     with pytest.raises(InvalidInput, match="beyond what a compression"):
         calibrate_to_curve(MeasuredCurve(x * 60, curve.force), res.run_dir, tmp_path / "far")
-    with pytest.raises(InvalidInput, match="not built yet"):
+    with pytest.raises(InvalidInput, match="indenter's radius"):
         calibrate_to_curve(curve, res.run_dir, tmp_path / "ind", test="indent")
-    assert not (tmp_path / "ind").exists()
+    with pytest.raises(InvalidInput, match="deeper than the indenter's radius"):
+        calibrate_to_curve(curve, res.run_dir, tmp_path / "deep", test="indent", indenter_radius=0.5 * x[-1])
+    with pytest.raises(InvalidInput, match="no damping"):
+        calibrate_to_curve(curve, res.run_dir, tmp_path / "damp", fit="young,damping")
+    mixed = replace(res.material, pairs=tuple((i, j, replace(p, n=13.0) if i == 1 else p)
+                                              for i, j, p in res.material.pairs))
+    with pytest.raises(InvalidInput, match="one \\(n, m\\) for every pair"):
+        with_exponents(replace(mixed, pairs=mixed.pairs + ((1, 2, replace(mixed.pairs[0][2], n=14.0)),)), 1.2)
+    assert not any((tmp_path / n).exists() for n in ("ind", "damp"))
+
+
+INDENTER = 2e-3
+DEPTHS = np.linspace(0.1, 0.4, 6) * R  # up to 0.4 particle radius: one particle carries it (deeper, it slips aside)
+
+
+def test_an_indentation_curve_of_a_known_material_is_recovered(specimen):
+    # a rigid sphere into the box's top, base glued: the curve of TRUE x epsilon, then the fit
+    res, _, d = specimen
+    disp, force, run = simulated_curve(res.released, scale_epsilon(res.material, TRUE), DEPTHS, "z", d / "gen_ind",
+                                       "indent", INDENTER)
+    assert np.allclose(disp, DEPTHS, rtol=1e-9) and np.all(np.diff(force) > 0)
+    th = np.loadtxt(run / "thermo.csv", delimiter=",", skiprows=1)
+    assert np.abs(th[1:, 10] + th[1:, 11]).max() < 1e-6 * th[1:, 10].max()  # indenter = -base: static equilibrium
+    fit = calibrate_to_curve(MeasuredCurve(disp, force), res.run_dir, d / "fit_ind", test="indent",
+                             indenter_radius=INDENTER)
+    # the issue: E within 2 %, RMS <= 1 % (measured: the same equilibria, exact to the minimiser's tolerance)
+    assert fit.factor == pytest.approx(TRUE, rel=2e-3) and fit.rms < 1e-3 and len(fit.runs) == 1
+
+
+def test_the_exponents_of_a_known_material_are_recovered(specimen):
+    # a curve of (n, m) x 1.3 and TRUE x epsilon to 3 % strain, where the stiffening shows;
+    # the fit starts from the fill's 12-6
+    res, _, d = specimen
+    x = np.linspace(0.1, 1.0, 8) * 0.03 * SIDE
+    truth = scale_epsilon(with_exponents(res.material, 1.3), TRUE)
+    assert (truth.pair(1, 1).n, truth.pair(1, 1).m) == pytest.approx((15.6, 7.8))
+    disp, force, _ = simulated_curve(res.released, truth, x, "z", d / "gen_exp")
+    curve = MeasuredCurve(disp, force)
+    young = calibrate_to_curve(curve, res.run_dir, d / "fit_exp_young")
+    fit = calibrate_to_curve(curve, res.run_dir, d / "fit_exp", fit="young,exponents")
+    assert fit.exponent_scale == pytest.approx(1.3, abs=0.03) and fit.young == pytest.approx(truth.young, rel=0.02)
+    assert fit.rms <= 0.01 and fit.rms < young.rms / 3 and len(fit.runs) <= 12
+    man = json.loads((d / "fit_exp" / "manifest.json").read_text())
+    assert man["fitted"]["n"] == pytest.approx(12 * fit.exponent_scale) and len(man["fitted"]["trials"]) == len(fit.runs)
 
 
 def test_ljw_calibrate_then_ljw_run_with_the_fitted_material(specimen, tmp_path):

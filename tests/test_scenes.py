@@ -104,6 +104,50 @@ def test_compression_measures_young_and_poisson(tmp_path):
     assert nu == pytest.approx(ref["poisson_100"], rel=0.05)  # measured -0.3 %
 
 
+def test_indentation_is_a_static_equilibrium_under_a_sphere(tmp_path):
+    # the built-in cube, a sphere a quarter of its width pressed one skin diameter deep
+    man = scenes.run(scenes.builtin("indent"), tmp_path / "i")
+    th, f = analysis.read_thermo(tmp_path / "i"), man["figures"]
+    assert np.allclose(th["depth"][1:], np.linspace(0.25, 1.0, 4), rtol=1e-12)  # r0 = one skin diameter
+    assert np.all(np.diff(th["f_indenter_z"]) > 0) and th["contacts"][-1] > th["contacts"][1] >= 1
+    assert f["force_balance"] < 1e-6  # the sphere's load is the base's reaction: measured 3e-8
+    width = np.ptp(scenes.builtin_object(scenes.ObjectSpec(shape="cube", size=8), man_material(man)).positions[:, :2], 0)
+    assert man["derived"]["indenter_radius"] == pytest.approx(0.25 * width.min(), rel=1e-9)  # the default radius
+    deck = (tmp_path / "i" / "in.lmp").read_text()
+    assert "fix_modify      ljw_indenter energy yes" in deck  # minimised with the sphere's energy
+    # refused before any run: a sphere deeper than its radius, one that misses, a 2D object
+    with pytest.raises(InvalidInput, match="deeper than the indenter's radius"):
+        scenes.run(scenes.builtin("indent", indenter_radius=1e-3, depth_steps=(5e-4, 1.2e-3)), tmp_path / "deep")
+    ring = scenes.builtin_object(scenes.ObjectSpec(shape="cube", size=8), man_material(man))
+    hole = ring.select(np.hypot(*(ring.positions[:, :2] - ring.positions[:, :2].mean(0)).T) > 5e-3)
+    with pytest.raises(InvalidInput, match="misses the object"):
+        scenes.run(scenes.builtin("indent", indenter_radius=2.5e-3), tmp_path / "miss", model=hole,
+                   material=man_material(man))
+    with pytest.raises(InvalidInput, match="2D indent"):
+        scenes.run(scenes.builtin("indent", object=scenes.ObjectSpec(dimension=2)), tmp_path / "flat")
+    assert not any((tmp_path / n).exists() for n in ("deep", "miss", "flat"))
+
+
+def man_material(man):
+    from ljworkflow.targets import Material
+
+    return Material.from_dict(man["material"])
+
+
+@pytest.mark.slow
+def test_indentation_of_a_crystal_block_follows_hertz_exponent(tmp_path):
+    # Hertz: F ~ d^1.5 for d << R on a half-space; a carved crystal block 32 skin diameters wide,
+    # R = 4 skin radii, depths to 3 radii (measured: exponent 1.45, E* 39 % below the target's:
+    # the carved surface is softer than the bulk, ~2 min)
+    from ljworkflow import fill as F
+    from ljworkflow import shapes as S
+
+    res = F.fill(S.Block((0, 0, 0), (16e-3,) * 3), 0.5e-3, 1, "crystal", out=tmp_path / "box", progress=False)
+    man = scenes.run(scenes.builtin("indent", indenter_radius=2e-3, depth_steps=tuple(np.linspace(0.1, 1, 8) * 1.5e-3)),
+                     tmp_path / "i", model=res.released, material=res.material)
+    assert 1.3 < man["figures"]["hertz_exponent"] < 1.7
+
+
 def test_volume_change_reaches_the_target_ratio(tmp_path):
     man = scenes.run(scenes.builtin("volume-change", volume_ratio=1.3, object=scenes.ObjectSpec(size=4.0)),
                      tmp_path / "v")

@@ -13,9 +13,12 @@ def add_arguments(p):
                    "plate's displacement and the force on it, compression positive)")
     p.add_argument("--object", required=True, metavar="FILL_DIR", help="fill run directory of the specimen")
     p.add_argument("--test", choices=("compress", "indent"), default="compress",
-                   help="the test the curve comes from (default compress; indent is not built yet)")
-    p.add_argument("--axis", choices=("x", "y", "z"), default="z", help="compression axis in the object's frame")
-    p.add_argument("--indenter-radius", type=float, default=None, help="indent: the indenter's radius, m")
+                   help="the test the curve comes from: compress (between gripped end layers, default) or indent "
+                   "(a rigid sphere into the top, the base glued; the displacement is its depth past first contact)")
+    p.add_argument("--axis", choices=("x", "y", "z"), default="z", help="the test's axis in the object's frame (indent: "
+                   "the sphere comes down along it onto the side it points to)")
+    p.add_argument("--indenter-radius", type=float, default=None, help="indent: the spherical indenter's radius, m "
+                   "(required for indent)")
     p.add_argument("--fit", default="young", help="young (default) | young,exponents | young,damping")
     p.add_argument("--out", required=True, help="the calibration's run directory (fit.csv, fit.png, "
                    "material.json for `ljw run --material`, the LAMMPS runs)")
@@ -29,9 +32,10 @@ def run(args) -> int:
     if args.indenter_radius is not None and args.test != "indent":
         raise InvalidInput("--indenter-radius", args.indenter_radius, "for --test indent only")
     fit = calibrate_to_curve(read_curve(args.curve), args.object, args.out, test=args.test, axis=args.axis,
-                             fit=args.fit)
+                             fit=args.fit, indenter_radius=args.indenter_radius)
     m = fit.material
-    summary = dict(factor=fit.factor, young=fit.young, rms=fit.rms, runs=list(fit.runs), notes=list(fit.notes),
+    summary = dict(factor=fit.factor, young=fit.young, rms=fit.rms, exponent_scale=fit.exponent_scale,
+                   runs=list(fit.runs), notes=list(fit.notes),
                    out=str(args.out), material=m.to_dict())
     if args.json:
         print(json.dumps(summary, indent=2))

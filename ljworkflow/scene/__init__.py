@@ -12,7 +12,7 @@ The stage in modules, in the order the data flows::
 
 Units: the scene's quantities are SI; decks run in ``units lj`` with the material's scales.
 Kinds: ``drop`` (floor, optional release phase), ``fall`` (gravity only), ``compress`` (two
-plates), ``volume`` (r0 -> r0' for a volume ratio), ``relax`` (damped relaxation), ``cut`` (a blade through
+plates), ``indent`` (a rigid sphere into the top, the base glued), ``volume`` (r0 -> r0' for a volume ratio), ``relax`` (damped relaxation), ``cut`` (a blade through
 the object, with or without subdivision).
 ``ljworkflow.scenes`` re-exports the public names.
 """

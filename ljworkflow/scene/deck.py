@@ -32,6 +32,11 @@ COMPRESS_INCREMENTS = 4
 COMPRESS_FTOL = 1e-6
 COMPRESS_ITERATIONS = 20000
 GRIP = 1.5
+#: indentation: the rigid sphere's ``fix indent`` constant, reduced (F = K overlap^2 per particle):
+#: at a particle load of 0.1 eps/r0 the sphere's surface gives 0.01 r0; reduced, so it scales with
+#: epsilon and a calibration's static equilibria stay put
+INDENT_K = 1000.0
+INDENT_INCREMENTS = 4
 #: the minimisation's force tolerance (reduced force, 2-norm of the global force vector)
 MIN_FTOL = 1e-8
 
@@ -110,8 +115,8 @@ def _check_dimension(scene: Scene, model: ParticleModel, material):
     if model.dimension == 2 and (scene.gravity[2] != 0 or scene.object.velocity[2] != 0):
         raise InvalidInput("gravity", scene.gravity, "a 2D object moves in the x-y plane: give gravity and "
                            "object.velocity with z = 0, e.g. gravity = [0, -9.81, 0]")
-    if model.dimension == 2 and scene.kind == "compress":
-        raise InvalidInput("scene kind", scene.kind, "2D compression is not supported: compress a 3D object")
+    if model.dimension == 2 and scene.kind in ("compress", "indent"):
+        raise InvalidInput("scene kind", scene.kind, f"a 2D {scene.kind} test is not supported: use a 3D object")
     if model.dimension != material.scales.dimension:
         raise InvalidInput("object dimension", model.dimension, f"the material is {material.scales.dimension}D")
 
@@ -226,6 +231,53 @@ def _compress(f: _Frame, damping: dict):
     return [], extra, f.velocity
 
 
+def indenter_contact(pos: np.ndarray, radius: float) -> float:
+    """Height of a sphere's centre, on the vertical through the origin, at its first contact.
+
+    Parameters
+    ----------
+    pos : (n, 3) float
+        Particle centres.
+    radius : float
+        The sphere's radius plus the particles' (centre distance at contact), same units.
+
+    Returns
+    -------
+    float
+        ``max_i z_i + sqrt(radius^2 - x_i^2 - y_i^2)`` over the particles under the sphere
+        (``-inf`` if none is); the deck measures the same on the relaxed object.
+    """
+    reach = radius * radius - pos[:, 0] ** 2 - pos[:, 1] ** 2
+    under = reach > 0
+    return float((pos[under, 2] + np.sqrt(reach[under])).max()) if under.any() else -math.inf
+
+
+def _indent(f: _Frame, damping: dict):
+    """A rigid sphere pressed quasi-statically into the object's top, on the vertical through its
+    centroid, the base layer glued (held in every direction): ``depth_steps`` past the first
+    contact of the sphere's surface with a particle's, each relaxed by conjugate gradients."""
+    scene, S, r0_min = f.scene, f.S, f.r0_min
+    width = np.ptp(f.pos[:, :2], axis=0).min()
+    radius = scene.indenter_radius / S.length if scene.indenter_radius is not None else 0.25 * width
+    depths = [d / S.length for d in scene.depth_steps] or \
+        [2 * f.r_skin * (k + 1) / INDENT_INCREMENTS for k in range(INDENT_INCREMENTS)]
+    if depths[-1] >= radius:
+        raise InvalidInput("depth_steps", f"{depths[-1] * S.length:.4g} m", f"deeper than the indenter's radius "
+                           f"({radius * S.length:.4g} m): a sphere that deep is no longer a cap; use a larger "
+                           "indenter_radius or shallower depths")
+    if depths[-1] >= 0.5 * f.height / S.length:
+        raise InvalidInput("depth_steps", f"{depths[-1] * S.length:.4g} m", f"half the object's height "
+                           f"({f.height:.4g} m) or more: that is not an indentation")
+    reach = radius + f.r_skin
+    if not math.isfinite(indenter_contact(f.pos, reach)):
+        raise InvalidInput("indenter_radius", radius * S.length, "the indenter, above the centroid, misses the "
+                           "object (nothing under it): the object has a hole there")
+    extra = dict(indenter=dict(radius=reach, k=INDENT_K, grip=GRIP * r0_min, increments=depths, ftol=COMPRESS_FTOL,
+                               dmax=0.5 * scene.guard_displacement * r0_min, iterations=COMPRESS_ITERATIONS),
+                 indenter_radius=radius * S.length, min_iterations=COMPRESS_MIN_ITERATIONS)
+    return [], extra, f.velocity
+
+
 def _volume(f: _Frame, damping: dict):
     """Settle, then r0 -> r0' = s r0 with s = volume_ratio^(1/dimension) (paper §4.1.2)."""
     scene, S = f.scene, f.S
@@ -285,7 +337,7 @@ def _cut(f: _Frame, damping: dict):
     return [dict(name="cut", steps=f.steps(duration), begin=[])], extra, f.velocity
 
 
-_KINDS = {"drop": _drop, "fall": _fall, "compress": _compress, "volume": _volume, "relax": _relax, "cut": _cut}
+_KINDS = {"drop": _drop, "fall": _fall, "compress": _compress, "indent": _indent, "volume": _volume, "relax": _relax, "cut": _cut}
 
 
 def _obstacles(f: _Frame) -> list[dict]:
@@ -320,7 +372,7 @@ def _figures(f: _Frame, damping: dict, relax_time: float, steps: int, extra: dic
                    omega_max=f.omega, wave_time=f.t_wave, relaxation_time=relax_time,
                    load_ratio=f.density * f.gnorm * f.height / (f.young * stiffness),
                    steps=steps, natoms=len(f.model), layer_spacing=kernel_spacing(material) / math.sqrt(2.0))
-    for key in ("blade_speed", "blade_speed_max"):
+    for key in ("blade_speed", "blade_speed_max", "indenter_radius"):
         if key in extra:
             figures[key] = extra[key]
     if "height" in extra:

@@ -84,13 +84,13 @@ def prepare(scene: Scene, out: str | os.PathLike, model: ParticleModel | None = 
         raise InvalidInput("material", f"{material.ntypes} types, {material.dimension}D",
                            f"does not fit the object ({int(model.types.max())} types, {model.dimension}D): use the "
                            "material of its fill, or one calibrated on it")
+    c = deck_context(scene, model, material)  # a value the deck refuses leaves no directory behind
     rd = RunDirectory.create(out, overwrite=overwrite)
     for p in rd.path.iterdir():  # a fresh deck never mixes with an older run's outputs
         if p.is_file() and (RESTART_FILE.match(p.name) or p.name in (DUMP, THERMO, "log.lammps", RESUME_DECK,
                                                                    "final.data", "initial.data", cut.EVENTS,
                                                                    cut.METRICS)):
             p.unlink()
-    c = deck_context(scene, model, material)
     S = material.scales
     placed = replace(model, positions=c["positions"] * S.length, velocities=np.zeros_like(model.positions),
                      box=None)

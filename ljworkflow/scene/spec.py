@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InvalidInput
 
-KINDS = ("drop", "fall", "compress", "volume", "relax", "cut")
+KINDS = ("drop", "fall", "compress", "indent", "volume", "relax", "cut")
 WALL_STYLES = ("lj93", "lj126", "lj1043", "colloid", "harmonic")
 DAMPING_KINDS = ("none", "langevin", "friction")
 
@@ -212,6 +212,11 @@ class Scene:
         each minimised, between gripped end layers): strain_rate, duration, floor and damping do not act on it
     strain_steps : compression: the total strains of its increments, ascending in (0, 0.5) (default
         empty: ``strain`` in 4 equal increments); a measured curve's displacements over the length
+    indenter_radius : indent: m, the rigid spherical indenter's radius (None: a quarter of the
+        object's narrower horizontal extent)
+    depth_steps : indent: m, the indenter's depths past first contact at which the object is
+        relaxed, ascending (default empty: one skin diameter in 4 increments); a measured curve's
+        displacements
     volume_ratio : target V'/V of a volume change
     guard_every : steps between the stability guard's checks; guard_displacement : its limit
     on one step's displacement, in units of the smallest r0
@@ -238,6 +243,8 @@ class Scene:
     strain: float = 0.01
     strain_rate: float | None = None
     strain_steps: tuple[float, ...] = ()
+    indenter_radius: float | None = None
+    depth_steps: tuple[float, ...] = ()
     volume_ratio: float = 1.2
     minimize: bool = True
     guard_every: int = 5
@@ -268,6 +275,13 @@ class Scene:
             raise InvalidInput("strain_steps", self.strain_steps, "at most 100 total strains, ascending, each in "
                                "(0, 0.5), e.g. [0.002, 0.004, 0.01]; or none for `strain` in 4 increments")
         object.__setattr__(self, "strain_steps", tuple(float(v) for v in steps))
+        _positive("indenter_radius", self.indenter_radius, "m, the spherical indenter's radius", optional=True)
+        depths = np.asarray(self.depth_steps, float) if all(_number(v) for v in self.depth_steps) else None
+        if depths is None or (len(depths) and not (depths[0] > 0 and np.all(np.isfinite(depths))
+                                                   and np.all(np.diff(depths) > 0))) or len(depths) > 100:
+            raise InvalidInput("depth_steps", self.depth_steps, "at most 100 indentation depths in m, ascending, "
+                               "each > 0, e.g. [1e-4, 2e-4, 4e-4]; or none for one skin diameter in 4 increments")
+        object.__setattr__(self, "depth_steps", tuple(float(v) for v in depths))
         _positive("volume_ratio", self.volume_ratio, "V'/V of a volume change, e.g. 1.2")
         if self.kind == "drop" and not np.any(np.asarray(self.gravity, float)):
             # the drop height and the time to contact come from g
@@ -386,6 +400,9 @@ BUILTIN: dict[str, Scene] = {
                           impact_ratio=0.3, dt_factor=0.5, damping=Damping("friction", periods=10.0)),
     "compress": Scene(kind="compress", name="compress", object=ObjectSpec(shape="cube", size=8), gravity=(0, 0, 0),
                       strain=0.001, damping=Damping("friction", periods=5.0)),
+    # a rigid sphere pressed into the top of the object, its base glued (static increments)
+    "indent": Scene(kind="indent", name="indent", object=ObjectSpec(shape="cube", size=8), gravity=(0, 0, 0),
+                    damping=Damping("friction", periods=5.0)),
     "volume-change": Scene(kind="volume", name="volume-change", gravity=(0, 0, 0), volume_ratio=1.2,
                            damping=Damping("langevin", periods=5.0)),
     "relax": Scene(kind="relax", name="relax", gravity=(0, 0, 0), minimize=False,
@@ -405,8 +422,8 @@ def builtin(name: str, **changes) -> Scene:
     Parameters
     ----------
     name : str
-        A key of :data:`BUILTIN` (``drop-elastic``, ``drop-plastic``, ``compress``,
-        ``volume-change``, ``relax``, ``free-fall``).
+        A key of :data:`BUILTIN` (``drop-elastic``, ``drop-plastic``, ``compress``, ``indent``,
+        ``volume-change``, ``relax``, ``free-fall``, ``cut``, ``cut-2d``).
     **changes
         Fields of :class:`Scene` to replace.
 
