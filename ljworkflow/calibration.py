@@ -262,13 +262,13 @@ def grip_distance(model: ParticleModel, material) -> float:
 
 
 def simulated_curve(model: ParticleModel, material, displacements, axis: str, directory, test: str = "compress",
-                    indenter_radius: float | None = None, name: str | None = None) -> tuple:
+                    indenter_radius: float | None = None, name: str | None = None, ranks: int = 1) -> tuple:
     """The test of ``model`` along ``axis`` at the measured ``displacements`` (SI), one LAMMPS run.
 
     ``compress``: the compress scene, the grips' distance change; ``indent``: the indent scene,
     a rigid sphere of ``indenter_radius`` (m) pressed into the top (the side the axis points
     to), its depth past the first contact.  The run directory is ``directory / name`` (default
-    ``f"{test}_{axis}"``).
+    ``f"{test}_{axis}"``); ``ranks`` > 1 runs it under mpirun.
 
     Returns
     -------
@@ -290,7 +290,7 @@ def simulated_curve(model: ParticleModel, material, displacements, axis: str, di
             raise InvalidInput("indenter radius", None, "an indentation needs the indenter's radius: give "
                                "--indenter-radius R (m)")
         scene_run.run(builtin("indent", depth_steps=tuple(displacements), indenter_radius=float(indenter_radius)),
-                      out, model=turned, material=material, overwrite=True, measure_figures=False)
+                      out, ranks=ranks, model=turned, material=material, overwrite=True, measure_figures=False)
         th = read_thermo(out)
         load = th["f_indenter_z"]
         return th["depth"][1:] * sc.length, (load[1:] - load[0]) * sc.force, out
@@ -300,7 +300,7 @@ def simulated_curve(model: ParticleModel, material, displacements, axis: str, di
         raise InvalidInput("curve", f"{displacements[-1]:.4g} m", f"beyond what a compression of this object can "
                            f"reach: {strains[-1]:.3g} of its gripped length along {axis} ({h0:.4g} m; at most "
                            f"{MAX_STRAIN})")
-    scene_run.run(builtin("compress", strain_steps=tuple(strains)), out, model=turned, material=material,
+    scene_run.run(builtin("compress", strain_steps=tuple(strains)), out, ranks=ranks, model=turned, material=material,
                   overwrite=True, measure_figures=False)
     th = read_thermo(out)
     load = 0.5 * (th["f_top_z"] - th["f_bottom_z"])
@@ -343,7 +343,8 @@ def with_exponents(material, scale: float):
     :func:`ljworkflow.targets.derive` at the material's Young modulus, cutoff tolerance and
     density with (scale n, scale m), then every epsilon in the proportion the given material
     bears to its own targets' (a calibrated material keeps its calibration), so scale 1 gives
-    the material back.  One curve fixes one shape parameter: at r0 a pair's third derivative
+    the material back; a cutoff between the lattice's shells stays between them
+    (:func:`~ljworkflow.targets.shell_safe_cutoff`).  One curve fixes one shape parameter: at r0 a pair's third derivative
     over its second is -(n + m + 3) / r0, so a curve's stiffening reads n + m; the ratio n/m is kept.
 
     Parameters
@@ -356,7 +357,7 @@ def with_exponents(material, scale: float):
     -------
     Material
     """
-    from .targets import derive
+    from .targets import SHELL_MARGIN, derive, shell_safe_cutoff
 
     if scale == 1.0:
         return material
@@ -367,9 +368,11 @@ def with_exponents(material, scale: float):
     (n, m), = ex
 
     def built(k):
-        return derive(material.radii, young=material.young, eta_c=material.eta_c, n=k * n, m=k * m,
-                      density=material.density, dimension=material.dimension, binding=material.binding,
-                      modulus=material.extras.get("modulus", "vrh"))
+        out = derive(material.radii, young=material.young, eta_c=material.eta_c, n=k * n, m=k * m,
+                     density=material.density, dimension=material.dimension, binding=material.binding,
+                     modulus=material.extras.get("modulus", "vrh"))
+        # a cutoff kept between the lattice's shells stays there at other exponents
+        return shell_safe_cutoff(out) if material.extras.get("shell_margin", 0.0) >= SHELL_MARGIN else out
 
     return scale_epsilon(built(scale), material.pair(1, 1).epsilon / built(1.0).pair(1, 1).epsilon)
 
@@ -380,12 +383,35 @@ def _scale_fit(measured: np.ndarray, sim: np.ndarray) -> tuple[float, float]:
     return s, float(np.sqrt(np.mean((measured - s * sim) ** 2)) / np.abs(measured).max())
 
 
+#: an indentation whose deepest point has fewer particles under the sphere reads single particles
+MIN_CONTACTS = 7
+
+
+def _test_notes(run: Path, test: str) -> list[str]:
+    """What the fitted run's own rows say about the fit: a load that drops between increments (a
+    particle slipped: a discrete event, not the material's curve) and an indentation carried by
+    too few particles."""
+    th, notes = read_thermo(run), []
+    load = th["f_indenter_z"] if test == "indent" else 0.5 * (th["f_top_z"] - th["f_bottom_z"])
+    drops = np.flatnonzero(np.diff(load[1:]) < 0)
+    if len(drops):
+        notes.append(f"the simulated load drops at increment {int(drops[0]) + 2} of {len(load) - 1}: the model "
+                     "rearranged (particles slipped or the object gave way), not a material's curve; a finer fill "
+                     "or a smaller displacement range avoids it")
+    if test == "indent" and th["contacts"][-1] < MIN_CONTACTS:
+        notes.append(f"only {int(th['contacts'][-1])} particle(s) under the indenter at the deepest point: the "
+                     "curve reads single particles, not the material; use a larger indenter, a deeper curve or "
+                     "a finer fill")
+    return notes
+
+
 class _RunBudget(Exception):
     """The exponent search has used its MAX_RUNS LAMMPS runs."""
 
 
 def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, test: str = "compress",
-                       axis: str = "z", fit: str = "young", indenter_radius: float | None = None) -> CurveFit:
+                       axis: str = "z", fit: str = "young", indenter_radius: float | None = None,
+                       ranks: int = 1) -> CurveFit:
     """Fit the material of a filled object to a measured force-displacement curve.
 
     Pseudocode::
@@ -422,6 +448,8 @@ def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, tes
         ``young``: epsilon only (one run); ``young,exponents``: also n and m, scaled together.
     indenter_radius : float, optional
         indent: the sphere's radius, m (required).
+    ranks : int
+        MPI ranks of each LAMMPS run (> 1: mpirun).
 
     Returns
     -------
@@ -449,7 +477,14 @@ def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, tes
     def evaluate(k):
         mat = with_exponents(material, k)
         name = f"{test}_{axis}" if fit == "young" else f"{test}_{axis}_exponents_x{k:.4f}"
-        d_sim, f_sim, run = simulated_curve(model, mat, curve.displacement, axis, rd.path, test, indenter_radius, name)
+        # the object at the new exponents' spacing (as their fill would pack it): relaxed from the
+        # given one, a 355-particle box rearranged its surface differently at each lam (factors
+        # 1.28 and 1.33 at lam 1.080 and 1.086)
+        grown = material.extras.get("spacing_over_r0") and mat.extras["spacing_over_r0"] / material.extras["spacing_over_r0"]
+        c = model.positions.mean(axis=0)
+        obj = replace(model, positions=c + (model.positions - c) * grown) if grown and k != 1.0 else model
+        d_sim, f_sim, run = simulated_curve(obj, mat, curve.displacement, axis, rd.path, test, indenter_radius, name,
+                                            ranks)
         # at the measured displacements: a material's relaxed object has its own size (its
         # exponents' spacing), so its grips' displacements are not quite the requested ones
         sim = PchipInterpolator(np.r_[0.0, d_sim], np.r_[0.0, f_sim], extrapolate=True)(curve.displacement)
@@ -488,9 +523,9 @@ def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, tes
             notes.append(f"the exponents reached the searched range's end ({lam:g} x the given n, m; range "
                          f"{EXPONENT_SCALES}): the curve's stiffening is beyond what the family gives here")
         if curve.stiffening < SOFTENING:
-            notes.append(f"softening curve (end stiffness {curve.stiffening:.2f} of the start's): an n-m "
-                         f"solid under this test stiffens ({sim_stiffening:.2f} here); the closest fit reaches RMS "
-                         f"{100 * rms:.1f} %")
+            notes.append(f"softening curve (end stiffness {curve.stiffening:.2f} of the start's; the simulated "
+                         f"one's {sim_stiffening:.2f}): the closest fit reaches RMS {100 * rms:.1f} %")
+        notes += _test_notes(tried[lam][3], test)
         runs = tuple(str(tried[k][3]) for k in tried)
         result = CurveFit(fitted, factor, fitted.young, rms, curve.displacement, curve.force, factor * sim, runs,
                           tuple(notes), lam)

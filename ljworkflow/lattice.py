@@ -118,6 +118,26 @@ def neighbour_vectors(packing: str, rmax: float) -> np.ndarray:
     return v[np.linalg.norm(v, axis=1) < rmax]
 
 
+def shells(packing: str, spacing: float, rmax: float) -> np.ndarray:
+    """Distances of the neighbour shells shorter than ``rmax``, ascending: (k,) float.
+
+    Parameters
+    ----------
+    packing : {"fcc", "hex"}
+    spacing : float
+        Nearest-neighbour distance.
+    rmax : float
+    """
+    d = np.linalg.norm(neighbour_vectors(packing, rmax / spacing), axis=1) * spacing
+    return np.unique(np.round(d, 12))
+
+
+def shell_gap(packing: str, spacing: float, rc: float) -> tuple[float, float]:
+    """The neighbour shells either side of a cutoff ``rc``: (inside, outside) distances."""
+    d = shells(packing, spacing, rc + 2.0 * spacing)
+    return float(d[d <= rc].max()), float(d[d > rc].min())
+
+
 def volume_per_particle(packing: str, spacing: float) -> float:
     """Volume (3D) or area (2D) per particle at nearest-neighbour distance ``spacing``."""
     _check(packing)
@@ -273,8 +293,7 @@ def elastic_constants(potential, rc: float, packing: str = "fcc", spacing: float
     for I, (i, j) in enumerate(pairs):
         for J, (k, l) in enumerate(pairs):
             C[I, J] = np.sum(w * vec[:, i] * vec[:, j] * vec[:, k] * vec[:, l]) / (2 * omega)
-    shells = np.unique(np.round(np.linalg.norm(neighbour_vectors(packing, rc / a + 2.0), axis=1) * a, 12))
-    margin = float(np.min(np.abs(shells - rc)) / rc)
+    margin = float(np.min(np.abs(shells(packing, a, rc + 2.0 * a) - rc)) / rc)
     C.setflags(write=False)
     return Elastic(packing, a, omega, C, int(len(d)), margin)
 

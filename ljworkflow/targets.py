@@ -24,7 +24,7 @@ and binding energy per volume.  Type 1 is the skin (smallest radius), type K the
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import brentq
@@ -52,6 +52,9 @@ TIME_STEP_FACTOR = 0.1 * math.sqrt(2.0)
 MAX_ETA_C = 0.5
 #: Neighbours per particle beyond which the cutoff is called too costly (eta_c too small).
 MAX_NEIGHBOURS = 2000
+#: the least relative distance between a lattice's neighbour shell and the cutoff that
+#: :func:`shell_safe_cutoff` keeps (a uniaxial strain of that much moves the shell across rc)
+SHELL_MARGIN = 0.04
 #: Exponent range searched when n and m are solved from the targets (n = 2m unless rc is given).
 M_RANGE = (2.5, 64.0)
 
@@ -179,7 +182,7 @@ def reduced_properties(n: float, m: float, eta_c: float, dimension: int = 3, bin
     mod = el.moduli()
     return dict(rc=rc, spacing=el.spacing, young=mod["young"], young_100=mod["young_100"], poisson=mod["poisson"],
                 binding=lattice.extraction_energy(u, rc, packing, binding, el.spacing), neighbours=el.neighbours,
-                eta_c=float(u.force(rc) / u.f_min))
+                eta_c=float(u.force(rc) / u.f_min), shell_margin=el.shell_margin)
 
 
 def _solve_exponents(ratio: float, eta_c: float, dimension: int, binding: str, rc_over_r0: float | None):
@@ -364,10 +367,47 @@ def derive(radii, *, young: float | None = None, eta_c: float = DEFAULT_ETA_C, n
     scales = Scales(length=r0_11, energy=eps_11, mass=masses[0], dimension=dimension)
     extras = dict(spacing_over_r0=props["spacing"], rc_over_r0=props["rc"], neighbours=props["neighbours"],
                   young_reduced=e_red, poisson=props["poisson"], binding_reduced=props["binding"],
-                  modulus=modulus, packing=packing)
+                  modulus=modulus, packing=packing, shell_margin=props["shell_margin"])
     return Material(tuple(float(x) for x in r), masses, pairs, scales, time_step(pairs, masses), float(eta_c),
                     young if young is not None else e_red * eps_11 / r0_11**dimension, density, dimension,
                     binding_energy if binding_energy is not None else props["binding"] * eps_11, binding, extras)
+
+
+def shell_safe_cutoff(material: Material, margin: float = SHELL_MARGIN) -> Material:
+    """``material`` with its cutoff moved between its packing's neighbour shells if one is within
+    ``margin`` of it (relative); else ``material`` itself.
+
+    In a lattice (a lattice or crystal fill) every bond of a shell has one length: a strain of the
+    shell's relative distance to ``rc`` moves a whole set of bonds across the cutoff at once, and
+    with it the force jump ``eta_c F_min`` of each -- a compressed crystal block at the default
+    cutoff (5th fcc shell 1.2 % outside it) lost its stiffness at 0.9 % strain.  The new cutoff
+    is the geometric middle of the gap between the shells either side (the same relative margin
+    to both); inside the perfect lattice it cuts the same bonds, so spacing, moduli and epsilon do
+    not change, only ``eta_c`` (the force left at the new cutoff).
+
+    Parameters
+    ----------
+    material : Material
+        Derived by :func:`derive` (its ``extras`` hold the lattice facts), one (n, m).
+    margin : float
+        The least relative distance of a shell to the cutoff kept.
+
+    Returns
+    -------
+    Material
+    """
+    if material.extras.get("shell_margin", 1.0) >= margin:
+        return material
+    p, a = material.pair(1, 1), material.extras["spacing_over_r0"]
+    inside, outside = lattice.shell_gap(material.packing, a, p.rc / p.r0)
+    from .elasticity import scale_epsilon  # elasticity builds on this module
+
+    moved = derive(material.radii, young=material.young, rc=math.sqrt(inside * outside) * p.r0, n=p.n, m=p.m,
+                   density=material.density, dimension=material.dimension, binding=material.binding,
+                   modulus=material.extras.get("modulus", "vrh"))
+    # a calibrated material's epsilon is not its target's: keep its own
+    moved = scale_epsilon(moved, p.epsilon / moved.pair(1, 1).epsilon)
+    return replace(moved, young=material.young, extras={**material.extras, **moved.extras})
 
 
 def default_material(radii, dimension: int = 3) -> Material:

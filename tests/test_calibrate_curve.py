@@ -6,6 +6,7 @@ displacements beyond the object, are refused before any run."""
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 from dataclasses import replace
 import sys
@@ -118,22 +119,28 @@ def test_an_indentation_curve_of_a_known_material_is_recovered(specimen):
                              indenter_radius=INDENTER)
     # the issue: E within 2 %, RMS <= 1 % (measured: the same equilibria, exact to the minimiser's tolerance)
     assert fit.factor == pytest.approx(TRUE, rel=2e-3) and fit.rms < 1e-3 and len(fit.runs) == 1
+    assert len(fit.notes) == 1 and re.search(r"only [12] particle\(s\) under the indenter", fit.notes[0])  # says it
 
 
-def test_the_exponents_of_a_known_material_are_recovered(specimen):
-    # a curve of (n, m) x 1.3 and TRUE x epsilon to 3 % strain, where the stiffening shows;
-    # the fit starts from the fill's 12-6
-    res, _, d = specimen
-    x = np.linspace(0.1, 1.0, 8) * 0.03 * SIDE
+def test_the_exponents_of_a_known_material_are_recovered(tmp_path):
+    # a curve of (n, m) x 1.3 and TRUE x epsilon to 2 % strain of a crystal block (693 particles),
+    # fitted from the fill's 12-6.  Not the lattice box: relaxed at each lam, its 355 particles
+    # settle differently (the fitted factor jumped 1.28 -> 1.33 between lam 1.080 and 1.086)
+    from ljworkflow import shapes as S
+
+    side = 8e-3
+    res = F.fill(S.Block((0, 0, 0), (side,) * 3), 0.5e-3, 1, "crystal", out=tmp_path / "box", progress=False)
+    x = np.linspace(0.1, 1.0, 8) * 0.02 * side
     truth = scale_epsilon(with_exponents(res.material, 1.3), TRUE)
     assert (truth.pair(1, 1).n, truth.pair(1, 1).m) == pytest.approx((15.6, 7.8))
-    disp, force, _ = simulated_curve(res.released, truth, x, "z", d / "gen_exp")
+    disp, force, _ = simulated_curve(res.released, truth, x, "z", tmp_path / "gen")
     curve = MeasuredCurve(disp, force)
-    young = calibrate_to_curve(curve, res.run_dir, d / "fit_exp_young")
-    fit = calibrate_to_curve(curve, res.run_dir, d / "fit_exp", fit="young,exponents")
-    assert fit.exponent_scale == pytest.approx(1.3, abs=0.03) and fit.young == pytest.approx(truth.young, rel=0.02)
-    assert fit.rms <= 0.01 and fit.rms < young.rms / 3 and len(fit.runs) <= 12
-    man = json.loads((d / "fit_exp" / "manifest.json").read_text())
+    young = calibrate_to_curve(curve, res.run_dir, tmp_path / "fit_young")
+    fit = calibrate_to_curve(curve, res.run_dir, tmp_path / "fit", fit="young,exponents")
+    # measured: lam 1.2975, epsilon x 1.371, RMS 2e-5 in 11 runs; epsilon alone RMS 0.25 %
+    assert fit.exponent_scale == pytest.approx(1.3, abs=0.02) and fit.young == pytest.approx(truth.young, rel=0.02)
+    assert fit.rms <= 0.01 and fit.rms < young.rms / 10 and len(fit.runs) <= 12
+    man = json.loads((tmp_path / "fit" / "manifest.json").read_text())
     assert man["fitted"]["n"] == pytest.approx(12 * fit.exponent_scale) and len(man["fitted"]["trials"]) == len(fit.runs)
 
 
@@ -154,3 +161,16 @@ def test_ljw_calibrate_then_ljw_run_with_the_fitted_material(specimen, tmp_path)
     assert p.returncode == 0, p.stderr
     man = json.loads((run / "manifest.json").read_text())
     assert man["material"]["scales"]["energy"] == pytest.approx(got["material"]["scales"]["energy"], rel=1e-12)
+
+
+@pytest.mark.parametrize("n,m", [(12.0, 6.0), (15.6, 7.8), (9.0, 3.0)])
+def test_one_curve_reads_n_plus_m(n, m):
+    # the exponent fit's premise (docs/design-notes.md): at r0, U''' / U'' = -(n + m + 3) / r0,
+    # here from the potential's own dforce (-U'') by a central difference
+    from ljworkflow.potentials import LJnm
+
+    u, r0, h = LJnm(2.0, 1.5, n, m), 1.5, 1e-5
+    u2 = -u.dforce(r0)
+    u3 = -(u.dforce(r0 + h) - u.dforce(r0 - h)) / (2 * h)
+    assert u2 == pytest.approx(2.0 * n * m / r0**2, rel=1e-12)
+    assert u3 / u2 == pytest.approx(-(n + m + 3) / r0, rel=1e-8)

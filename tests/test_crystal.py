@@ -205,3 +205,24 @@ def test_a_fin_too_thin_for_the_crystal_is_not_accepted_and_says_where(tmp_path)
     assert missed, res.accuracy_released["misses"]
     worst = np.array(rel["worst"][0]["at"])
     assert worst[2] > 6 * R, worst  # on the fin (or its root), not the slab's bulk
+
+
+def test_a_compressed_crystal_keeps_its_stiffness_with_the_cutoff_between_shells(tmp_path):
+    # a crystal block 8 mm (693 particles) to 3 % strain: at the old default cutoff (the 5th fcc
+    # shell 1.2 % outside it) the tangent stiffness fell to ~0 at 0.9 % (measured 1e-4 of the
+    # first); the fill's own material, its cutoff between shells, softens smoothly (0.72 at 3 %)
+    from ljworkflow import shapes as S
+    from ljworkflow.calibration import simulated_curve
+    from ljworkflow.targets import default_material
+
+    side = 8e-3
+    res = F.fill(S.Block((0, 0, 0), (side,) * 3), 0.5e-3, 1, "crystal", out=tmp_path / "box", progress=False)
+    assert any(w.startswith("cutoff moved from 2.162 r0") for w in res.warnings)
+    x = np.linspace(0.1, 1.0, 10) * 0.03 * side
+    tangent = {}
+    for name, mat in (("old", default_material(res.material.radii)), ("fill", res.material)):
+        d, f, _ = simulated_curve(res.released, mat, x, "z", tmp_path / name)
+        k = np.diff(np.r_[0.0, f]) / np.diff(np.r_[0.0, d])
+        tangent[name] = k / k[0]
+    assert tangent["old"].min() < 0.2
+    assert np.all(np.diff(tangent["fill"]) < 0) and tangent["fill"].min() > 0.6

@@ -19,6 +19,7 @@ import reference_fills as rf
 from ljworkflow.fill import fill as make_fill
 from ljworkflow.geometry.files import read_shape
 from ljworkflow.surface import DEFAULT_METHOD, compare, dilated_mesh, implicit_mesh
+from ljworkflow.targets import default_material
 
 CUBE_TOML = Path(__file__).resolve().parents[1] / "examples" / "shapes" / "cube_with_holes.toml"
 
@@ -28,8 +29,10 @@ def cube_fill(tmp_path_factory):
     # the paper's cube with holes (20 mm, bores of 10 mm), lattice at r = 1.5 mm: 212 particles,
     # about 7 diameters across the cube (3.7 s)
     r = 1.5e-3
+    # at the material whose cutoff sits near the fcc's 5th shell (the default before session 19):
+    # the fill this fixture was measured on; between shells the triples mesh of it is closed
     model = make_fill(read_shape(CUBE_TOML), radius=r, method="lattice", progress=False,
-                      out=tmp_path_factory.mktemp("cube") / "fill").model
+                      material=default_material(r), out=tmp_path_factory.mktemp("cube") / "fill").model
     return model, r
 
 

@@ -147,3 +147,25 @@ def test_time_step_keeps_its_value_on_the_reduced_mass():
     mat = derive(1e-3, young=3e5, eta_c=0.02, n=12, m=6)
     k = mat.pair(1, 1).potential.stiffness
     assert mat.dt == pytest.approx(0.1 / math.sqrt(k / mat.masses[0]), rel=1e-14)
+
+
+def test_the_cutoff_moves_between_shells_and_nothing_else_changes():
+    # default 12-6 at eta_c = 0.02: rc = 2.162 r0, the fcc's 5th shell (sqrt(5) a) 1.2 % outside it
+    from ljworkflow.elasticity import scale_epsilon
+    from ljworkflow.targets import SHELL_MARGIN, shell_safe_cutoff
+
+    m = default_material(0.5e-3)
+    a = m.extras["spacing_over_r0"]
+    assert m.extras["shell_margin"] == pytest.approx(math.sqrt(5) * a / m.extras["rc_over_r0"] - 1, rel=1e-9)
+    assert m.extras["shell_margin"] < SHELL_MARGIN
+    cal = scale_epsilon(m, 1.3)  # a calibrated material keeps its own epsilon
+    for mat in (m, cal):
+        s = shell_safe_cutoff(mat)
+        assert s.extras["rc_over_r0"] == pytest.approx(math.sqrt(2 * math.sqrt(5)) * a, rel=1e-12)  # mid 2a, sqrt5 a
+        assert s.extras["shell_margin"] == pytest.approx(1 - math.sqrt(2 / math.sqrt(5)), rel=1e-9)  # 5.4 %, of rc
+        for key in ("spacing_over_r0", "young_reduced", "poisson", "neighbours"):  # the same bonds
+            assert s.extras[key] == pytest.approx(mat.extras[key], rel=1e-12)
+        assert s.pair(1, 1).epsilon == pytest.approx(mat.pair(1, 1).epsilon, rel=1e-12) and s.young == mat.young
+        assert s.eta_c == pytest.approx(LJnm(1, 1, 12, 6).force(s.extras["rc_over_r0"]) / LJnm(1, 1, 12, 6).f_min)
+    m2 = default_material(0.5e-3, dimension=2)  # hex: rc 10 % inside the 4th shell (sqrt 7 a)
+    assert m2.extras["shell_margin"] > SHELL_MARGIN and shell_safe_cutoff(m2) is m2

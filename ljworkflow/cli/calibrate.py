@@ -20,6 +20,7 @@ def add_arguments(p):
     p.add_argument("--indenter-radius", type=float, default=None, help="indent: the spherical indenter's radius, m "
                    "(required for indent)")
     p.add_argument("--fit", default="young", help="young (default) | young,exponents | young,damping")
+    p.add_argument("--np", type=int, default=1, help="MPI ranks of each LAMMPS run (> 1: mpirun)")
     p.add_argument("--out", required=True, help="the calibration's run directory (fit.csv, fit.png, "
                    "material.json for `ljw run --material`, the LAMMPS runs)")
     p.add_argument("--json", action="store_true", help="print the fitted parameters and material as JSON")
@@ -32,7 +33,7 @@ def run(args) -> int:
     if args.indenter_radius is not None and args.test != "indent":
         raise InvalidInput("--indenter-radius", args.indenter_radius, "for --test indent only")
     fit = calibrate_to_curve(read_curve(args.curve), args.object, args.out, test=args.test, axis=args.axis,
-                             fit=args.fit, indenter_radius=args.indenter_radius)
+                             fit=args.fit, indenter_radius=args.indenter_radius, ranks=args.np)
     m = fit.material
     summary = dict(factor=fit.factor, young=fit.young, rms=fit.rms, exponent_scale=fit.exponent_scale,
                    runs=list(fit.runs), notes=list(fit.notes),

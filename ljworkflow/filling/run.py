@@ -34,7 +34,7 @@ from ..engine import Simulation, render, run_mpirun
 from ..errors import InvalidInput, RunInterrupted, UnderResolved
 from ..particles import ParticleModel, read_data, write_data
 from ..rundir import RunDirectory, atomic_write_text, missed_figures, read_manifest
-from ..targets import Material, default_material
+from ..targets import SHELL_MARGIN, Material, default_material, shell_safe_cutoff
 from ..units import Scales
 from .accuracy import acceptance, accuracy
 from .crystal import complete_surface, crystal_fill
@@ -140,11 +140,27 @@ def load_fill(run_dir: str | os.PathLike) -> Fill:
                 m.get("timings", {}), tuple(m.get("warnings", ())), released, m.get("accuracy_released"))
 
 
-def _material_for(plan: LayerPlan, material):
+def _material_for(plan: LayerPlan, material, method: str, notes: list):
+    """The fill's material: the given one, or the default, its cutoff between the lattice's
+    shells for a lattice or crystal fill (:func:`~ljworkflow.targets.shell_safe_cutoff`); a note
+    when it moved, or when a given one's cutoff sits near a shell."""
+    lattice_like = method in ("lattice", "crystal")
     if material is None:
-        return default_material(plan.radii, plan.dimension)
+        material = default_material(plan.radii, plan.dimension)
+        safe = shell_safe_cutoff(material) if lattice_like else material
+        if safe is not material:
+            p, q = material.pair(1, 1), safe.pair(1, 1)
+            notes.append(f"cutoff moved from {p.rc / p.r0:.4g} r0 ({100 * material.extras['shell_margin']:.1f} % from a "
+                         f"neighbour shell of the {material.packing}) to {q.rc / q.r0:.4g} r0, between shells (eta_c "
+                         f"{material.eta_c:g} -> {safe.eta_c:.3g}): the same bonds in the lattice, the same E; a "
+                         "strain no longer carries a whole shell across it")
+        return safe
     if material.ntypes != plan.layers or not np.allclose(material.radii, plan.radii, rtol=1e-9):
         raise InvalidInput("material radii", material.radii, f"must equal the layer radii {plan.radii}")
+    if lattice_like and material.extras.get("shell_margin", 1.0) < SHELL_MARGIN:
+        notes.append(f"the material's cutoff is {100 * material.extras['shell_margin']:.1f} % from a neighbour shell of "
+                     f"the {material.packing}: a strain that large carries the whole shell across it (a compressed "
+                     "block loses its stiffness); targets.shell_safe_cutoff(material) moves it between shells")
     return material
 
 
@@ -240,7 +256,7 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
     if method == "crystal" and plan.layers != 1:
         raise InvalidInput("method", method, f"a crystal fill is one layer (this is {plan.layers}): use lattice or "
                            "growth")
-    material = _material_for(plan, material)
+    material = _material_for(plan, material, method, notes)
     est = estimate(shape, plan, float(material.extras.get("spacing_over_r0", 0.978)))
     msg = (f"ljw fill: estimated {est['total']} particles ({', '.join(map(str, est['per_layer']))} per layer), "
            f"~{est['memory_bytes'] / 2**20:.0f} MiB")
