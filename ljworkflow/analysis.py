@@ -372,6 +372,8 @@ def measure(run_dir: str | os.PathLike) -> dict:
         out["recovery_rmsd_ratio"] = out["recovery_rmsd"] / sz
         out["size"] = sz
         out["aspect_ratio_change"] = aspect_ratio(pos, dim) / aspect_ratio(ref.positions, dim)
+        if (run_dir / "quenched.data").exists():
+            out.update(quenched_set(run_dir, ref, th["pe"][0], S))
     elif kind == "volume":
         settle_end = deck["phases"][0]["end"]
         before = rows[rows[:, 0] <= settle_end][-1]
@@ -382,6 +384,35 @@ def measure(run_dir: str | os.PathLike) -> dict:
         out["volume_drift_final"] = float(rows[-1, 3])
         out["volume_drift_max"] = float(np.abs(rows[:, 3]).max())
     return out
+
+
+def quenched_set(run_dir: Path, ref, pe_first: float, scales: Scales) -> dict:
+    """What a drop left, from its quenched end state (``quenched.data``, ``quenched.csv``).
+
+    The final frame of a released drop still rings: its shape and energy mix the vibration
+    (elastic) with the permanent set (plastic).  The quench minimises the vibration away; what
+    remains against the first frame is the set: its RMSD after rigid alignment (also over the
+    first frame's radius of gyration) and the potential energy it stores (J; a rearranged
+    contact's, over the first frame's binding energy, ``set_energy_ratio``).
+
+    Parameters
+    ----------
+    run_dir : Path
+    ref : ParticleModel
+        The first frame (``initial.data``), SI.
+    pe_first : float
+        Its potential energy, reduced (thermo's first row).
+    scales : Scales
+    """
+    q = read_data(run_dir / "quenched.data", scales)
+    pe = float(np.loadtxt(run_dir / "quenched.csv", skiprows=1, ndmin=1)[-1])  # a float, not numpy's
+    x = ref.positions - ref.positions.mean(axis=0)
+    rg = float(np.sqrt((x * x).sum(axis=1).mean()))
+    rmsd = aligned_rmsd(q.positions, ref.positions)
+    return dict(set_rmsd=rmsd, set_rmsd_over_rg=rmsd / rg, radius_of_gyration=rg,
+                set_energy=(pe - float(pe_first)) * scales.energy, set_energy_ratio=(pe - float(pe_first)) / abs(float(pe_first)),
+                set_aspect_ratio_change=aspect_ratio(q.positions, q.dimension) / aspect_ratio(ref.positions,
+                                                                                               ref.dimension))
 
 
 def _compress_area(ref, derived) -> float:

@@ -174,3 +174,23 @@ def test_one_curve_reads_n_plus_m(n, m):
     u3 = -(u.dforce(r0 + h) - u.dforce(r0 - h)) / (2 * h)
     assert u2 == pytest.approx(2.0 * n * m / r0**2, rel=1e-12)
     assert u3 / u2 == pytest.approx(-(n + m + 3) / r0, rel=1e-8)
+
+
+def test_ljw_calibrate_indent_from_the_command_line(specimen, tmp_path):
+    res, _, d = specimen
+    disp, force, _ = simulated_curve(res.released, scale_epsilon(res.material, TRUE), DEPTHS, "z", tmp_path / "gen",
+                                     "indent", INDENTER)
+    csv = _csv(tmp_path / "i.csv", disp, force)
+    cmd = [sys.executable, "-m", "ljworkflow.cli", "calibrate", str(csv), "--object", str(res.run_dir), "--test",
+           "indent", "--indenter-radius", repr(INDENTER), "--fit", "young", "--out", str(tmp_path / "cal"), "--json"]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    got = json.loads(p.stdout)
+    assert got["factor"] == pytest.approx(TRUE, rel=2e-3) and got["rms"] < 1e-3 and got["exponent_scale"] == 1.0
+    # the radius belongs to an indentation; without it an indentation is refused
+    base = cmd[:7] + ["--out", str(tmp_path / "bad")]
+    for extra, msg in ((["--test", "compress", "--indenter-radius", "1e-3"], "for --test indent only"),
+                       (["--test", "indent"], "indenter's radius")):
+        q = subprocess.run(base + extra, capture_output=True, text=True, timeout=120)
+        assert q.returncode != 0 and msg in q.stderr, q.stderr
+    assert not (tmp_path / "bad").exists()

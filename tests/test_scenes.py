@@ -68,6 +68,9 @@ def test_drop_elastic_recovers_and_keeps_volume(drops):
     assert f["recovery_rmsd_ratio"] < 0.05  # shape recovered after contact removal (rigid alignment)
     assert f["volume_change_max_after_settle"] <= 0.02  # |dV|/V after the first contact settles
     assert abs(f["aspect_ratio_change"] - 1) < 0.05
+    # the quench takes the ringing away: what is left is the set (measured 1.3e-5 of Rg, a stored
+    # energy 1.7e-9 of the cohesive)
+    assert f["set_rmsd_over_rg"] < 1e-3 and abs(f["set_energy_ratio"]) < 1e-6
 
 
 def test_drop_plastic_keeps_a_permanent_deformation(drops):
@@ -76,6 +79,9 @@ def test_drop_plastic_keeps_a_permanent_deformation(drops):
     assert f["recovery_rmsd_ratio"] > 0.05
     assert f["aspect_ratio_change"] < 0.85  # flattened for good (gyration tensor: rotation-invariant)
     assert f["intact_fraction"] > 0.95 and f["regime"] == "plastic"
+    # quenched, the set stays (measured 0.72 of Rg, 0.113 of the cohesive energy stored)
+    assert f["set_rmsd_over_rg"] > 0.3 and f["set_energy_ratio"] > 0.01
+    assert f["set_aspect_ratio_change"] == pytest.approx(f["aspect_ratio_change"], rel=0.02)
 
 
 def test_compression_measures_young_and_poisson(tmp_path):

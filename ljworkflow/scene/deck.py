@@ -39,6 +39,10 @@ INDENT_K = 1000.0
 INDENT_INCREMENTS = 4
 #: the minimisation's force tolerance (reduced force, 2-norm of the global force vector)
 MIN_FTOL = 1e-8
+#: a released drop's quench (FIRE, free): iterations, and the energy stall that ends it (a relative
+#: change, as the fill's release: the force norm of a vibrating blob's quench stalls above MIN_FTOL)
+QUENCH_ITERATIONS = 20000
+QUENCH_ETOL = 1e-10
 
 
 def _wall_coeffs(wall: Wall, contact: float, eps: float, k: float, S: Scales) -> tuple[float, float, float]:
@@ -195,6 +199,8 @@ def _drop(f: _Frame, damping: dict):
     release = scene.release if scene.release is not None else 12 * f.t_wave
     if release > 0:
         phases.append(dict(name="release", steps=f.steps(release), begin=["gravity", "floor"]))
+        # the set the drop left: the released object quenched (its vibration minimised away)
+        extra["quench"] = dict(ftol=MIN_FTOL, iterations=QUENCH_ITERATIONS, etol=QUENCH_ETOL)
     extra["height"] = height
     return phases, extra, vel
 

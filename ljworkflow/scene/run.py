@@ -88,8 +88,8 @@ def prepare(scene: Scene, out: str | os.PathLike, model: ParticleModel | None = 
     rd = RunDirectory.create(out, overwrite=overwrite)
     for p in rd.path.iterdir():  # a fresh deck never mixes with an older run's outputs
         if p.is_file() and (RESTART_FILE.match(p.name) or p.name in (DUMP, THERMO, "log.lammps", RESUME_DECK,
-                                                                   "final.data", "initial.data", cut.EVENTS,
-                                                                   cut.METRICS)):
+                                                                   "final.data", "initial.data", "quenched.data",
+                                                                   "quenched.csv", cut.EVENTS, cut.METRICS)):
             p.unlink()
     S = material.scales
     placed = replace(model, positions=c["positions"] * S.length, velocities=np.zeros_like(model.positions),
