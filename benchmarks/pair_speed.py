@@ -22,7 +22,8 @@
    "not shown": on a shared machine a median alone can come from the noise.
 
     python -m benchmarks.pair_speed [--cells 13] [--steps 300] [--repeats 5] [--parts speed,eta,dt,process]
-                                    [--pairs 7] [--process-steps 100] [--core N] [--ranks N] [--chart]
+                                    [--pairs 7] [--process-steps 100] [--core N] [--ranks N] [--only ROWS]
+                                    [--chart]
 """
 
 from __future__ import annotations
@@ -206,8 +207,17 @@ def _run_pinned(d: Path, core: int, ranks: int = 1) -> tuple[float, float]:
     return float(loop[-1]), wall
 
 
-def process_speed(work: Path, pairs: int, steps: int, core: int, ranks: int = 1) -> list[dict]:
+def process_speed(work: Path, pairs: int, steps: int, core: int, ranks: int = 1, only=()) -> list[dict]:
+    """``only``: "system/config" names to run (their references come along); empty: every row."""
     rows = _process_configs(work)
+    if only:
+        keep = {(r["system"], r["config"]) for r in rows if f"{r['system']}/{r['config']}" in only}
+        unknown = set(only) - {f"{s}/{c}" for s, c in keep}
+        if unknown:
+            raise SystemExit(f"--only: no such row {sorted(unknown)}; rows: "
+                             f"{[r['system'] + '/' + r['config'] for r in rows]}")
+        keep |= {(r["system"], r["reference"]) for r in rows if (r["system"], r["config"]) in keep}
+        rows = [r for r in rows if (r["system"], r["config"]) in keep]
     if steps != 100:
         for r in rows:
             deck = r["dir"] / "in.lmp"
@@ -329,7 +339,10 @@ def main(argv=None):
                         ("--ranks", dict(type=int, default=1, help="process part: mpirun -np N on every core "
                                                                     "(results/pair_speed_process_npN.csv)")),
                         ("--parts", dict(default="speed,eta,dt", help="comma list of speed, eta, dt (others are read "
-                                                                      "back from results/ for the chart)")))
+                                                                      "back from results/ for the chart)")),
+                        ("--only", dict(default="", help="process part: comma list of system/config rows to run, "
+                                                         "e.g. 'solid T*=0.1/nm/ljw' (their references come along; "
+                                                         "written to results/pair_speed_process[_npN]_sSTEPS.csv)")))
     if args.chart:
         chart()
         return
@@ -346,8 +359,11 @@ def main(argv=None):
         write_csv(f"{NAME}_dt", dt_sweep(work))
     if "process" in parts:
         load = os.getloadavg()[1]  # how busy the machine was: the ranges' noise
-        rows = process_speed(work, args.pairs, args.process_steps, args.core, args.ranks)
-        write_csv(f"{NAME}_process" + (f"_np{args.ranks}" if args.ranks > 1 else ""), rows,
+        only = tuple(x.strip() for x in args.only.split(",") if x.strip())
+        rows = process_speed(work, args.pairs, args.process_steps, args.core, args.ranks, only)
+        # a selection (longer runs of some rows) is its own table, beside the full one
+        write_csv(f"{NAME}_process" + (f"_np{args.ranks}" if args.ranks > 1 else "")
+                  + (f"_s{args.process_steps}" if only else ""), rows,
                   dict(pairs=args.pairs, steps=args.process_steps, threads=1, ranks=args.ranks,
                        pinned_core=args.core if args.ranks == 1 else None,
                        load_average_5min=[load, os.getloadavg()[1]],
