@@ -218,6 +218,20 @@ def test_under_resolved_thin_wall_and_slit():
     assert S.under_resolved(S.Sphere((0, 0, 0), 1.0), r) == []
 
 
+def test_an_under_resolved_fin_says_the_radius_that_resolves_it():
+    # a fin 1 mm thick on a slab, at r = 0.8 mm: the radius offered is checked on the region and,
+    # here, on the whole shape (measured 0.418 mm, 0.42 of the thickness; ~2 s)
+    from ljworkflow.geometry import with_resolving_radii
+
+    slab = S.Block((0, 0, 0), (20e-3, 20e-3, 4e-3))
+    shape = S.Union((slab, S.Block((0, 9.5e-3, 4e-3), (20e-3, 10.5e-3, 10e-3))))
+    weak = with_resolving_radii(shape, 0.8e-3, S.under_resolved(shape, 0.8e-3))
+    assert len(weak) == 1 and 0.3e-3 < weak[0].radius_to_resolve < 0.5e-3
+    assert "a skin radius of 0.000418 resolves it" in str(weak[0])
+    assert S.under_resolved(shape, weak[0].radius_to_resolve) == []
+    assert weak[0].to_dict()["radius_to_resolve"] == weak[0].radius_to_resolve
+
+
 def test_thin_keeps_min_distance_and_is_maximal():
     p = rng.random((3000, 3))
     keep = S.thin(p, 0.05)

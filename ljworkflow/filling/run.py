@@ -272,7 +272,7 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
     if not (isinstance(ranks, int) and ranks >= 1):
         raise InvalidInput("ranks (--np)", ranks, "a number of MPI ranks >= 1")
     if probe.spacing <= rskin / 2:
-        weak = G.under_resolved(shape, rskin, field_=probe)
+        weak = G.with_resolving_radii(shape, rskin, G.under_resolved(shape, rskin, field_=probe))
     else:  # a grid fine enough would not fit in memory: say so rather than report nothing
         weak = []
         notes.append(f"under-resolution not checked: the probe grid ({probe.spacing:.3g} m) is coarser than r/2")

@@ -31,7 +31,7 @@ from .mesh_check import candidate_pairs, check_enclosed_volume, check_mesh, cros
 from .points import NonFinitePoints, as_points, ball_measure, finite_points, in_threads, kd_tree, quasi_random, row_norm
 from .polygon import Polygon
 from .primitives import FAR, Block, Cone, Cylinder, Ellipsoid, Plane, Prism, Sphere, cube_with_holes
-from .resolution import UnderResolvedRegion, probe_spacing, under_resolved
+from .resolution import UnderResolvedRegion, probe_spacing, resolving_radius, under_resolved, with_resolving_radii
 from .sampling import boundary_points, polyline_points, subdivided_vertices, surface_samples, thin
 
 __all__ = [
@@ -43,6 +43,6 @@ __all__ = [
     "as_points", "ball_measure", "base_and_level", "boundary_points", "candidate_pairs", "check_enclosed_volume",
     "check_mesh", "crossing_pairs", "cube_with_holes", "finite_points", "grid_spacing", "in_threads", "kd_tree",
     "load_mesh", "mesh_depth", "mesh_normal", "polyline_points", "probe_spacing", "project", "quasi_random",
-    "read_shape", "row_norm", "subdivided_vertices", "surface_samples", "thin", "triangles_cross", "under_resolved",
-    "unit_rows",
+    "read_shape", "resolving_radius", "row_norm", "subdivided_vertices", "surface_samples", "thin", "triangles_cross",
+    "under_resolved", "unit_rows", "with_resolving_radii",
 ]

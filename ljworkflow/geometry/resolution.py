@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy import ndimage
 
 from ..checks import positive
 from .base import DepthField, Shape, grid_spacing
+from .csg import Intersect
+from .primitives import Block
 from .mesh import Mesh
 
 def probe_spacing(shape: Shape, radius: float) -> float:
@@ -45,6 +47,8 @@ class UnderResolvedRegion:
         Twice the largest depth in it.
     volume : float
         Of the region (area in 2D).
+    radius_to_resolve : float or None
+        A particle radius checked to resolve it (:func:`resolving_radius`), when searched.
     """
 
     kind: str
@@ -53,15 +57,18 @@ class UnderResolvedRegion:
     hi: tuple
     thickness: float
     volume: float
+    radius_to_resolve: float | None = None
 
     def to_dict(self) -> dict:
         """The fields as JSON-ready values (lists for the points)."""
         return {"kind": self.kind, "center": list(self.center), "lo": list(self.lo), "hi": list(self.hi),
-                "thickness": self.thickness, "volume": self.volume}
+                "thickness": self.thickness, "volume": self.volume, "radius_to_resolve": self.radius_to_resolve}
 
     def __str__(self):
         c = ", ".join(f"{x:.4g}" for x in self.center[: 3])
-        return f"{self.kind} {self.thickness:.3g} thick around ({c}), volume {self.volume:.3g}"
+        fix = "" if self.radius_to_resolve is None else \
+            f": a skin radius of {self.radius_to_resolve:.3g} resolves it (checked on the region)"
+        return f"{self.kind} {self.thickness:.3g} thick around ({c}), volume {self.volume:.3g}{fix}"
 
 
 def under_resolved(shape: Shape, radius: float, spacing: float | None = None,
@@ -122,3 +129,47 @@ def under_resolved(shape: Shape, radius: float, spacing: float | None = None,
             out.append(UnderResolvedRegion(kind, tuple(np.r_[(lo + hi) / 2, pad]), tuple(np.r_[lo, pad]),
                                            tuple(np.r_[hi, pad]), float(th), float(sz * h ** len(f.axes))))
     return out
+
+
+#: :func:`resolving_radius` tries radius x RESOLVE_STEP^k, k = 1 .. RESOLVE_TRIES (down to 0.27 r)
+RESOLVE_STEP, RESOLVE_TRIES = 0.85, 8
+
+
+def resolving_radius(shape: Shape, radius: float, region: UnderResolvedRegion) -> float | None:
+    """The largest radius ``radius x 0.85^k`` that resolves ``region``, checked, or None.
+
+    The shape is cropped to the region's box widened by three radii (a CSG intersection with a
+    block, so the check's grid is that of the region, r/4 .. r/2 at each radius tried) and
+    :func:`under_resolved` is asked again at each smaller radius until no region of the same kind
+    meets the box.  The thickness a region reports is twice its deepest grid node's depth, too
+    coarse to give the radius by itself (a 1 mm fin read 0.81-0.90 mm).  3D only (None in 2D).
+
+    Parameters
+    ----------
+    shape : Shape
+    radius : float
+        The radius the region was found at.
+    region : UnderResolvedRegion
+
+    Returns
+    -------
+    float or None
+    """
+    if shape.dimension != 3:
+        return None
+    lo, hi = np.asarray(region.lo, float) - 3 * radius, np.asarray(region.hi, float) + 3 * radius
+    crop = Intersect((shape, Block(tuple(lo), tuple(hi))))
+    for k in range(1, RESOLVE_TRIES + 1):
+        r = radius * RESOLVE_STEP**k
+        near = [w for w in under_resolved(crop, r) if w.kind == region.kind
+                and np.all(np.asarray(w.hi) >= region.lo) and np.all(np.asarray(w.lo) <= region.hi)]
+        if not near:
+            return float(r)
+    return None
+
+
+def with_resolving_radii(shape: Shape, radius: float, regions: list, most: int = 4) -> list:
+    """``regions`` with :func:`resolving_radius` searched for the ``most`` largest (by volume)."""
+    order = sorted(range(len(regions)), key=lambda k: -regions[k].volume)[:most]
+    return [replace(w, radius_to_resolve=resolving_radius(shape, radius, w)) if k in order else w
+            for k, w in enumerate(regions)]
