@@ -19,7 +19,8 @@ def add_arguments(p):
                    "the sphere comes down along it onto the side it points to)")
     p.add_argument("--indenter-radius", type=float, default=None, help="indent: the spherical indenter's radius, m "
                    "(required for indent)")
-    p.add_argument("--fit", default="young", help="young (default) | young,exponents | young,damping")
+    p.add_argument("--fit", default="young", help="young (default: epsilon, one run) | young,exponents (n and m "
+                   "scaled together, Brent over runs) | young,damping (refused: a static test has no damping)")
     p.add_argument("--np", type=int, default=1, help="MPI ranks of each LAMMPS run (> 1: mpirun)")
     p.add_argument("--out", required=True, help="the calibration's run directory (fit.csv, fit.png, "
                    "material.json for `ljw run --material`, the LAMMPS runs)")
