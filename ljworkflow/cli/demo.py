@@ -174,7 +174,9 @@ def _report(path, obj, filled, record, charts):
         rep.text(f"missed (released): {m}", "miss")
     rep.image(d / "figure5_released.png", "figure 5 (a) spheres, (b) mesh, (c) shaded: the released object")
     rep.heading("Drops (elastic and plastic)")
-    fig = ("recovery_rmsd_ratio", "volume_change_max_after_settle", "intact_fraction", "regime")
+    # the set is the quenched end state against the first frame (the last frame still rings)
+    fig = ("recovery_rmsd_ratio", "set_rmsd_over_rg", "set_energy_ratio", "volume_change_max_after_settle",
+           "intact_fraction", "regime")
     rep.table([(k, record["drop"].get(k), record["drop_plastic"].get(k)) for k in fig],
               header=("figure", "elastic", "plastic"))
     rep.image(d / "figure5.png", "figure 5 of the elastic drop's last frame")
