@@ -333,9 +333,14 @@ def fill(shape: G.Shape, radius: float | None = None, layers: int = 1, method: s
                 offset = next_offset(corrections, shape.volume / surface_measure(shape, dim))
             target = shape.offset(-offset)  # CSG: its own exact offset; a mesh: an Offset of it
         t_acc = time.perf_counter()
-        acc = accuracy(target, model, plan, samples=samples)  # against the surface that held it
-        acc["misses"] = acceptance(acc)
         acc_released = accuracy(shape, released, plan, samples=samples)
+        if method == "crystal" and target is shape:
+            # nothing holds a crystal: its output is already relaxed free (the release moves it
+            # < 1e-4 r), so its held figures are the released ones, not measured twice
+            acc = dict(acc_released)
+        else:
+            acc = accuracy(target, model, plan, samples=samples)  # against the surface that held it
+        acc["misses"] = acceptance(acc)
         start = model if start is None else start
         acc_released["release"] = dict(release_figures(start, released.select(slice(len(start)))), corrections=corrections,
                                        start="held object" if start is model else "carved lattice",
