@@ -423,7 +423,7 @@ def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, tes
         if fit == "young,exponents":                           # (n, m) -> lam (n, m), n/m kept
             lam = Brent's minimum of rms(lam), bracketed from 1 and 1 +- 0.25 (towards the
                   measured stiffening); rms(lam) = the scale fit of one run at lam
-                                                           # to 0.005 in lam, <= 12 runs
+                                                           # to 1 % in lam, <= 12 runs
             material' = the best run's material, its epsilons times its s
 
     Inertia stays out: each point is a minimised equilibrium (conjugate gradients, grips or base
@@ -513,7 +513,7 @@ def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, tes
             toward = 1.0 if curve.stiffening > tried[1.0][4] else -1.0
             try:
                 minimize_scalar(residual, bracket=(1.0, 1.0 + toward * EXPONENT_STEP), method="brent",
-                                tol=0.5 * EXPONENT_TOL, options=dict(maxiter=MAX_RUNS))
+                                tol=EXPONENT_TOL, options=dict(maxiter=MAX_RUNS))
             except _RunBudget:
                 notes.append(f"the exponent search stopped at {MAX_RUNS} runs before it settled")
         lam = min(tried, key=lambda k: tried[k][1])
