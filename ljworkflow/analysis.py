@@ -82,6 +82,12 @@ def size(positions: np.ndarray, radii: np.ndarray) -> float:
     return float(np.max(positions.max(axis=0) - positions.min(axis=0)) + 2 * radii.max())
 
 
+def radius_of_gyration(positions: np.ndarray) -> float:
+    """sqrt of the mean squared distance of (n, D) positions from their centroid (equal masses)."""
+    x = positions - positions.mean(axis=0)
+    return float(np.sqrt((x * x).sum(axis=1).mean()))
+
+
 def aspect_ratio(positions: np.ndarray, dimension: int = 3) -> float:
     """sqrt(smallest / largest eigenvalue) of the gyration tensor of (n, 3) positions: 1 for a ball
     (2D: of the x-y columns, 1 for a disc)."""
@@ -405,12 +411,10 @@ def quenched_set(run_dir: Path, ref, pe_first: float, scales: Scales) -> dict:
     scales : Scales
     """
     q = read_data(run_dir / "quenched.data", scales)
-    pe = float(np.loadtxt(run_dir / "quenched.csv", skiprows=1, ndmin=1)[-1])  # a float, not numpy's
-    x = ref.positions - ref.positions.mean(axis=0)
-    rg = float(np.sqrt((x * x).sum(axis=1).mean()))
-    rmsd = aligned_rmsd(q.positions, ref.positions)
-    return dict(set_rmsd=rmsd, set_rmsd_over_rg=rmsd / rg, radius_of_gyration=rg,
-                set_energy=(pe - float(pe_first)) * scales.energy, set_energy_ratio=(pe - float(pe_first)) / abs(float(pe_first)),
+    stored = float(np.loadtxt(run_dir / "quenched.csv", skiprows=1, ndmin=1)[-1]) - float(pe_first)  # reduced
+    rg, rmsd = radius_of_gyration(ref.positions), aligned_rmsd(q.positions, ref.positions)
+    return dict(set_rmsd=rmsd, set_rmsd_over_rg=rmsd / rg, radius_of_gyration=rg, set_energy=stored * scales.energy,
+                set_energy_ratio=stored / abs(float(pe_first)),
                 set_aspect_ratio_change=aspect_ratio(q.positions, q.dimension) / aspect_ratio(ref.positions,
                                                                                                ref.dimension))
 

@@ -405,6 +405,19 @@ def _test_notes(run: Path, test: str) -> list[str]:
     return notes
 
 
+@dataclass(frozen=True)
+class _Trial:
+    """One LAMMPS run of the fit: its material, the simulated force at the curve's displacements,
+    the closed-form epsilon factor and RMS, its run directory and the simulated stiffening."""
+
+    material: object
+    simulated: np.ndarray
+    factor: float
+    rms: float
+    run: Path
+    stiffening: float
+
+
 class _RunBudget(Exception):
     """The exponent search has used its MAX_RUNS LAMMPS runs."""
 
@@ -472,17 +485,19 @@ def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, tes
     rd = RunDirectory.create(directory, overwrite=True)
     rd.begin("calibration", dict(curve=curve.path, fill=str(Path(fill).absolute()), test=test, axis=axis, fit=fit,
                                  indenter_radius=indenter_radius))
-    tried = {}  # lam -> (simulated force at the curve's displacements, rms, factor, run, stiffening)
+    tried: dict[float, _Trial] = {}  # lam -> its run
 
     def evaluate(k):
         mat = with_exponents(material, k)
         name = f"{test}_{axis}" if fit == "young" else f"{test}_{axis}_exponents_x{k:.4f}"
-        # the object at the new exponents' spacing (as their fill would pack it): relaxed from the
-        # given one, a 355-particle box rearranged its surface differently at each lam (factors
-        # 1.28 and 1.33 at lam 1.080 and 1.086)
-        grown = material.extras.get("spacing_over_r0") and mat.extras["spacing_over_r0"] / material.extras["spacing_over_r0"]
-        c = model.positions.mean(axis=0)
-        obj = replace(model, positions=c + (model.positions - c) * grown) if grown and k != 1.0 else model
+        obj = model
+        if k != 1.0 and "spacing_over_r0" in material.extras:
+            # the object at the new exponents' spacing (as their fill would pack it): relaxed from
+            # the given one, a 355-particle box rearranged its surface differently at each lam
+            # (factors 1.28 and 1.33 at lam 1.080 and 1.086)
+            c = model.positions.mean(axis=0)
+            grown = mat.extras["spacing_over_r0"] / material.extras["spacing_over_r0"]
+            obj = replace(model, positions=c + (model.positions - c) * grown)
         d_sim, f_sim, run = simulated_curve(obj, mat, curve.displacement, axis, rd.path, test, indenter_radius, name,
                                             ranks)
         # at the measured displacements: a material's relaxed object has its own size (its
@@ -492,7 +507,7 @@ def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, tes
         if not factor > 0:
             raise InvalidInput("curve", curve.path, f"the simulated object does not resist the {test} test")
         start, end = tangent_stiffness(d_sim, f_sim)
-        tried[k] = (sim, rms, factor, run, end / start)
+        tried[k] = _Trial(mat, sim, factor, rms, run, end / start)
 
     try:
         evaluate(1.0)
@@ -508,33 +523,34 @@ def calibrate_to_curve(curve: MeasuredCurve, fill, directory, material=None, tes
                     if len(tried) >= MAX_RUNS:
                         raise _RunBudget
                     evaluate(k)
-                return tried[k][1]
+                return tried[k].rms
 
-            toward = 1.0 if curve.stiffening > tried[1.0][4] else -1.0
+            toward = 1.0 if curve.stiffening > tried[1.0].stiffening else -1.0
             try:
                 minimize_scalar(residual, bracket=(1.0, 1.0 + toward * EXPONENT_STEP), method="brent",
                                 tol=EXPONENT_TOL, options=dict(maxiter=MAX_RUNS))
             except _RunBudget:
                 notes.append(f"the exponent search stopped at {MAX_RUNS} runs before it settled")
-        lam = min(tried, key=lambda k: tried[k][1])
-        sim, rms, factor, _, sim_stiffening = tried[lam]
-        fitted = scale_epsilon(with_exponents(material, lam), factor)
+        lam = min(tried, key=lambda k: tried[k].rms)
+        best = tried[lam]
+        sim, rms, factor, sim_stiffening = best.simulated, best.rms, best.factor, best.stiffening
+        fitted = scale_epsilon(best.material, factor)
         if fit == "young,exponents" and min(abs(lam - b) for b in EXPONENT_SCALES) < EXPONENT_TOL:
             notes.append(f"the exponents reached the searched range's end ({lam:g} x the given n, m; range "
                          f"{EXPONENT_SCALES}): the curve's stiffening is beyond what the family gives here")
         if curve.stiffening < SOFTENING:
             notes.append(f"softening curve (end stiffness {curve.stiffening:.2f} of the start's; the simulated "
                          f"one's {sim_stiffening:.2f}): the closest fit reaches RMS {100 * rms:.1f} %")
-        notes += _test_notes(tried[lam][3], test)
-        runs = tuple(str(tried[k][3]) for k in tried)
+        notes += _test_notes(best.run, test)
+        runs = tuple(str(t.run) for t in tried.values())
         result = CurveFit(fitted, factor, fitted.young, rms, curve.displacement, curve.force, factor * sim, runs,
                           tuple(notes), lam)
         _write_fit(rd, result)
         p = fitted.pair(1, 1)
         rd.set_status("complete", fitted=dict(factor=factor, young=fitted.young, rms=rms, runs=list(runs),
                                               exponent_scale=lam, n=p.n, m=p.m,
-                                              trials=[dict(exponent_scale=k, rms=v[1], factor=v[2])
-                                                      for k, v in tried.items()],
+                                              trials=[dict(exponent_scale=k, rms=t.rms, factor=t.factor)
+                                                      for k, t in tried.items()],
                                               stiffening_measured=curve.stiffening, stiffening_simulated=sim_stiffening,
                                               notes=notes), material=fitted.to_dict())
     except BaseException as exc:

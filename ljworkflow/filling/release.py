@@ -258,7 +258,7 @@ def release_figures(held: ParticleModel, released: ParticleModel) -> dict:
     a = held.positions[:, :d]
     moved = np.linalg.norm(a - rigid_alignment(a, released.positions[:, :d]), axis=1)
     r = float(held.radii.min())
-    rg = lambda x: float(np.sqrt(np.mean(np.sum((x - x.mean(axis=0)) ** 2, axis=1))))  # noqa: E731
+    rg = analysis.radius_of_gyration
     fig = dict(rms_displacement=float(np.sqrt(np.mean(moved**2))) / r, max_displacement=float(moved.max()) / r,
                rg_change=rg(released.positions[:, :d]) / rg(a) - 1.0,
                worst=worst_points(held.positions, moved / r, RELEASE_TARGETS["rms_displacement"], 4 * r))

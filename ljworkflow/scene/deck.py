@@ -237,27 +237,6 @@ def _compress(f: _Frame, damping: dict):
     return [], extra, f.velocity
 
 
-def indenter_contact(pos: np.ndarray, radius: float) -> float:
-    """Height of a sphere's centre, on the vertical through the origin, at its first contact.
-
-    Parameters
-    ----------
-    pos : (n, 3) float
-        Particle centres.
-    radius : float
-        The sphere's radius plus the particles' (centre distance at contact), same units.
-
-    Returns
-    -------
-    float
-        ``max_i z_i + sqrt(radius^2 - x_i^2 - y_i^2)`` over the particles under the sphere
-        (``-inf`` if none is); the deck measures the same on the relaxed object.
-    """
-    reach = radius * radius - pos[:, 0] ** 2 - pos[:, 1] ** 2
-    under = reach > 0
-    return float((pos[under, 2] + np.sqrt(reach[under])).max()) if under.any() else -math.inf
-
-
 def _indent(f: _Frame, damping: dict):
     """A rigid sphere pressed quasi-statically into the object's top, on the vertical through its
     centroid, the base layer glued (held in every direction): ``depth_steps`` past the first
@@ -274,8 +253,8 @@ def _indent(f: _Frame, damping: dict):
     if depths[-1] >= 0.5 * f.height / S.length:
         raise InvalidInput("depth_steps", f"{depths[-1] * S.length:.4g} m", f"half the object's height "
                            f"({f.height:.4g} m) or more: that is not an indentation")
-    reach = radius + f.r_skin
-    if not math.isfinite(indenter_contact(f.pos, reach)):
+    reach = radius + f.r_skin  # the sphere's centre to a skin particle's at contact
+    if not np.any(f.pos[:, 0] ** 2 + f.pos[:, 1] ** 2 < reach * reach):  # the deck finds the contact itself
         raise InvalidInput("indenter_radius", radius * S.length, "the indenter, above the centroid, misses the "
                            "object (nothing under it): the object has a hole there")
     extra = dict(indenter=dict(radius=reach, k=INDENT_K, grip=GRIP * r0_min, increments=depths, ftol=COMPRESS_FTOL,
